@@ -1,0 +1,123 @@
+"""The ``asami-prob`` command line.
+
+Commands
+--------
+simulate DOMAIN --duration S --seed N --out PATH
+    Write a simulated log as CSV (with the true state column).
+calibrate DOMAIN
+    Print the simulator's calibration figures beside the paper's.
+table1 [--trials 15] [--seed 0] [--json PATH] [--jobs 1]
+    Reproduce the paper's Table 1 with classic ASAMI.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from concurrent.futures import ProcessPoolExecutor
+
+from .evaluation import PAPER_CALIBRATION, calibration_figures
+from .sims import DOMAINS, get_domain
+
+__all__ = ["main"]
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
+    return value
+
+
+def _simulate(args) -> int:
+    domain = get_domain(args.domain)
+    log = domain.simulate(args.duration, args.seed)
+    log.to_csv(args.out)
+    print(
+        f"wrote {args.out}: {len(log)} events, {log.n_observations} observations, "
+        f"{log.duration:.2f} s of the simulated {domain.name} (seed {args.seed})"
+    )
+    return 0
+
+
+def _calibrate(args) -> int:
+    domain = get_domain(args.domain)
+    figures = calibration_figures(domain)
+    rows = [
+        ("best quartic action model", "action_quartic_floor", domain.velocity_unit),
+        ("optimally scaled A0(c) = c", "action_identity_scaled", domain.velocity_unit),
+        ("best cubic sensor model", "sensor_cubic_floor", domain.state_unit),
+    ]
+    print(f"calibration of the simulated {domain.name} (RMSE at the paper's measurement points)")
+    print(f"{'figure':<30}{'simulated':>11}{'paper':>9}{'difference':>12}")
+    worst = 0.0
+    for label, key, unit in rows:
+        ours, paper = figures[key], PAPER_CALIBRATION[key]
+        diff = ours / paper - 1.0
+        worst = max(worst, abs(diff))
+        print(f"{label:<30}{ours:>8.2f} {unit:<4}{paper:>6.1f}{diff:>+11.1%}")
+    print(f"largest difference {worst:.1%} (the target is within 5 %)")
+    return 0
+
+
+def _table1(args) -> int:
+    from .experiments.table1 import format_table1, run_table1, to_json
+
+    if args.jobs > 1:
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            table = run_table1(args.trials, args.seed, map_fn=lambda f, xs: pool.map(f, xs, chunksize=1))
+    else:
+        table = run_table1(args.trials, args.seed)
+    print(format_table1(table))
+    if args.json:
+        to_json(table, args.json)
+        print(f"wrote {args.json}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="asami-prob",
+        description="ASAMI: a machine learns its sensor and actuator models from each other.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("simulate", help="write a simulated log as CSV")
+    p.add_argument("domain", choices=sorted(DOMAINS))
+    p.add_argument("--duration", type=_positive_float, default=150.0, help="seconds (default 150)")
+    p.add_argument("--seed", type=int, required=True, help="random seed (same seed, same log)")
+    p.add_argument("--out", required=True, help="CSV path to write")
+    p.set_defaults(run=_simulate)
+
+    p = sub.add_parser("calibrate", help="the simulator's calibration figures beside the paper's")
+    p.add_argument("domain", choices=sorted(DOMAINS))
+    p.set_defaults(run=_calibrate)
+
+    p = sub.add_parser("table1", help="reproduce the paper's Table 1 with classic ASAMI")
+    p.add_argument("--trials", type=_positive_int, default=15, help="trials per condition (default 15)")
+    p.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
+    p.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
+    p.add_argument("--jobs", type=_positive_int, default=1, help="worker processes (default 1)")
+    p.set_defaults(run=_table1)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.run(args)
+    except (ValueError, OSError) as exc:
+        print(f"asami-prob {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

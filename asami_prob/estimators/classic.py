@@ -1,0 +1,281 @@
+"""Classic ASAMI: the paper's Algorithm 1, two state estimates that train each other.
+
+Algorithm 1 of the paper, as implemented here (``rel`` is the time since the
+run's first event)::
+
+    W_a <- 0
+    for each event (time passes from the previous event to this one):
+        if rel < 2 t_start:  W_a <- W_a + A_0(C) dt        # ramp-up: the preset model
+        else:                W_a <- W_a + A_t(C) dt        # the learned one
+        if an observation obs is made:
+            if rel > t_start:
+                W_s <- S_t(obs)
+                UPDATE A_t with (t, W_s)                   # integrated regression, Eq. 3
+                W_a <- (1 - lambda) W_a + lambda W_s       # the pull
+            UPDATE S_t with (obs, W_a)                     # direct regression, Eqs. 1-2
+
+Both UPDATEs are the weighted incremental regression of Eqs. 4-5 with the
+forgetting factor gamma. The command is piecewise constant, so the
+integration of W_a and of the action features is exact between events (the
+switch from A_0 to A_t at 2 t_start falls exactly where it is due, even
+mid-interval), and A_t is held fixed between two observations, as it is in
+the algorithm.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+from ..models.bases import Basis
+from ..models.regressions import LinearModel, _feature_row
+from ..models.least_squares import WeightedLeastSquares
+from .base import History, Snapshot, StreamingEstimator, resolve_bases
+
+__all__ = ["ClassicASAMI", "starting_action_model"]
+
+
+def _identity(c: float) -> float:
+    return c
+
+
+def _sign(c: float) -> float:
+    return float(np.sign(c))
+
+
+def _constant(c: float) -> float:
+    return 1.0
+
+
+_A0 = {"identity": _identity, "sign": _sign, "constant": _constant}
+
+
+def starting_action_model(a0) -> Callable[[float], float]:
+    """The preset action model A_0 from its name or a callable.
+
+    ``"identity"``: A_0(c) = c; ``"sign"``: A_0(c) = sgn(c); ``"constant"``:
+    A_0(c) = 1 (the paper's three, Table 1); or any callable of one command.
+    """
+    if callable(a0):
+        return lambda c: float(a0(c))
+    try:
+        return _A0[a0]
+    except (KeyError, TypeError):
+        raise ValueError(f"a0 must be one of {sorted(_A0)} or a callable, got {a0!r}") from None
+
+
+class ClassicASAMI(StreamingEstimator):
+    """The paper's ASAMI (Algorithm 1).
+
+    Parameters
+    ----------
+    sensor : Basis
+        Basis of the sensor model S (observation -> state), e.g. ``Polynomial(3)``.
+    action : Basis
+        Basis of the action model A (command -> state velocity), e.g. ``Polynomial(4)``.
+    a0 : {"identity", "sign", "constant"} or callable
+        The preset action model used until 2 t_start.
+    gamma : float
+        Forgetting factor of both regressions (paper: 0.999).
+    lam : float
+        Strength of the pull of W_a towards W_s at each observation (paper: 1/30).
+    t_start : float
+        Length of each ramp-up phase, seconds (paper: 20).
+    snapshot_interval : float
+        Seconds between model snapshots in the history.
+
+    Attributes
+    ----------
+    sensor_model : LinearModel
+        S_t, observations to states in the estimator's own units.
+    action_model : LinearModel
+        A_t, commands to state velocities (state units per second).
+    history : History
+        W_a and W_s at each observation (the paper's Figure 9) and snapshots.
+
+    References
+    ----------
+    D. Stronger and P. Stone, "Towards autonomous sensor and actuator model
+    induction on a mobile robot", Connection Science 18(2), 2006.
+
+    Examples
+    --------
+    >>> from asami_prob.models import Polynomial
+    >>> from asami_prob.sims import Aibo
+    >>> log = Aibo().simulate(duration=60.0, seed=1)
+    >>> asami = ClassicASAMI(Polynomial(3), Polynomial(4)).fit(log)
+    >>> asami.sensor_model(np.array([20.0, 50.0])).shape
+    (2,)
+    """
+
+    def __init__(
+        self,
+        sensor: Basis,
+        action: Basis,
+        a0="identity",
+        gamma: float = 0.999,
+        lam: float = 1.0 / 30.0,
+        t_start: float = 20.0,
+        snapshot_interval: float = 10.0,
+    ):
+        self.sensor = sensor
+        self.action = action
+        self.a0 = a0
+        self.gamma = gamma
+        self.lam = lam
+        self.t_start = t_start
+        self.snapshot_interval = snapshot_interval
+        self._started = False
+
+    # ---- streaming -------------------------------------------------------
+    def reset(self, observation_domain=None, command_domain=None) -> None:
+        """Start a new run (all learned data is forgotten).
+
+        Parameters
+        ----------
+        observation_domain, command_domain : (float, float), optional
+            Domains for the sensor and action bases, where they have none.
+        """
+        if not (0.0 <= self.lam <= 1.0):
+            raise ValueError(f"lam must lie in [0, 1], got {self.lam}")
+        if not (math.isfinite(self.t_start) and self.t_start >= 0):
+            raise ValueError(f"t_start must be a nonnegative number of seconds, got {self.t_start}")
+        if not self.snapshot_interval > 0:
+            raise ValueError(f"snapshot_interval must be positive, got {self.snapshot_interval}")
+        self._a0 = starting_action_model(self.a0)
+        self._sensor_basis, self._action_basis = resolve_bases(
+            self.sensor, self.action, observation_domain, command_domain
+        )
+        # S_t: direct regression; A_t: integrated regression (features [1, phi(c)] integrated)
+        self._s_learner = WeightedLeastSquares(self._sensor_basis.n_features, self.gamma)
+        self._a_learner = WeightedLeastSquares(self._action_basis.n_features + 1, self.gamma)
+        self._integrals = np.zeros(self._action_basis.n_features + 1)
+        self._integrand = None  # [1, phi(C)] for the held command
+        self._command = math.nan
+        self._a0_velocity = math.nan  # A_0(C)
+        self._learned_velocity = None  # A_t(C), None when A_t changed since
+        self._w_a = 0.0
+        self._t0 = None
+        self._t = None
+        self._next_snapshot = 0.0
+        self.history = History()
+        self._started = True
+
+    def on_command(self, t: float, command: float) -> None:
+        """The robot issues ``command`` at time ``t``; it is held until the next one."""
+        command = float(command)
+        if not math.isfinite(command):
+            raise ValueError(f"command must be finite, got {command!r}")
+        self._advance(t)
+        self._command = command
+        g = np.empty(self._action_basis.n_features + 1)
+        g[0] = 1.0
+        g[1:] = _feature_row(self._action_basis, command)
+        self._integrand = g
+        self._a0_velocity = self._a0(command)
+        self._learned_velocity = None
+
+    def on_observation(self, t: float, observation: float) -> None:
+        """The robot reads ``observation`` at time ``t``: one pass of Algorithm 1's observation branch."""
+        observation = float(observation)
+        if not math.isfinite(observation):
+            raise ValueError(f"observation must be finite, got {observation!r}")
+        self._advance(t)
+        rel = t - self._t0
+        w_a_before = self._w_a
+        w_s = math.nan
+        phi = _feature_row(self._sensor_basis, observation)
+        if rel > self.t_start and self._s_learner.n_updates:
+            w_s = self._sensor_value(phi)  # W_s <- S_t(obs)
+            self._a_learner.update(self._integrals, w_s)  # UPDATE A_t with (t, W_s), Eq. 3
+            self._learned_velocity = None
+            self._w_a = (1.0 - self.lam) * self._w_a + self.lam * w_s  # the pull
+        self._s_learner.update(phi, self._w_a)  # UPDATE S_t with (obs, W_a)
+        self.history.record(rel, w_a_before, w_s)
+        if rel >= self._next_snapshot:
+            self.history.snapshots.append(Snapshot(rel, self._sensor_or_none(), self._action_or_none()))
+            while self._next_snapshot <= rel:
+                self._next_snapshot += self.snapshot_interval
+
+    # ---- models ----------------------------------------------------------
+    @property
+    def sensor_model(self) -> LinearModel:
+        """S_t: observations to states (estimator units). Raises before any observation."""
+        self._require_started()
+        if not self._s_learner.n_updates:
+            raise ValueError("no sensor model yet: no observation has been seen")
+        alpha, beta = self._s_learner.solve()
+        return LinearModel(self._sensor_basis, alpha, beta)
+
+    @property
+    def action_model(self) -> LinearModel:
+        """A_t: commands to state velocities. Raises before any observation after t_start."""
+        self._require_started()
+        if not self._a_learner.n_updates:
+            raise ValueError(
+                f"no action model yet: it is learned from observations after t_start = {self.t_start} s"
+            )
+        _, a = self._a_learner.solve()
+        return LinearModel(self._action_basis, a[0], a[1:])
+
+    # ---- internals -------------------------------------------------------
+    def _require_started(self):
+        if not self._started:
+            raise ValueError("the estimator has not been started: call fit(log) or reset()")
+
+    def _sensor_value(self, phi) -> float:
+        alpha, beta = self._s_learner._solved()
+        total = alpha
+        for p, b in zip(phi, beta):
+            total += b * p
+        return total
+
+    def _velocity(self) -> float:
+        """A_t(C), the learned velocity of the held command (solved once per change of A_t)."""
+        if self._learned_velocity is None:
+            if self._a_learner.n_updates:
+                _, a = self._a_learner._solved()
+                self._learned_velocity = float(self._integrand @ a)
+            else:
+                self._learned_velocity = self._a0_velocity  # nothing learned: A_t = A_0
+        return self._learned_velocity
+
+    def _advance(self, t: float) -> None:
+        """Let time run from the previous event to ``t``: integrate W_a and the action features."""
+        if not self._started:
+            self.reset()
+        t = float(t)
+        if not math.isfinite(t):
+            raise ValueError(f"time must be finite, got {t!r}")
+        if self._t is None:
+            self._t0 = self._t = t
+            return
+        dt = t - self._t
+        if dt < 0:
+            raise ValueError(f"time goes backwards: {t} s after {self._t} s")
+        if dt == 0.0 or self._integrand is None:
+            self._t = t  # before the first command nothing is known to move the state
+            return
+        self._integrals += dt * self._integrand  # int phi(C(s)) ds, exact for constant C
+        switch = self._t0 + 2.0 * self.t_start
+        ramp = min(t, switch) - self._t
+        if ramp > 0:
+            self._w_a += self._a0_velocity * ramp  # W_a <- W_a + A_0(C) dt
+        learned = t - max(self._t, switch)
+        if learned > 0:
+            self._w_a += self._velocity() * learned  # W_a <- W_a + A_t(C) dt
+        self._t = t
+
+    def _sensor_or_none(self):
+        return self.sensor_model if self._s_learner.n_updates else None
+
+    def _action_or_none(self):
+        return self.action_model if self._a_learner.n_updates else None
+
+    def __repr__(self) -> str:
+        return (
+            f"ClassicASAMI(sensor={self.sensor!r}, action={self.action!r}, a0={self.a0!r}, "
+            f"gamma={self.gamma!r}, lam={self.lam!r}, t_start={self.t_start!r})"
+        )

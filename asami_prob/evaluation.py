@@ -1,0 +1,254 @@
+"""Evaluation of learned models against the ground truth, as in Section 5.3 of the paper.
+
+The learned models are in the robot's own units, so each is compared after
+the best map into true units:
+
+* action error: RMSE over the measured commands between the true state
+  velocity v and k * A(c), with k the least-squares scale factor;
+* sensor error: RMSE over the measured states between the true state W and
+  a + b * S(obs), with a, b the least-squares affine map;
+* scale consistency: | |k| / |b| - 1 |, 0 when the two models share one unit
+  (the learned velocity is the learned distance per second, so k = b).
+
+A trial *succeeds* when every figure is finite, the sensor error is at most
+10 % of the measured state range, the action error at most 10 % of the
+measured velocity range, k and b have the same sign and the scale
+consistency is at most 0.5. Otherwise it *diverged*: the models learned
+carry no usable information (the paper's A0 = 1 failures). On the Aibo the
+thresholds are 240 mm and 61.5 mm/s, about 3 and 2 times the paper's mean
+errors. They were fixed before any trial was run and are not tuned.
+
+Floors are the best errors a basis can reach, computed the same way: the
+least-squares fit of the basis (plus a constant) to the true points.
+
+Only this module, and the experiments that call it, read the ground truth.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .models.bases import Basis, Polynomial, resolve_domain
+from .sims.base import Domain, GroundTruth
+
+__all__ = [
+    "Evaluation",
+    "SuccessCriteria",
+    "Floors",
+    "action_error",
+    "sensor_error",
+    "scale_consistency",
+    "evaluate",
+    "floors",
+    "calibration_figures",
+]
+
+
+def _rmse(residual: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(residual * residual)))
+
+
+def action_error(action_model, truth: GroundTruth) -> tuple[float, float]:
+    """RMSE of the optimally scaled action model, and the scale k.
+
+    Parameters
+    ----------
+    action_model : callable
+        Commands (array) to learned state velocities (array).
+    truth : GroundTruth
+
+    Returns
+    -------
+    error : float
+        min_k RMSE(v - k A(c)) over ``truth.commands``; inf for a model that
+        is not finite there or is identically zero.
+    k : float
+        The minimising scale, sum(v A) / sum(A A).
+    """
+    learned = np.asarray(action_model(truth.commands), dtype=float)
+    v = truth.velocities
+    norm = float(learned @ learned)
+    if not np.isfinite(learned).all() or norm == 0.0:
+        return math.inf, math.nan
+    k = float(learned @ v) / norm
+    return _rmse(v - k * learned), k
+
+
+def sensor_error(sensor_model, truth: GroundTruth) -> tuple[float, float, float]:
+    """RMSE of the optimally mapped sensor model, and the map a + b S.
+
+    Returns
+    -------
+    error, a, b : float
+        min_{a,b} RMSE(W - a - b S(obs)) over the measured states; inf error
+        (and NaN a, b) for a model that is not finite there or is constant.
+    """
+    learned = np.asarray(sensor_model(truth.observations), dtype=float)
+    if not np.isfinite(learned).all() or np.ptp(learned) == 0.0:
+        return math.inf, math.nan, math.nan
+    design = np.column_stack([np.ones_like(learned), learned])
+    (a, b), *_ = np.linalg.lstsq(design, truth.states, rcond=None)
+    return _rmse(truth.states - design @ np.array([a, b])), float(a), float(b)
+
+
+def scale_consistency(k: float, b: float) -> float:
+    """| |k| / |b| - 1 |, the paper's test that both models share one scale."""
+    if not (math.isfinite(k) and math.isfinite(b)) or b == 0.0:
+        return math.inf
+    return abs(abs(k) / abs(b) - 1.0)
+
+
+@dataclass(frozen=True)
+class SuccessCriteria:
+    """Thresholds for calling a trial a success (see the module docstring).
+
+    Parameters
+    ----------
+    sensor_fraction : float
+        Largest sensor error, as a fraction of the measured state range.
+    action_fraction : float
+        Largest action error, as a fraction of the measured velocity range.
+    max_scale_inconsistency : float
+        Largest | |k|/|b| - 1 |.
+    """
+
+    sensor_fraction: float = 0.1
+    action_fraction: float = 0.1
+    max_scale_inconsistency: float = 0.5
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """The figures of one pair of learned models.
+
+    Attributes
+    ----------
+    sensor_error : float
+        State units (mm on the Aibo).
+    action_error : float
+        State units per second.
+    action_scale : float
+        k.
+    sensor_offset, sensor_scale : float
+        a and b.
+    scale_consistency : float
+        | |k|/|b| - 1 |.
+    success : bool
+    reason : str
+        Why the trial diverged ('' on success).
+    """
+
+    sensor_error: float
+    action_error: float
+    action_scale: float
+    sensor_offset: float
+    sensor_scale: float
+    scale_consistency: float
+    success: bool
+    reason: str = ""
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def evaluate(
+    sensor_model, action_model, truth: GroundTruth, criteria: SuccessCriteria = SuccessCriteria()
+) -> Evaluation:
+    """Evaluate a learned sensor and action model against the ground truth.
+
+    Examples
+    --------
+    >>> from asami_prob.sims import Aibo
+    >>> truth = Aibo().ground_truth()
+    >>> perfect = evaluate(lambda o: np.interp(o, truth.observations[::-1], truth.states[::-1]),
+    ...                    lambda c: np.interp(c, truth.commands, truth.velocities), truth)
+    >>> perfect.success, round(perfect.action_error, 9), round(perfect.scale_consistency, 9)
+    (True, 0.0, 0.0)
+    """
+    s_err, a, b = sensor_error(sensor_model, truth)
+    a_err, k = action_error(action_model, truth)
+    consistency = scale_consistency(k, b)
+    reasons = []
+    if not (math.isfinite(s_err) and math.isfinite(a_err)):
+        reasons.append("a model is not finite or is constant at the measurement points")
+    else:
+        if s_err > criteria.sensor_fraction * truth.state_range:
+            reasons.append(f"sensor error {s_err:.4g} above {criteria.sensor_fraction:g} of the state range")
+        if a_err > criteria.action_fraction * truth.velocity_range:
+            reasons.append(
+                f"action error {a_err:.4g} above {criteria.action_fraction:g} of the velocity range"
+            )
+        if k * b <= 0:
+            reasons.append("the action and sensor scales have opposite signs")
+        if consistency > criteria.max_scale_inconsistency:
+            reasons.append(f"scale consistency {consistency:.3g} above {criteria.max_scale_inconsistency:g}")
+    return Evaluation(
+        sensor_error=s_err,
+        action_error=a_err,
+        action_scale=k,
+        sensor_offset=a,
+        sensor_scale=b,
+        scale_consistency=consistency,
+        success=not reasons,
+        reason="; ".join(reasons),
+    )
+
+
+@dataclass(frozen=True)
+class Floors:
+    """Best-possible errors of a pair of bases at the measurement points."""
+
+    sensor: float
+    action: float
+
+
+def _basis_floor(basis: Basis, inputs: np.ndarray, targets: np.ndarray, what: str) -> float:
+    basis = resolve_domain(basis, inputs, what)
+    design = np.column_stack([np.ones(inputs.size), basis.features(inputs)])
+    coef, *_ = np.linalg.lstsq(design, targets, rcond=None)
+    return _rmse(targets - design @ coef)
+
+
+def floors(sensor_basis: Basis, action_basis: Basis, truth: GroundTruth) -> Floors:
+    """The floors of a sensor basis and an action basis.
+
+    A basis without a domain gets the range of the measurement points.
+
+    Examples
+    --------
+    >>> from asami_prob.sims import Aibo
+    >>> f = floors(Polynomial(3), Polynomial(4), Aibo().ground_truth())
+    >>> round(f.sensor, 1), round(f.action, 1)
+    (48.8, 17.2)
+    """
+    return Floors(
+        sensor=_basis_floor(sensor_basis, truth.observations, truth.states, "observation"),
+        action=_basis_floor(action_basis, truth.commands, truth.velocities, "command"),
+    )
+
+
+#: The paper's hand-measured figures (Section 5.3).
+PAPER_CALIBRATION = {"action_quartic_floor": 17.2, "action_identity_scaled": 43.0, "sensor_cubic_floor": 48.8}
+
+
+def calibration_figures(domain: Domain) -> dict[str, float]:
+    """The three figures the paper reports for its measured models, for a simulated domain.
+
+    Returns
+    -------
+    dict
+        ``action_quartic_floor`` (best quartic action model),
+        ``action_identity_scaled`` (A0(c) = c after the optimal scale) and
+        ``sensor_cubic_floor`` (best cubic sensor model), in the domain's units.
+    """
+    truth = domain.ground_truth()
+    f = floors(Polynomial(3), Polynomial(4), truth)
+    identity, _ = action_error(lambda c: np.asarray(c, dtype=float), truth)
+    return {
+        "action_quartic_floor": f.action,
+        "action_identity_scaled": identity,
+        "sensor_cubic_floor": f.sensor,
+    }

@@ -1,0 +1,222 @@
+"""The paper's Table 1 on a simulated domain: classic ASAMI from three starting action models.
+
+Protocol (Sections 5.3-5.4): cubic sensor and quartic action models,
+gamma = 0.999, lambda = 1/30, t_start = 20 s; 15 trials of 150 s for
+A0(c) = c and A0(c) = sgn(c), 15 trials of 300 s for A0(c) = 1. Trial i of
+every condition runs on the log of seed ``SeedSequence(seed).spawn(trials)[i]``
+(the 300 s log begins with the 150 s one), so the conditions are compared on
+identical logs. Errors are mean ± sample std over the successful trials, as
+in the paper.
+
+JSON form (``to_json``)::
+
+    {"protocol": {"trials", "seed", "domain", "sensor", "action", "gamma", "lam", "t_start"},
+     "floors": {"sensor", "action"},                    # best errors of the bases
+     "units": {"sensor", "action"},
+     "conditions": [
+        {"a0", "label", "duration", "trials", "successes",
+         "sensor_error": {"mean", "std", "n"}, "action_error": {...},
+         "scale_consistency": {...},
+         "sensor_ratio_to_floor": {...}, "action_ratio_to_floor": {...},
+         "paper": {"sensor_error": [mean, std], "action_error": [mean, std], "successes"},
+         "per_trial": [{"sensor_error", "action_error", "action_scale", "sensor_offset",
+                        "sensor_scale", "scale_consistency", "success", "reason",
+                        "fit_seconds", "n_observations"}, ...],
+         "curve": {"t": [...], "sensor_error": [...], "action_error": [...]}}   # trial means
+     ]}
+
+Non-finite numbers are written as null.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from dataclasses import dataclass
+from functools import partial
+
+import numpy as np
+
+from ..estimators.classic import ClassicASAMI
+from ..evaluation import floors
+from ..models.bases import Polynomial
+from ..sims.aibo import Aibo
+from .trials import TrialSpec, run_trial, summarise, trial_seeds
+
+__all__ = ["CONDITIONS", "PAPER_TABLE1", "run_table1", "format_table1", "to_json", "Table1"]
+
+#: (a0, label, duration in seconds)
+CONDITIONS = (
+    ("identity", "A0(c) = c", 150.0),
+    ("sign", "A0(c) = sgn(c)", 150.0),
+    ("constant", "A0(c) = 1", 300.0),
+)
+
+#: Table 1 of the paper: sensor error (mm), action error (mm/s), successes of 15.
+PAPER_TABLE1 = {
+    "identity": {"sensor_error": (70.4, 13.9), "action_error": (29.6, 12.4), "successes": 15},
+    "sign": {"sensor_error": (85.3, 24.5), "action_error": (31.3, 9.2), "successes": 15},
+    "constant": {"sensor_error": (88.6, 11.5), "action_error": (27.3, 6.2), "successes": 10},
+}
+#: Section 5.3: scale consistency with A0(c) = c.
+PAPER_SCALE_CONSISTENCY = (0.08, 0.06)
+
+GAMMA, LAM, T_START = 0.999, 1.0 / 30.0, 20.0
+
+
+@dataclass
+class Table1:
+    protocol: dict
+    floors: dict
+    units: dict
+    conditions: list
+
+
+def _mean_curve(results) -> dict:
+    """Learning curves averaged over the successful trials (empty when there are none)."""
+    ok = [r for r in results if r.evaluation.success]
+    if not ok or any(r.curve_t.shape != ok[0].curve_t.shape for r in ok):
+        return {}
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns before the models exist
+        sensor = np.nanmean([r.curve_sensor for r in ok], axis=0)
+        action = np.nanmean([r.curve_action for r in ok], axis=0)
+    return {"t": ok[0].curve_t.tolist(), "sensor_error": sensor.tolist(), "action_error": action.tolist()}
+
+
+def _condition_summary(a0, label, duration, results, floor):
+    ok = [r for r in results if r.evaluation.success]
+    return {
+        "a0": a0,
+        "label": label,
+        "duration": duration,
+        "trials": len(results),
+        "successes": len(ok),
+        "sensor_error": summarise(r.evaluation.sensor_error for r in ok),
+        "action_error": summarise(r.evaluation.action_error for r in ok),
+        "scale_consistency": summarise(r.evaluation.scale_consistency for r in ok),
+        "sensor_ratio_to_floor": summarise(r.evaluation.sensor_error / floor.sensor for r in ok),
+        "action_ratio_to_floor": summarise(r.evaluation.action_error / floor.action for r in ok),
+        "paper": PAPER_TABLE1.get(a0),
+        "per_trial": [
+            {**r.evaluation.to_dict(), "fit_seconds": r.fit_seconds, "n_observations": r.n_observations}
+            for r in results
+        ],
+        "curve": _mean_curve(results),
+    }
+
+
+def run_table1(trials: int = 15, seed: int = 0, domain=None, map_fn=map) -> Table1:
+    """Run the Table 1 protocol.
+
+    Parameters
+    ----------
+    trials : int
+        Trials per condition (paper: 15).
+    seed : int
+        Master seed; trial i uses ``SeedSequence(seed).spawn(trials)[i]``.
+    domain : Domain, optional
+        Default: :class:`~asami_prob.sims.Aibo` with its calibrated settings.
+    map_fn : callable
+        ``map``-like function used to run the trials (e.g. an executor's ``map``).
+    """
+    if trials < 1:
+        raise ValueError(f"trials must be at least 1, got {trials}")
+    domain = domain if domain is not None else Aibo()
+    sensor, action = Polynomial(3), Polynomial(4)
+    seeds = trial_seeds(seed, trials)
+    specs = []
+    for a0, label, duration in CONDITIONS:
+        make = partial(ClassicASAMI, sensor, action, a0=a0, gamma=GAMMA, lam=LAM, t_start=T_START)
+        specs += [TrialSpec(domain, make, duration, s, label=a0) for s in seeds]
+    results = list(map_fn(run_trial, specs))
+    floor = floors(sensor, action, domain.ground_truth())
+    conditions = []
+    for a0, label, duration in CONDITIONS:
+        mine = [r for r in results if r.label == a0]
+        conditions.append(_condition_summary(a0, label, duration, mine, floor))
+    return Table1(
+        protocol={
+            "trials": trials,
+            "seed": seed,
+            "domain": domain.name,
+            "sensor": repr(sensor),
+            "action": repr(action),
+            "gamma": GAMMA,
+            "lam": LAM,
+            "t_start": T_START,
+        },
+        floors={"sensor": floor.sensor, "action": floor.action},
+        units={"sensor": domain.state_unit, "action": domain.velocity_unit},
+        conditions=conditions,
+    )
+
+
+def format_table1(table: Table1) -> str:
+    """The table as text, ours beside the paper's."""
+    us, ua = table.units["sensor"], table.units["action"]
+    fs, fa = table.floors["sensor"], table.floors["action"]
+    p = table.protocol
+    lines = [
+        f"Table 1 on the simulated {p['domain']}: {p['trials']} trials per condition, seed {p['seed']}, "
+        f"{p['sensor']} sensor, {p['action']} action, gamma {p['gamma']}, lambda 1/{1 / p['lam']:.0f}, "
+        f"t_start {p['t_start']:g} s",
+        f"floors (best possible): sensor {fs:.1f} {us}, action {fa:.1f} {ua}",
+        "",
+        f"{'A0':<16}{'time':>6}  {'sensor (' + us + ')':<15}{'paper':<14}{'action (' + ua + ')':<16}"
+        f"{'paper':<13}{'success':>8}{'paper':>7}  {'scale consist.':<15}{'x floor (S, A)':<14}",
+    ]
+    for c in table.conditions:
+        paper = c["paper"] or {}
+        ps = paper.get("sensor_error")
+        pa = paper.get("action_error")
+        psc = f"{PAPER_SCALE_CONSISTENCY[0]:.2f}" if c["a0"] == "identity" else ""
+        ratio = (
+            f"{c['sensor_ratio_to_floor'].mean:.2f}, {c['action_ratio_to_floor'].mean:.2f}"
+            if c["successes"]
+            else "n/a"
+        )
+        lines.append(
+            f"{c['label']:<16}{c['duration']:>5.0f}s  {format(c['sensor_error']):<15}"
+            f"{(f'{ps[0]} ± {ps[1]}' if ps else ''):<14}{format(c['action_error']):<16}"
+            f"{(f'{pa[0]} ± {pa[1]}' if pa else ''):<13}{c['successes']:>5}/{c['trials']:<2}"
+            f"{(str(paper.get('successes', '')) + '/15'):>7}  "
+            f"{format(c['scale_consistency'], '.2f'):<11}{psc:<4}{ratio:<14}"
+        )
+    lines.append("")
+    lines.append("errors: mean ± sample std over the successful trials; scale consistency | |k|/|b| - 1 |")
+    for c in table.conditions:
+        for i, t in enumerate(c["per_trial"]):
+            if not t["success"]:
+                lines.append(f"  {c['label']}: trial {i} diverged: {t['reason']}")
+    return "\n".join(lines)
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if hasattr(x, "to_dict"):
+        return x.to_dict()
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def to_json(table: Table1, path) -> None:
+    """Write the table in the documented JSON form."""
+    data = {
+        "protocol": table.protocol,
+        "floors": table.floors,
+        "units": table.units,
+        "conditions": table.conditions,
+    }
+    with open(path, "w") as handle:
+        json.dump(_jsonable(data), handle, indent=1, allow_nan=False)
+        handle.write("\n")

@@ -1,0 +1,124 @@
+"""Running trials: simulate a log, fit an estimator on its events, evaluate against the truth."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Iterable
+
+import numpy as np
+
+from ..evaluation import Evaluation, SuccessCriteria, evaluate
+from ..sims.base import Domain
+
+__all__ = ["TrialSpec", "TrialResult", "run_trial", "trial_seeds", "summarise", "Summary"]
+
+
+def trial_seeds(seed: int, n: int) -> list[np.random.SeedSequence]:
+    """n independent seeds for trials, derived from one (``SeedSequence(seed).spawn(n)``)."""
+    return np.random.SeedSequence(seed).spawn(n)
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """One trial: a domain, how to build the estimator, how long, which seed.
+
+    ``make_estimator`` is called with no arguments and must return a fresh
+    estimator; use a class or a ``functools.partial`` so the spec pickles
+    (for process executors).
+    """
+
+    domain: Domain
+    make_estimator: Callable
+    duration: float
+    seed: object
+    label: str = ""
+    criteria: SuccessCriteria = SuccessCriteria()
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """What one trial produced.
+
+    Attributes
+    ----------
+    evaluation : Evaluation
+        The final models' figures.
+    curve_t : ndarray
+        Snapshot times, seconds.
+    curve_sensor, curve_action : ndarray
+        Sensor and action errors of the snapshot models (NaN before a model exists).
+    fit_seconds : float
+        Wall time spent in the estimator (not the simulator).
+    n_observations : int
+    """
+
+    label: str
+    evaluation: Evaluation
+    curve_t: np.ndarray = field(repr=False)
+    curve_sensor: np.ndarray = field(repr=False)
+    curve_action: np.ndarray = field(repr=False)
+    fit_seconds: float = math.nan
+    n_observations: int = 0
+
+
+def run_trial(spec: TrialSpec) -> TrialResult:
+    """Simulate, fit and evaluate one trial."""
+    log = spec.domain.simulate(spec.duration, spec.seed)
+    truth = spec.domain.ground_truth()
+    estimator = spec.make_estimator()
+    start = time.perf_counter()
+    estimator.fit(log)
+    fit_seconds = time.perf_counter() - start
+    evaluation = evaluate(estimator.sensor_model, estimator.action_model, truth, spec.criteria)
+    times, sensor, action = [], [], []
+    history = getattr(estimator, "history", None)
+    for snap in history.snapshots if history is not None else []:
+        times.append(snap.t)
+        if snap.sensor_model is None or snap.action_model is None:
+            sensor.append(math.nan)
+            action.append(math.nan)
+            continue
+        e = evaluate(snap.sensor_model, snap.action_model, truth, spec.criteria)
+        sensor.append(e.sensor_error)
+        action.append(e.action_error)
+    return TrialResult(
+        label=spec.label,
+        evaluation=evaluation,
+        curve_t=np.array(times),
+        curve_sensor=np.array(sensor),
+        curve_action=np.array(action),
+        fit_seconds=fit_seconds,
+        n_observations=log.n_observations,
+    )
+
+
+@dataclass(frozen=True)
+class Summary:
+    """Mean and sample standard deviation (ddof=1) of a figure over the successful trials."""
+
+    mean: float
+    std: float
+    n: int
+
+    def to_dict(self) -> dict:
+        return {"mean": _finite_or_none(self.mean), "std": _finite_or_none(self.std), "n": self.n}
+
+    def __format__(self, spec: str) -> str:
+        if self.n == 0:
+            return "n/a"
+        spec = spec or ".1f"
+        return f"{self.mean:{spec}} ± {self.std:{spec}}"
+
+
+def _finite_or_none(x):
+    return float(x) if x is not None and math.isfinite(x) else None
+
+
+def summarise(values: Iterable[float]) -> Summary:
+    values = np.asarray(list(values), dtype=float)
+    if values.size == 0:
+        return Summary(math.nan, math.nan, 0)
+    std = float(values.std(ddof=1)) if values.size > 1 else 0.0
+    return Summary(float(values.mean()), std, int(values.size))

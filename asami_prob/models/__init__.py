@@ -1,0 +1,23 @@
+"""Linear-in-parameters function approximators: bases, the incremental learner, the two regressions.
+
+Public names: :class:`Basis` (the protocol), :class:`Polynomial`, :class:`RBF`,
+:class:`WeightedLeastSquares`, :class:`DirectRegression`,
+:class:`IntegratedRegression`, :class:`LinearModel`, :func:`integrated_features`.
+"""
+
+from .bases import RBF, Basis, Polynomial, check_domain, resolve_domain
+from .least_squares import WeightedLeastSquares
+from .regressions import DirectRegression, IntegratedRegression, LinearModel, integrated_features
+
+__all__ = [
+    "Basis",
+    "Polynomial",
+    "RBF",
+    "WeightedLeastSquares",
+    "DirectRegression",
+    "IntegratedRegression",
+    "LinearModel",
+    "integrated_features",
+    "check_domain",
+    "resolve_domain",
+]

@@ -1,0 +1,167 @@
+"""Incremental weighted least squares with a forgetting factor (the paper's Eqs. 1-5).
+
+The problem, after n updates with features v_k (length p) and targets y_k, is
+
+    minimise  sum_k D_kk (y_k - alpha - v_k . beta)**2,   D_kk = gamma**(n-k) w_k,
+
+whose solution is Eq. 4 of the paper:
+
+    beta  = (M^T D M)^{-1} (M^T D Y)                      (Eq. 4)
+    alpha = (1/N) sum_k D_kk (y_k - v_k . beta)           (Eq. 4)
+
+with M and Y the features and targets centred on their *weighted* means and
+N = sum_k D_kk. The paper keeps the raw discounted sums of Eq. 5,
+sum_k gamma**(n-k) V_ki V_kj and so on, which can be updated in O(p**2) per
+point because sum_{k<=n+1} gamma**(n+1-k) z_k = gamma * (sum_{k<=n} ...) + z_{n+1}.
+
+Here the same quantities are kept in centred form, the weighted means and
+the centred cross-products M^T D M, M^T D Y, Y^T D Y themselves, updated by
+West's (1979) weighted recurrence. The two forms are algebraically identical;
+the centred one does not subtract two large sums to get a small one (Eq. 5
+does, which loses digits when a feature's mean is large next to its spread,
+as the integrated features of the action regression are: they grow with time).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["WeightedLeastSquares"]
+
+
+class WeightedLeastSquares:
+    """Exponentially weighted least squares with an intercept, updated one point at a time.
+
+    Memory is O(p**2) whatever the number of points; an update is O(p**2);
+    the solve (Eq. 4) is done on demand, O(p**3).
+
+    Parameters
+    ----------
+    n_features : int
+        Length p of each feature vector (the intercept is extra).
+    gamma : float
+        Forgetting factor in (0, 1]: each update multiplies the weight of all
+        earlier points by gamma. ``gamma=1`` is ordinary least squares.
+
+    Attributes
+    ----------
+    n_updates : int
+        Number of points seen.
+    total_weight : float
+        N = sum_k gamma**(n-k) w_k, the paper's N.
+
+    Examples
+    --------
+    >>> wls = WeightedLeastSquares(1, gamma=1.0)
+    >>> for x in [0.0, 1.0, 2.0]:
+    ...     wls.update([x], 1.0 + 2.0 * x)
+    >>> intercept, beta = wls.solve()
+    >>> round(intercept, 12), beta.round(12)
+    (1.0, array([2.]))
+    """
+
+    def __init__(self, n_features: int, gamma: float = 1.0):
+        if isinstance(n_features, bool) or not isinstance(n_features, (int, np.integer)):
+            raise TypeError(f"n_features must be an integer, got {n_features!r}")
+        if n_features < 1:
+            raise ValueError(f"n_features must be at least 1, got {n_features}")
+        gamma = float(gamma)
+        if not (0.0 < gamma <= 1.0):
+            raise ValueError(f"gamma must lie in (0, 1], got {gamma}")
+        self.n_features = int(n_features)
+        self.gamma = gamma
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every point."""
+        p = self.n_features
+        self.n_updates = 0
+        self.total_weight = 0.0  # N
+        # weighted means of z = [v, y] and centred cross-products of z
+        self._mean = np.zeros(p + 1)
+        self._comoment = np.zeros((p + 1, p + 1))
+        self._solution = None
+
+    def update(self, features, target: float, weight: float = 1.0) -> None:
+        """Add one point (Eq. 5's recursion, in centred form).
+
+        Parameters
+        ----------
+        features : array_like, shape (p,)
+        target : float
+        weight : float
+            Weight of this point before discounting (1 in the paper).
+        """
+        z = np.empty(self.n_features + 1)
+        z[:-1] = features
+        z[-1] = target
+        if not (math.isfinite(weight) and weight > 0):
+            raise ValueError(f"weight must be positive and finite, got {weight!r}")
+        if not np.isfinite(z).all():
+            raise ValueError(f"features and target must be finite, got {z[:-1]!r}, {target!r}")
+        g = self.gamma
+        # N_{n+1} = gamma N_n + w
+        self.total_weight = g * self.total_weight + weight
+        delta = z - self._mean
+        f = weight / self.total_weight
+        self._mean += f * delta
+        # C_{n+1} = gamma C_n + w (1 - w/N_{n+1}) delta delta^T   (West 1979)
+        self._comoment *= g
+        self._comoment += (weight * (1.0 - f)) * np.multiply.outer(delta, delta)
+        self.n_updates += 1
+        self._solution = None
+
+    @property
+    def feature_mean(self) -> np.ndarray:
+        """Weighted mean of the features, shape (p,)."""
+        return self._mean[:-1].copy()
+
+    @property
+    def target_mean(self) -> float:
+        return float(self._mean[-1])
+
+    def normal_matrix(self) -> np.ndarray:
+        """M^T D M of Eq. 4, shape (p, p)."""
+        return self._comoment[:-1, :-1].copy()
+
+    def solve(self) -> tuple[float, np.ndarray]:
+        """The coefficients of Eq. 4: ``(alpha, beta)``.
+
+        With fewer distinct points than unknowns the normal matrix is
+        singular; the minimum-norm beta is returned then (``lstsq``), so that
+        an estimator early in its run gets a defined, if poor, model.
+
+        Raises
+        ------
+        ValueError
+            Before the first update.
+        """
+        alpha, beta = self._solved()
+        return alpha, beta.copy()
+
+    def _solved(self) -> tuple[float, np.ndarray]:
+        """Like :meth:`solve`, cached until the next update; the array is not to be modified."""
+        if self._solution is None:
+            if self.n_updates == 0:
+                raise ValueError("no data: update the learner before solving")
+            mtm = self._comoment[:-1, :-1]
+            mty = self._comoment[:-1, -1]
+            try:
+                beta = np.linalg.solve(mtm, mty)  # Eq. 4, beta = (M^T D M)^-1 M^T D Y
+                if not np.isfinite(beta).all():
+                    raise np.linalg.LinAlgError
+            except np.linalg.LinAlgError:
+                beta = np.linalg.lstsq(mtm, mty, rcond=None)[0]
+            # Eq. 4, alpha = (1/N) sum_k D_kk (y_k - v_k . beta) = ybar - vbar . beta
+            alpha = float(self._mean[-1] - self._mean[:-1] @ beta)
+            self._solution = (alpha, beta)
+        return self._solution
+
+    def residual_sum_of_squares(self) -> float:
+        """sum_k D_kk (y_k - alpha - v_k . beta)**2 at the current solution."""
+        alpha, beta = self._solved()
+        c = self._comoment
+        rss = c[-1, -1] - 2.0 * beta @ c[:-1, -1] + beta @ c[:-1, :-1] @ beta
+        return float(max(rss, 0.0))

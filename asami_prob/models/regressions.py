@@ -1,0 +1,238 @@
+"""The paper's two regressions on one learner, and the fitted model they produce.
+
+* Direct (the sensor model, Section 3.2): the target y_k (a state estimate)
+  is regressed on the basis evaluated at the input x_k (an observation),
+
+      y_k ~ alpha + sum_j beta_j phi_j(x_k).
+
+* Integrated (the action model, Section 3.3, Eq. 3): the target y_k (a state
+  estimate at time t_k) is regressed on the time integrals of the basis
+  evaluated on the command,
+
+      y_k ~ W(0) + a_0 (t_k - t_0) + sum_j a_j  int_{t_0}^{t_k} phi_j(C(s)) ds,
+
+  so that the action model is A(c) = a_0 + sum_j a_j phi_j(c). The command is
+  piecewise constant, held between events, so each integral is the exact sum
+  of phi_j(c) times the time the command c was held.
+
+Both are :class:`~asami_prob.models.least_squares.WeightedLeastSquares` with
+the same forgetting factor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .bases import Basis, _require_domain
+from .least_squares import WeightedLeastSquares
+
+__all__ = ["LinearModel", "DirectRegression", "IntegratedRegression", "integrated_features"]
+
+
+def _feature_row(basis: Basis, x: float):
+    """The features of one input: the basis's fast scalar path where it has one."""
+    fast = getattr(basis, "features_one", None)
+    if fast is not None:
+        return fast(x)
+    return basis.features(np.array([x], dtype=float))[0]
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """A fitted model f(x) = intercept + features(x) @ coefficients.
+
+    Calling it maps an array of inputs of shape ``(n,)`` (or a scalar) to an
+    array of outputs of the same shape.
+
+    Examples
+    --------
+    >>> from asami_prob.models import Polynomial
+    >>> model = LinearModel(Polynomial(1, domain=(-1.0, 1.0)), 2.0, np.array([3.0]))
+    >>> model(np.array([-1.0, 0.0, 1.0]))
+    array([-1.,  2.,  5.])
+    """
+
+    basis: Basis
+    intercept: float
+    coefficients: np.ndarray
+
+    def __post_init__(self):
+        coefficients = np.array(self.coefficients, dtype=float).reshape(-1)
+        if coefficients.shape != (self.basis.n_features,):
+            raise ValueError(
+                f"need {self.basis.n_features} coefficients for this basis, "
+                f"got {coefficients.shape[0]}"
+            )
+        coefficients.flags.writeable = False
+        object.__setattr__(self, "coefficients", coefficients)
+        object.__setattr__(self, "intercept", float(self.intercept))
+
+    def __call__(self, x):
+        x = np.asarray(x, dtype=float)
+        flat = x.reshape(-1)
+        out = self.intercept + self.basis.features(flat) @ self.coefficients
+        return out.reshape(x.shape)
+
+    def value_one(self, x: float) -> float:
+        """The model at one scalar input, as a float (the estimators' fast path)."""
+        row = _feature_row(self.basis, x)
+        total = self.intercept
+        for phi, coef in zip(row, self.coefficients.tolist()):
+            total += coef * phi
+        return total
+
+
+class DirectRegression:
+    """Weighted incremental regression of a target on the basis of the input.
+
+    Used for the sensor model: input an observation, target a state estimate.
+
+    Parameters
+    ----------
+    basis : Basis
+        With a resolved domain.
+    gamma : float
+        Forgetting factor of the learner.
+
+    Examples
+    --------
+    >>> from asami_prob.models import Polynomial
+    >>> reg = DirectRegression(Polynomial(2, domain=(0.0, 4.0)), gamma=1.0)
+    >>> for x in [0.0, 1.0, 2.0, 3.0, 4.0]:
+    ...     reg.update(x, x * x)
+    >>> reg.model()(np.array([1.5])).round(12)
+    array([2.25])
+    """
+
+    def __init__(self, basis: Basis, gamma: float = 1.0):
+        _require_domain(basis)
+        self.basis = basis
+        self.learner = WeightedLeastSquares(basis.n_features, gamma)
+
+    def update(self, x: float, target: float, weight: float = 1.0) -> None:
+        """Add the point (x, target)."""
+        self.learner.update(_feature_row(self.basis, x), target, weight)
+
+    def model(self) -> LinearModel:
+        """The current fit as a :class:`LinearModel` (Eq. 4)."""
+        alpha, beta = self.learner.solve()
+        return LinearModel(self.basis, alpha, beta)
+
+
+def integrated_features(basis: Basis, t, command, t_eval) -> np.ndarray:
+    """Integrals from t[0] to each t_eval of [1, phi_1(C(s)), ..., phi_p(C(s))].
+
+    The command is piecewise constant: ``command[i]`` is held from ``t[i]``
+    until ``t[i + 1]`` (the last one until the end). NaN commands mean
+    "unchanged". This is the batch form of what :class:`IntegratedRegression`
+    accumulates event by event (the features V_j of Eq. 3).
+
+    Parameters
+    ----------
+    basis : Basis
+    t : array_like, shape (m,)
+        Nondecreasing command times.
+    command : array_like, shape (m,)
+    t_eval : array_like, shape (n,)
+        Times at which to evaluate the integrals, each >= t[0].
+
+    Returns
+    -------
+    ndarray, shape (n, 1 + p)
+    """
+    t = np.asarray(t, dtype=float)
+    command = np.asarray(command, dtype=float)
+    t_eval = np.asarray(t_eval, dtype=float)
+    held = command.copy()
+    for i in range(1, held.size):  # forward-fill "unchanged"
+        if math.isnan(held[i]):
+            held[i] = held[i - 1]
+    if math.isnan(held[0]):
+        raise ValueError("the first command must be given")
+    if np.any(t_eval < t[0]):
+        raise ValueError("t_eval must not precede the first command")
+    g = np.column_stack([np.ones(held.size), basis.features(held)])  # integrand per segment
+    # cumulative integral at each command time
+    seg = np.diff(t)[:, None] * g[:-1]
+    cum = np.vstack([np.zeros((1, g.shape[1])), np.cumsum(seg, axis=0)])
+    idx = np.searchsorted(t, t_eval, side="right") - 1
+    return cum[idx] + (t_eval - t[idx])[:, None] * g[idx]
+
+
+class IntegratedRegression:
+    """Weighted incremental regression of a state estimate on integrated features (Eq. 3).
+
+    Fed as events arrive: :meth:`set_command` when the command changes,
+    :meth:`advance` as time passes, :meth:`update` with a target at the
+    current time. The integrals are exact for a piecewise-constant command.
+
+    Parameters
+    ----------
+    basis : Basis
+        With a resolved domain (over the commands).
+    gamma : float
+        Forgetting factor of the learner.
+
+    Attributes
+    ----------
+    integrals : ndarray, shape (1 + p,)
+        int_{t_0}^{t} [1, phi_1(C(s)), ..., phi_p(C(s))] ds so far.
+
+    Examples
+    --------
+    >>> from asami_prob.models import Polynomial
+    >>> reg = IntegratedRegression(Polynomial(1, domain=(-1.0, 1.0)), gamma=1.0)
+    >>> position = 5.0
+    >>> for command in [1.0, -1.0, 0.5]:
+    ...     reg.set_command(command)
+    ...     for _ in range(3):
+    ...         reg.advance(0.5)
+    ...         position += (0.2 + 2.0 * command) * 0.5   # true A(c) = 0.2 + 2c
+    ...         reg.update(position)
+    >>> model = reg.model()
+    >>> model(np.array([0.0, 1.0])).round(12), round(reg.initial_state(), 12)
+    (array([0.2, 2.2]), 5.0)
+    """
+
+    def __init__(self, basis: Basis, gamma: float = 1.0):
+        _require_domain(basis)
+        self.basis = basis
+        self.learner = WeightedLeastSquares(basis.n_features + 1, gamma)
+        self.integrals = np.zeros(basis.n_features + 1)
+        self._integrand = None
+
+    def set_command(self, command: float) -> None:
+        """Hold ``command`` from now on."""
+        g = np.empty(self.basis.n_features + 1)
+        g[0] = 1.0
+        g[1:] = _feature_row(self.basis, command)
+        self._integrand = g
+
+    @property
+    def holding_command(self) -> bool:
+        """Whether a command is held (time can only be integrated then)."""
+        return self._integrand is not None
+
+    def advance(self, dt: float) -> None:
+        """Let ``dt`` seconds pass under the held command (exact integration)."""
+        if dt == 0.0:
+            return
+        if self._integrand is None:
+            raise ValueError("no command is held yet: call set_command first")
+        self.integrals += dt * self._integrand
+
+    def update(self, target: float, weight: float = 1.0) -> None:
+        """Add the point (integrals now, target)."""
+        self.learner.update(self.integrals, target, weight)
+
+    def model(self) -> LinearModel:
+        """The action model A(c) = a_0 + sum_j a_j phi_j(c) of the current fit."""
+        _, a = self.learner.solve()
+        return LinearModel(self.basis, a[0], a[1:])
+
+    def initial_state(self) -> float:
+        """The fitted W(0), the intercept of Eq. 3."""
+        return self.learner.solve()[0]

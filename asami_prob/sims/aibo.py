@@ -1,0 +1,273 @@
+"""A simulated Sony Aibo ERS-7 walking to and from a beacon: the paper's testbed (Section 5.1).
+
+State
+    Distance to the beacon, mm.
+Sensor
+    The beacon's height in the image, in pixels, through a pinhole camera
+    with 160 image rows and a 45.2 degree vertical field of view (the ERS-7's
+    camera). The top and bottom edges of the beacon are each rounded to the
+    pixel grid after their own noise, and the reading is the difference: an
+    integer. Walking shakes the head (``walking_noise`` pixels per edge);
+    standing still it is nearly silent (``standing_noise``).
+Action
+    A command c in [-300, 300] (the desired walking speed of Eq. 6) makes the
+    robot walk at v(c), an unknown nonlinear curve with v(300) = 335 mm/s and
+    v(-300) = -280 mm/s, with a dead zone around 0 (the idle walk steps in
+    place) and saturation near full speed. Walking forwards (c > 0) brings
+    the robot closer, so the state velocity is -v(c). The actual speed lags
+    the commanded one (first order, ``lag`` seconds) and fluctuates
+    (Ornstein-Uhlenbeck noise of ``velocity_noise`` mm/s).
+Policy
+    :class:`~asami_prob.sims.policy.BackAndForth` on the raw readings.
+
+Calibration against the paper's hand measurements (Section 5.3), evaluated
+the paper's way at commands -300, -280, ..., 300 and distances 1200, 1400,
+..., 3600 mm standing still: best quartic action model 17.2 mm/s, optimally
+scaled A0(c) = c 43.0 mm/s, best cubic sensor model 48.8 mm. Run
+``asami-prob calibrate aibo`` to see them; ``benchmarks/calibrate_aibo.py``
+shows how the free constants were chosen.
+
+A pure pinhole model has a cubic floor of only 16.9 mm; it is the separate
+quantisation of the two edges, with too little standing noise to dither it,
+that makes the standing readings a staircase in distance and lifts the floor
+to the measured 48.8 mm. The optical axis falls on the boundary between
+rows 79 and 80 of 160, hence the half-pixel ``row_offset``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.special import ndtr
+
+from ..log import Log
+from .base import GroundTruth, as_generator
+from .policy import BackAndForth
+
+__all__ = ["Aibo"]
+
+#: ERS-7 camera: 160 image rows over a 45.2 degree vertical field of view.
+IMAGE_ROWS = 160
+VERTICAL_FOV_DEG = 45.2
+FOCAL_LENGTH_PX = (IMAGE_ROWS / 2) / math.tan(math.radians(VERTICAL_FOV_DEG / 2))
+
+
+def _default_policy() -> BackAndForth:
+    # Thresholds chosen by hand, as in the paper, to keep the robot within
+    # about the measured range 1200-3600 mm and cover all of it, as the
+    # paper's behaviour "covers the full range of relevant distances" (53 px
+    # is ~1270 mm and 17 px ~3960 mm standing still; the walking noise makes
+    # the robot turn round earlier). Chosen on tuning seeds 1000-1011: over
+    # 150 s the range visited was 1219-3718 mm (medians; with 18 px it was
+    # 1231-3557 mm, leaving the 3600 mm measurement point to extrapolation).
+    return BackAndForth(low_reading=17.0, high_reading=53.0, max_command=300.0, hold=3.0)
+
+
+@dataclass(frozen=True)
+class Aibo:
+    """The simulated Aibo domain; see the module docstring.
+
+    Parameters
+    ----------
+    forward_speed, backward_speed : float
+        v(300) and v(-300), mm/s (walking speed, positive forwards).
+    dead_zone, saturation, exponent : float
+        Shape of v: for u = |c| / 300, v = speed * clip((u - dead_zone) /
+        (saturation - dead_zone), 0, 1) ** exponent.
+    lag : float
+        Time constant of the first-order actuation lag, s.
+    velocity_noise, velocity_noise_time : float
+        Standard deviation (mm/s) and correlation time (s) of the speed noise.
+    beacon_top, beacon_bottom : float
+        Heights of the beacon's visible top and bottom edges relative to the
+        camera's optical axis, mm.
+    focal_length : float
+        Pixels; from the ERS-7's field of view.
+    row_offset : float
+        Sub-pixel position of the optical axis relative to the pixel grid.
+    walking_noise, standing_noise : float
+        Standard deviation of each edge's position while walking and while
+        standing still, pixels. The paper does not give the walking noise;
+        0.5 per edge (0.71 px per reading) was chosen on tuning seeds (Table 1
+        protocol with seed 1, and seeds 1000-1011), never on the reported
+        seed 0, as the level at which classic ASAMI's sensor error under
+        A0(c) = c comes out near the paper's 70 mm. At 1.1 px per reading
+        (0.78 per edge, the paper's largest *standing* deviation) it is about
+        90 mm, at 1.41 px about 130 mm: the sensor column of Table 1 is thus
+        partly a calibration of this constant. The standing value, 0.0553, is
+        what brings the cubic sensor floor to the measured 48.8 mm.
+    frame_interval, frame_jitter : float
+        Mean time between camera frames (s) and relative jitter: intervals
+        are uniform in frame_interval * [1 - jitter, 1 + jitter].
+    initial_distance : (float, float)
+        Start distance drawn uniformly from this interval, mm.
+    policy : BackAndForth
+        Exploration policy.
+
+    Examples
+    --------
+    >>> aibo = Aibo()
+    >>> log = aibo.simulate(duration=5.0, seed=0)
+    >>> log.has_state, log.n_observations > 90
+    (True, True)
+    >>> float(aibo.walking_speed(300.0)), float(aibo.walking_speed(-300.0))
+    (335.0, -280.0)
+    """
+
+    name: str = field(default="aibo", init=False)
+    forward_speed: float = 335.0
+    backward_speed: float = -280.0
+    dead_zone: float = 0.2059
+    saturation: float = 0.95
+    exponent: float = 1.352
+    lag: float = 0.15
+    velocity_noise: float = 20.0
+    velocity_noise_time: float = 0.5
+    beacon_top: float = 175.0
+    beacon_bottom: float = -175.0
+    focal_length: float = FOCAL_LENGTH_PX
+    row_offset: float = 0.5
+    walking_noise: float = 0.5
+    standing_noise: float = 0.0553
+    frame_interval: float = 0.05
+    frame_jitter: float = 0.2
+    initial_distance: tuple[float, float] = (1800.0, 3000.0)
+    policy: BackAndForth = field(default_factory=_default_policy)
+
+    state_unit = "mm"
+    velocity_unit = "mm/s"
+
+    # ---- the true models -------------------------------------------------
+    def walking_speed(self, command):
+        """v(c): walking speed in mm/s, positive forwards (towards the beacon)."""
+        c = np.asarray(command, dtype=float)
+        u = np.abs(c) / self.policy.max_command
+        shape = np.clip((u - self.dead_zone) / (self.saturation - self.dead_zone), 0.0, 1.0)
+        shape = shape**self.exponent
+        return np.where(c >= 0, self.forward_speed, self.backward_speed) * shape
+
+    def state_velocity(self, command):
+        """dW/dt in mm/s for a held command: the true action model."""
+        return -self.walking_speed(command)
+
+    def edge_rows(self, distance):
+        """Continuous image rows of the beacon's top and bottom edges at ``distance`` mm."""
+        d = np.asarray(distance, dtype=float)
+        top = self.row_offset + self.focal_length * self.beacon_top / d
+        bottom = self.row_offset + self.focal_length * self.beacon_bottom / d
+        return top, bottom
+
+    def mean_reading(self, distance, noise: float | None = None):
+        """Expected reading at ``distance`` with Gaussian edge noise (default: standing still).
+
+        E[round(y + noise * e)] is computed exactly from the normal CDF, so
+        this is the limit of averaging infinitely many readings.
+        """
+        noise = self.standing_noise if noise is None else noise
+        top, bottom = self.edge_rows(distance)
+        return _expected_round(top, noise) - _expected_round(bottom, noise)
+
+    def ground_truth(self) -> GroundTruth:
+        """The paper's measurement points: commands -300..300 step 20, distances 1200..3600 step 200."""
+        commands = np.arange(-300.0, 301.0, 20.0)
+        states = np.arange(1200.0, 3601.0, 200.0)
+        return GroundTruth(
+            commands=commands,
+            velocities=self.state_velocity(commands),
+            states=states,
+            observations=self.mean_reading(states),
+            state_unit=self.state_unit,
+            velocity_unit=self.velocity_unit,
+        )
+
+    # ---- simulation ------------------------------------------------------
+    def read(self, distance: float, rng: np.random.Generator, noise: float) -> float:
+        """One raw reading: each edge noisy and rounded to the pixel grid, then differenced."""
+        top, bottom = self.edge_rows(distance)
+        e_top, e_bottom = rng.standard_normal(2)
+        return float(math.floor(top + noise * e_top + 0.5) - math.floor(bottom + noise * e_bottom + 0.5))
+
+    def simulate(self, duration: float, seed) -> Log:
+        """Simulate ``duration`` seconds of exploration.
+
+        Parameters
+        ----------
+        duration : float
+            Seconds, positive.
+        seed : int, SeedSequence or Generator
+            The same seed gives a bit-identical log.
+
+        Returns
+        -------
+        Log
+            One event per camera frame (observation), plus one per command
+            change that falls between frames (command only). ``state`` is the
+            true distance at each event.
+        """
+        duration = float(duration)
+        if not (math.isfinite(duration) and duration > 0):
+            raise ValueError(f"duration must be positive, got {duration!r}")
+        rng = as_generator(seed)
+        policy = self.policy
+        tau, theta, sigma = self.lag, self.velocity_noise_time, self.velocity_noise
+
+        distance = rng.uniform(*self.initial_distance)
+        direction = 1 if rng.uniform() < 0.5 else -1
+        speed = 0.0  # lagged state velocity, mm/s
+        wobble = 0.0  # OU speed noise, mm/s
+        command = policy.draw(direction, rng)
+        target = float(self.state_velocity(command))
+
+        t = 0.0
+        next_frame = 0.0
+        next_command = policy.hold
+        times, commands, readings, states = [], [], [], []
+        pending_command = command  # issued at t = 0, logged with the first event
+        while True:
+            t_next = min(next_frame, next_command)
+            if t_next > duration:
+                break
+            dt = t_next - t
+            if dt > 0:
+                # exact first-order lag towards the target velocity, plus OU noise held over dt
+                decay = math.exp(-dt / tau) if tau > 0 else 0.0
+                distance += target * dt + (speed - target) * tau * (1.0 - decay) + wobble * dt
+                speed = target + (speed - target) * decay
+                rho = math.exp(-dt / theta) if theta > 0 else 0.0
+                wobble = wobble * rho + sigma * math.sqrt(1.0 - rho * rho) * rng.standard_normal()
+            t = t_next
+            reading = math.nan
+            if t == next_command:
+                pending_command = command = policy.draw(direction, rng)
+                next_command = t + policy.hold
+            if t == next_frame:
+                reading = self.read(distance, rng, self.walking_noise)
+                turned = policy.turn(direction, reading)
+                if turned != direction:
+                    direction = turned
+                    pending_command = command = policy.draw(direction, rng)
+                    next_command = t + policy.hold
+                jitter = self.frame_jitter * (2.0 * rng.uniform() - 1.0)
+                next_frame = t + self.frame_interval * (1.0 + jitter)
+            target = float(self.state_velocity(command))
+            times.append(t)
+            commands.append(pending_command)
+            readings.append(reading)
+            states.append(distance)
+            pending_command = math.nan
+        return Log(t=times, command=commands, observation=readings, state=states)
+
+
+def _expected_round(y, noise: float):
+    """E[floor(y + noise * e + 1/2)] for e ~ N(0, 1), elementwise."""
+    y = np.asarray(y, dtype=float)
+    if noise == 0:
+        return np.floor(y + 0.5)
+    # floor(x + 1/2) = k  <=>  k - 1/2 <= x < k + 1/2; sum over k within 10 sigma
+    span = int(math.ceil(10 * noise)) + 1
+    base = np.floor(y + 0.5)
+    k = base[..., None] + np.arange(-span, span + 1)
+    p = ndtr((k + 0.5 - y[..., None]) / noise) - ndtr((k - 0.5 - y[..., None]) / noise)
+    return (k * p).sum(axis=-1)

@@ -1,0 +1,64 @@
+"""Exploration policies: how a robot chooses commands from raw readings alone (Section 5.1)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["BackAndForth"]
+
+
+@dataclass(frozen=True)
+class BackAndForth:
+    """The paper's exploration policy: random commands, back and forth between two reading thresholds.
+
+    While going in the positive direction the robot picks a command uniformly
+    in ``[0, max_command]``, in the negative direction in
+    ``[-max_command, 0]``; each is held ``hold`` seconds. It turns round when
+    a raw reading crosses a threshold: with ``positive_raises_reading`` true
+    (the Aibo: walking forwards makes the beacon look bigger), a reading at or
+    above ``high_reading`` while going positive turns it negative, and one at
+    or below ``low_reading`` while going negative turns it positive.
+
+    The policy sees only raw readings: never the state, never a model.
+
+    Parameters
+    ----------
+    low_reading, high_reading : float
+        The reading thresholds, ``low_reading < high_reading``.
+    max_command : float
+        Commands lie in ``[-max_command, max_command]``.
+    hold : float
+        Seconds each random command is held.
+    positive_raises_reading : bool
+        Whether positive commands move the state towards higher readings.
+    """
+
+    low_reading: float
+    high_reading: float
+    max_command: float = 300.0
+    hold: float = 3.0
+    positive_raises_reading: bool = True
+
+    def __post_init__(self):
+        if not self.low_reading < self.high_reading:
+            raise ValueError("need low_reading < high_reading")
+        if not (self.max_command > 0 and self.hold > 0):
+            raise ValueError("max_command and hold must be positive")
+
+    def draw(self, direction: int, rng: np.random.Generator) -> float:
+        """A random command in the given direction (+1 or -1)."""
+        return direction * self.max_command * rng.uniform()
+
+    def turn(self, direction: int, reading: float) -> int:
+        """The direction to go after seeing ``reading`` while going ``direction``."""
+        if math.isnan(reading):
+            return direction
+        raise_dir = 1 if self.positive_raises_reading else -1
+        if direction == raise_dir and reading >= self.high_reading:
+            return -raise_dir
+        if direction == -raise_dir and reading <= self.low_reading:
+            return raise_dir
+        return direction
