@@ -6,7 +6,7 @@ Public names: :class:`Domain` (the protocol), :class:`GroundTruth`,
 
 from .aibo import Aibo
 from .base import Domain, GroundTruth, as_generator
-from .policy import BackAndForth
+from .policy import BackAndForth, Constant, Policy
 
 DOMAINS = {"aibo": Aibo}
 
@@ -19,4 +19,4 @@ def get_domain(name: str) -> Domain:
         raise ValueError(f"unknown domain {name!r}; known: {sorted(DOMAINS)}") from None
 
 
-__all__ = ["Domain", "GroundTruth", "Aibo", "BackAndForth", "as_generator", "get_domain", "DOMAINS"]
+__all__ = ["Domain", "GroundTruth", "Aibo", "BackAndForth", "Constant", "Policy", "as_generator", "get_domain", "DOMAINS"]

@@ -44,7 +44,7 @@ from scipy.special import ndtr
 
 from ..log import Log
 from .base import GroundTruth, as_generator
-from .policy import BackAndForth
+from .policy import BackAndForth, Policy
 
 __all__ = ["Aibo"]
 
@@ -71,10 +71,12 @@ class Aibo:
 
     Parameters
     ----------
+    full_command : float
+        The command of the fast walks, 300.
     forward_speed, backward_speed : float
         v(300) and v(-300), mm/s (walking speed, positive forwards).
     dead_zone, saturation, exponent : float
-        Shape of v: for u = |c| / 300, v = speed * clip((u - dead_zone) /
+        Shape of v: for u = |c| / full_command, v = speed * clip((u - dead_zone) /
         (saturation - dead_zone), 0, 1) ** exponent.
     lag : float
         Time constant of the first-order actuation lag, s.
@@ -103,8 +105,9 @@ class Aibo:
         are uniform in frame_interval * [1 - jitter, 1 + jitter].
     initial_distance : (float, float)
         Start distance drawn uniformly from this interval, mm.
-    policy : BackAndForth
-        Exploration policy.
+    policy : Policy
+        Exploration policy (default: :class:`~asami_prob.sims.policy.BackAndForth`
+        between 17 and 53 px).
 
     Examples
     --------
@@ -117,6 +120,7 @@ class Aibo:
     """
 
     name: str = field(default="aibo", init=False)
+    full_command: float = 300.0
     forward_speed: float = 335.0
     backward_speed: float = -280.0
     dead_zone: float = 0.2059
@@ -134,7 +138,7 @@ class Aibo:
     frame_interval: float = 0.05
     frame_jitter: float = 0.2
     initial_distance: tuple[float, float] = (1800.0, 3000.0)
-    policy: BackAndForth = field(default_factory=_default_policy)
+    policy: Policy = field(default_factory=_default_policy)
 
     state_unit = "mm"
     velocity_unit = "mm/s"
@@ -143,7 +147,7 @@ class Aibo:
     def walking_speed(self, command):
         """v(c): walking speed in mm/s, positive forwards (towards the beacon)."""
         c = np.asarray(command, dtype=float)
-        u = np.abs(c) / self.policy.max_command
+        u = np.abs(c) / self.full_command
         shape = np.clip((u - self.dead_zone) / (self.saturation - self.dead_zone), 0.0, 1.0)
         shape = shape**self.exponent
         return np.where(c >= 0, self.forward_speed, self.backward_speed) * shape

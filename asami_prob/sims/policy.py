@@ -4,10 +4,48 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
-__all__ = ["BackAndForth"]
+__all__ = ["BackAndForth", "Constant", "Policy"]
+
+
+class Policy(Protocol):
+    """How a simulated robot picks commands, from raw readings only.
+
+    Attributes
+    ----------
+    hold : float
+        Seconds a drawn command is held before the next draw.
+
+    Methods
+    -------
+    draw(direction, rng)
+        A new command for the current direction (+1 or -1).
+    turn(direction, reading)
+        The direction after seeing a raw reading.
+    """
+
+    hold: float
+
+    def draw(self, direction: int, rng: np.random.Generator) -> float: ...
+
+    def turn(self, direction: int, reading: float) -> int: ...
+
+
+@dataclass(frozen=True)
+class Constant:
+    """One command, held for the whole run (Section 3.2's constant action, Figure 7a)."""
+
+    command: float
+    hold: float = math.inf
+
+    def draw(self, direction: int, rng: np.random.Generator) -> float:
+        return float(self.command)
+
+    def turn(self, direction: int, reading: float) -> int:
+        return direction
 
 
 @dataclass(frozen=True)
