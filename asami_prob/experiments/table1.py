@@ -158,34 +158,39 @@ def format_table1(table: Table1) -> str:
     us, ua = table.units["sensor"], table.units["action"]
     fs, fa = table.floors["sensor"], table.floors["action"]
     p = table.protocol
+    header = (
+        f"{'A0':<16}{'time':>5}  {'sensor (' + us + ')':<15}{'paper':<13}{'action (' + ua + ')':<16}"
+        f"{'paper':<13}{'success':<9}{'paper':<7}{'scale consist.':<15}{'paper':<13}{'x floor (S, A)'}"
+    )
     lines = [
-        f"Table 1 on the simulated {p['domain']}: {p['trials']} trials per condition, seed {p['seed']}, "
-        f"{p['sensor']} sensor, {p['action']} action, gamma {p['gamma']}, lambda 1/{1 / p['lam']:.0f}, "
+        f"Table 1 on the simulated {p['domain']}: {p['trials']} trials per condition, seed {p['seed']}; "
+        f"sensor {p['sensor']}, action {p['action']}; gamma {p['gamma']}, lambda 1/{1 / p['lam']:.0f}, "
         f"t_start {p['t_start']:g} s",
         f"floors (best possible): sensor {fs:.1f} {us}, action {fa:.1f} {ua}",
         "",
-        f"{'A0':<16}{'time':>6}  {'sensor (' + us + ')':<15}{'paper':<14}{'action (' + ua + ')':<16}"
-        f"{'paper':<13}{'success':>8}{'paper':>7}  {'scale consist.':<15}{'x floor (S, A)':<14}",
+        header,
     ]
     for c in table.conditions:
         paper = c["paper"] or {}
-        ps = paper.get("sensor_error")
-        pa = paper.get("action_error")
-        psc = f"{PAPER_SCALE_CONSISTENCY[0]:.2f}" if c["a0"] == "identity" else ""
+        ps, pa = paper.get("sensor_error"), paper.get("action_error")
+        psc = "{:.2f} ± {:.2f}".format(*PAPER_SCALE_CONSISTENCY) if c["a0"] == "identity" else "-"
         ratio = (
             f"{c['sensor_ratio_to_floor'].mean:.2f}, {c['action_ratio_to_floor'].mean:.2f}"
             if c["successes"]
             else "n/a"
         )
         lines.append(
-            f"{c['label']:<16}{c['duration']:>5.0f}s  {format(c['sensor_error']):<15}"
-            f"{(f'{ps[0]} ± {ps[1]}' if ps else ''):<14}{format(c['action_error']):<16}"
-            f"{(f'{pa[0]} ± {pa[1]}' if pa else ''):<13}{c['successes']:>5}/{c['trials']:<2}"
-            f"{(str(paper.get('successes', '')) + '/15'):>7}  "
-            f"{format(c['scale_consistency'], '.2f'):<11}{psc:<4}{ratio:<14}"
+            f"{c['label']:<16}{c['duration']:>4.0f}s  {format(c['sensor_error']):<15}"
+            f"{(f'{ps[0]} ± {ps[1]}' if ps else '-'):<13}{format(c['action_error']):<16}"
+            f"{(f'{pa[0]} ± {pa[1]}' if pa else '-'):<13}{str(c['successes']) + '/' + str(c['trials']):<9}"
+            f"{(str(paper['successes']) + '/15') if paper else '-':<7}"
+            f"{format(c['scale_consistency'], '.2f'):<15}{psc:<13}{ratio}"
         )
     lines.append("")
-    lines.append("errors: mean ± sample std over the successful trials; scale consistency | |k|/|b| - 1 |")
+    lines.append(
+        "errors: mean ± sample std over the successful trials; scale consistency: | |k|/|b| - 1 |; "
+        "x floor: mean ratio of error to the basis's floor"
+    )
     for c in table.conditions:
         for i, t in enumerate(c["per_trial"]):
             if not t["success"]:

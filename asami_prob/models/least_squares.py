@@ -27,8 +27,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.linalg.lapack import dposv as _cholesky_solve
 
 __all__ = ["WeightedLeastSquares"]
+
+#: Relative size, against the normal matrix's largest diagonal entry, below which a
+#: Cholesky pivot (squared) counts as zero and the minimum-norm solution is used.
+_RCOND = 1e-12
 
 
 class WeightedLeastSquares:
@@ -83,6 +88,8 @@ class WeightedLeastSquares:
         self._mean = np.zeros(p + 1)
         self._comoment = np.zeros((p + 1, p + 1))
         self._solution = None
+        self._delta = np.empty(p + 1)  # scratch space for update
+        self._outer = np.empty((p + 1, p + 1))
 
     def update(self, features, target: float, weight: float = 1.0) -> None:
         """Add one point (Eq. 5's recursion, in centred form).
@@ -94,22 +101,24 @@ class WeightedLeastSquares:
         weight : float
             Weight of this point before discounting (1 in the paper).
         """
-        z = np.empty(self.n_features + 1)
-        z[:-1] = features
-        z[-1] = target
+        delta = self._delta
+        delta[:-1] = features
+        delta[-1] = target
         if not (math.isfinite(weight) and weight > 0):
             raise ValueError(f"weight must be positive and finite, got {weight!r}")
-        if not np.isfinite(z).all():
-            raise ValueError(f"features and target must be finite, got {z[:-1]!r}, {target!r}")
+        if not math.isfinite(delta.sum()):
+            raise ValueError(f"features and target must be finite, got {features!r}, {target!r}")
         g = self.gamma
         # N_{n+1} = gamma N_n + w
-        self.total_weight = g * self.total_weight + weight
-        delta = z - self._mean
-        f = weight / self.total_weight
+        self.total_weight = total = g * self.total_weight + weight
+        delta -= self._mean  # z - mean_n
+        f = weight / total
         self._mean += f * delta
         # C_{n+1} = gamma C_n + w (1 - w/N_{n+1}) delta delta^T   (West 1979)
+        outer = self._outer
+        np.multiply(delta[:, None], (weight * (1.0 - f)) * delta, out=outer)
         self._comoment *= g
-        self._comoment += (weight * (1.0 - f)) * np.multiply.outer(delta, delta)
+        self._comoment += outer
         self.n_updates += 1
         self._solution = None
 
@@ -130,8 +139,11 @@ class WeightedLeastSquares:
         """The coefficients of Eq. 4: ``(alpha, beta)``.
 
         With fewer distinct points than unknowns the normal matrix is
-        singular; the minimum-norm beta is returned then (``lstsq``), so that
-        an estimator early in its run gets a defined, if poor, model.
+        singular; the minimum-norm beta is returned then (``lstsq``, singular
+        values below 1e-12 of the largest dropped), so that an estimator
+        early in its run gets a defined, if poor, model. A Cholesky pivot
+        whose square is below 1e-12 of the largest diagonal entry counts as
+        singular.
 
         Raises
         ------
@@ -148,12 +160,12 @@ class WeightedLeastSquares:
                 raise ValueError("no data: update the learner before solving")
             mtm = self._comoment[:-1, :-1]
             mty = self._comoment[:-1, -1]
-            try:
-                beta = np.linalg.solve(mtm, mty)  # Eq. 4, beta = (M^T D M)^-1 M^T D Y
-                if not np.isfinite(beta).all():
-                    raise np.linalg.LinAlgError
-            except np.linalg.LinAlgError:
-                beta = np.linalg.lstsq(mtm, mty, rcond=None)[0]
+            # Eq. 4, beta = (M^T D M)^-1 M^T D Y, by Cholesky (M^T D M is symmetric
+            # positive semi-definite; LAPACK's dposv directly, numpy's solve costs 4x more here)
+            factor, beta, info = _cholesky_solve(mtm, mty)
+            if info != 0 or min(factor.diagonal().tolist()) ** 2 <= _RCOND * max(mtm.diagonal().tolist()):
+                # singular, or nearly: fewer distinct points than unknowns
+                beta = np.linalg.lstsq(mtm, mty, rcond=_RCOND)[0]
             # Eq. 4, alpha = (1/N) sum_k D_kk (y_k - v_k . beta) = ybar - vbar . beta
             alpha = float(self._mean[-1] - self._mean[:-1] @ beta)
             self._solution = (alpha, beta)
