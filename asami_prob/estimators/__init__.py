@@ -1,12 +1,16 @@
 """Estimators: events in, sensor and action models out.
 
 Public names: :class:`Estimator` (the protocol), :class:`ClassicASAMI`,
+:class:`KalmanASAMI` (joint state and model estimation),
+:class:`ScalarFusedASAMI` (an ablation: the literal fused estimate),
 :class:`History`, :class:`Snapshot`, and the one-model-from-the-other
 functions of Section 5.2.
 """
 
 from .base import Estimator, History, Snapshot, StreamingEstimator, replay
 from .classic import ClassicASAMI, starting_action_model
+from .fused import ScalarFusedASAMI
+from .kalman import GaussianLinearModel, KalmanASAMI, default_references, pin_sensor
 from .one_model import (
     action_from_sensor,
     sensor_from_action,
@@ -21,6 +25,11 @@ __all__ = [
     "Snapshot",
     "replay",
     "ClassicASAMI",
+    "KalmanASAMI",
+    "ScalarFusedASAMI",
+    "GaussianLinearModel",
+    "pin_sensor",
+    "default_references",
     "starting_action_model",
     "sensor_from_constant_action",
     "sensor_from_action",

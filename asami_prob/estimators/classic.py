@@ -189,15 +189,25 @@ class ClassicASAMI(StreamingEstimator):
         phi = _feature_row(self._sensor_basis, observation)
         if rel > self.t_start and self._s_learner.n_updates:
             w_s = self._sensor_value(phi)  # W_s <- S_t(obs)
-            self._a_learner.update(self._integrals, w_s)  # UPDATE A_t with (t, W_s), Eq. 3
+            action_target, self._w_a = self._combine(self._w_a, w_s)
+            self._a_learner.update(self._integrals, action_target)  # UPDATE A_t with (t, W_s), Eq. 3
             self._learned_velocity = None
-            self._w_a = (1.0 - self.lam) * self._w_a + self.lam * w_s  # the pull
         self._s_learner.update(phi, self._w_a)  # UPDATE S_t with (obs, W_a)
         self.history.record(rel, w_a_before, w_s)
         if rel >= self._next_snapshot:
             self.history.snapshots.append(Snapshot(rel, self._sensor_or_none(), self._action_or_none()))
             while self._next_snapshot <= rel:
                 self._next_snapshot += self.snapshot_interval
+
+    def _combine(self, w_a: float, w_s: float) -> tuple[float, float]:
+        """The target of the action regression and the new W_a, from W_a and W_s.
+
+        Classic ASAMI: A_t learns from W_s; W_a <- (1 - lambda) W_a + lambda W_s (the pull).
+        """
+        return w_s, (1.0 - self.lam) * w_a + self.lam * w_s
+
+    def _grow(self, dt: float) -> None:
+        """Hook for subclasses: time ``dt`` passes under the held command (nothing here)."""
 
     # ---- models ----------------------------------------------------------
     @property
@@ -259,6 +269,7 @@ class ClassicASAMI(StreamingEstimator):
             self._t = t  # before the first command nothing is known to move the state
             return
         self._integrals += dt * self._integrand  # int phi(C(s)) ds, exact for constant C
+        self._grow(dt)
         switch = self._t0 + 2.0 * self.t_start
         ramp = min(t, switch) - self._t
         if ramp > 0:

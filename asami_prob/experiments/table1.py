@@ -30,19 +30,14 @@ Non-finite numbers are written as null.
 
 from __future__ import annotations
 
-import json
-import math
-import warnings
 from dataclasses import dataclass
 from functools import partial
-
-import numpy as np
 
 from ..estimators.classic import ClassicASAMI
 from ..evaluation import floors
 from ..models.bases import Polynomial
 from ..sims.aibo import Aibo
-from .trials import TrialSpec, run_trial, summarise, trial_seeds
+from .protocol import Condition, condition_summary, run_protocol, write_json
 
 __all__ = ["CONDITIONS", "PAPER_TABLE1", "run_table1", "format_table1", "to_json", "Table1"]
 
@@ -73,40 +68,6 @@ class Table1:
     conditions: list
 
 
-def _mean_curve(results) -> dict:
-    """Learning curves averaged over the successful trials (empty when there are none)."""
-    ok = [r for r in results if r.evaluation.success]
-    if not ok or any(r.curve_t.shape != ok[0].curve_t.shape for r in ok):
-        return {}
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns before the models exist
-        sensor = np.nanmean([r.curve_sensor for r in ok], axis=0)
-        action = np.nanmean([r.curve_action for r in ok], axis=0)
-    return {"t": ok[0].curve_t.tolist(), "sensor_error": sensor.tolist(), "action_error": action.tolist()}
-
-
-def _condition_summary(a0, label, duration, results, floor):
-    ok = [r for r in results if r.evaluation.success]
-    return {
-        "a0": a0,
-        "label": label,
-        "duration": duration,
-        "trials": len(results),
-        "successes": len(ok),
-        "sensor_error": summarise(r.evaluation.sensor_error for r in ok),
-        "action_error": summarise(r.evaluation.action_error for r in ok),
-        "scale_consistency": summarise(r.evaluation.scale_consistency for r in ok),
-        "sensor_ratio_to_floor": summarise(r.evaluation.sensor_error / floor.sensor for r in ok),
-        "action_ratio_to_floor": summarise(r.evaluation.action_error / floor.action for r in ok),
-        "paper": PAPER_TABLE1.get(a0),
-        "per_trial": [
-            {**r.evaluation.to_dict(), "fit_seconds": r.fit_seconds, "n_observations": r.n_observations}
-            for r in results
-        ],
-        "curve": _mean_curve(results),
-    }
-
-
 def run_table1(trials: int = 15, seed: int = 0, domain=None, map_fn=map) -> Table1:
     """Run the Table 1 protocol.
 
@@ -121,21 +82,13 @@ def run_table1(trials: int = 15, seed: int = 0, domain=None, map_fn=map) -> Tabl
     map_fn : callable
         ``map``-like function used to run the trials (e.g. an executor's ``map``).
     """
-    if trials < 1:
-        raise ValueError(f"trials must be at least 1, got {trials}")
     domain = domain if domain is not None else Aibo()
     sensor, action = Polynomial(3), Polynomial(4)
-    seeds = trial_seeds(seed, trials)
-    specs = []
-    for a0, label, duration in CONDITIONS:
-        make = partial(ClassicASAMI, sensor, action, a0=a0, gamma=GAMMA, lam=LAM, t_start=T_START)
-        specs += [TrialSpec(domain, make, duration, s, label=a0) for s in seeds]
-    results = list(map_fn(run_trial, specs))
+    make = partial(ClassicASAMI, sensor, action, gamma=GAMMA, lam=LAM, t_start=T_START)
+    conditions = [Condition(a0, label, duration) for a0, label, duration in CONDITIONS]
+    runs = run_protocol(domain, [("classic", make)], conditions, trials, seed, map_fn)["classic"]
     floor = floors(sensor, action, domain.ground_truth())
-    conditions = []
-    for a0, label, duration in CONDITIONS:
-        mine = [r for r in results if r.label == a0]
-        conditions.append(_condition_summary(a0, label, duration, mine, floor))
+    summaries = [condition_summary(c, results, floor, PAPER_TABLE1.get(c.a0)) for c, results in runs]
     return Table1(
         protocol={
             "trials": trials,
@@ -149,7 +102,7 @@ def run_table1(trials: int = 15, seed: int = 0, domain=None, map_fn=map) -> Tabl
         },
         floors={"sensor": floor.sensor, "action": floor.action},
         units={"sensor": domain.state_unit, "action": domain.velocity_unit},
-        conditions=conditions,
+        conditions=summaries,
     )
 
 
@@ -198,30 +151,9 @@ def format_table1(table: Table1) -> str:
     return "\n".join(lines)
 
 
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if hasattr(x, "to_dict"):
-        return x.to_dict()
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x
-
-
 def to_json(table: Table1, path) -> None:
     """Write the table in the documented JSON form."""
-    data = {
-        "protocol": table.protocol,
-        "floors": table.floors,
-        "units": table.units,
-        "conditions": table.conditions,
-    }
-    with open(path, "w") as handle:
-        json.dump(_jsonable(data), handle, indent=1, allow_nan=False)
-        handle.write("\n")
+    write_json(
+        {"protocol": table.protocol, "floors": table.floors, "units": table.units, "conditions": table.conditions},
+        path,
+    )

@@ -1,0 +1,419 @@
+"""Kalman-fused ASAMI: one filter estimates the state and both models jointly.
+
+The paper's future work (Section 6) fuses the sensor and the action
+information in one probabilistic state estimate. With linear-in-parameters
+models the whole problem is a linear state-space model over the augmented
+state
+
+    x = [W, u, a],
+
+W the state, a the action coefficients (A(c) = a_0 + sum_j a_j phi_j(c)) and
+u the free sensor coefficients (below). Between two events the command c is
+held, so
+
+    W(t + dt) = W(t) + dt * [1, phi(c)] . a + w,    w ~ N(0, q_W dt)       (process)
+    a(t + dt) = a(t) + v,                           v ~ N(0, q_c dt I)     (static when q_c = 0)
+
+and each observation gives the pseudo-measurement
+
+    0 = S(obs) - W + e,     e ~ N(0, r),   S(obs) = [1, psi(obs)] . s      (measurement)
+
+linear in x: an ordinary Kalman filter with time-varying matrices
+(filterpy's ``KalmanFilter``) is exact for it.
+
+The gauge
+---------
+S and A are identifiable only up to a shift and a scale of W. Left to the
+prior, the filter drifts towards x = 0, which fits every homogeneous
+pseudo-measurement 0 = S(obs) - W perfectly (``gauge="prior"`` keeps that
+behaviour for the tests that guard against it). By default the sensor model
+is pinned instead at two reference readings,
+
+    S(o_1) = 0,   S(o_2) = D,
+
+by writing its coefficients as s = s_p + N u, with s_p the minimum-norm
+solution of the two constraints and N an orthonormal basis of their null
+space. The measurement becomes inhomogeneous,
+
+    -[1, psi(obs)] . s_p = [1, psi(obs)] N u - W + e,
+
+and the system fully observable. The units of W are then fractions of the
+span D between the references, which is what makes the default noise
+settings dimensionless. With static coefficients the filter is the exact
+recursive solution of the weighted least-squares problem over all states and
+coefficients (prior included); there is no A0, lambda or t_start.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+from scipy.linalg import null_space
+
+from ..models.bases import Basis
+from ..models.regressions import LinearModel, _feature_row
+from .base import History, Snapshot, StreamingEstimator, resolve_bases
+from .classic import starting_action_model
+
+__all__ = ["KalmanASAMI", "GaussianLinearModel", "pin_sensor", "default_references"]
+
+
+@dataclass(frozen=True)
+class GaussianLinearModel(LinearModel):
+    """A linear model with a Gaussian posterior on [intercept, coefficients].
+
+    ``model(x)`` is the posterior mean; ``model.std(x)`` its standard
+    deviation; ``covariance`` has shape ``(1 + n_features, 1 + n_features)``.
+
+    Examples
+    --------
+    >>> from asami_prob.models import Polynomial
+    >>> m = GaussianLinearModel(Polynomial(1, domain=(-1.0, 1.0)), 0.0, np.array([2.0]),
+    ...                         covariance=np.diag([1.0, 4.0]))
+    >>> m(np.array([1.0])), m.std(np.array([0.0, 1.0]))
+    (array([2.]), array([1.        , 2.23606798]))
+    """
+
+    covariance: np.ndarray = None
+
+    def __post_init__(self):
+        super().__post_init__()
+        cov = np.array(self.covariance, dtype=float)
+        n = self.basis.n_features + 1
+        if cov.shape != (n, n):
+            raise ValueError(f"covariance must have shape {(n, n)}, got {cov.shape}")
+        cov = 0.5 * (cov + cov.T)
+        cov.flags.writeable = False
+        object.__setattr__(self, "covariance", cov)
+
+    def std(self, x):
+        """Posterior standard deviation of the model at inputs ``x`` (same shape)."""
+        x = np.asarray(x, dtype=float)
+        flat = x.reshape(-1)
+        g = np.column_stack([np.ones(flat.size), self.basis.features(flat)])
+        var = np.einsum("ij,jk,ik->i", g, self.covariance, g)
+        return np.sqrt(np.maximum(var, 0.0)).reshape(x.shape)
+
+
+def default_references(observation_domain) -> tuple[float, float]:
+    """The default reference readings: the 25 % and 75 % points of the observation domain."""
+    low, high = observation_domain
+    return (low + 0.25 * (high - low), low + 0.75 * (high - low))
+
+
+def pin_sensor(basis: Basis, references, span: float) -> tuple[np.ndarray, np.ndarray]:
+    """Re-parametrise sensor coefficients so that S(o_1) = 0 and S(o_2) = span.
+
+    Parameters
+    ----------
+    basis : Basis
+        The sensor basis (resolved); S(o) = [1, psi(o)] . s.
+    references : (float, float)
+        o_1 and o_2, distinct.
+    span : float
+        D, nonzero.
+
+    Returns
+    -------
+    offset : ndarray, shape (1 + p,)
+        s_p, the minimum-norm s with K s = [0, D], K = [[1, psi(o_1)], [1, psi(o_2)]].
+    null : ndarray, shape (1 + p, p - 1)
+        Orthonormal basis N of the null space of K: every s = s_p + N u meets
+        both constraints, and every such s is of that form.
+    """
+    o1, o2 = (float(o) for o in references)
+    if o1 == o2:
+        raise ValueError(f"the two reference observations must differ, got {o1} twice")
+    if not (math.isfinite(span) and span != 0):
+        raise ValueError(f"span must be finite and nonzero, got {span!r}")
+    k = np.column_stack([np.ones(2), basis.features(np.array([o1, o2]))])
+    offset = np.linalg.lstsq(k, np.array([0.0, span]), rcond=None)[0]
+    null = null_space(k)
+    if null.shape[1] != k.shape[1] - 2:
+        raise ValueError("the sensor basis cannot tell the two reference observations apart")
+    return offset, null
+
+
+class KalmanASAMI(StreamingEstimator):
+    """Joint Kalman estimation of the state, the sensor model and the action model.
+
+    Parameters
+    ----------
+    sensor : Basis
+        Basis of the sensor model, e.g. ``Polynomial(3)``.
+    action : Basis
+        Basis of the action model, e.g. ``Polynomial(4)``.
+    measurement_noise : float
+        Standard deviation of S(obs) - W, in units of the span D.
+    process_noise : float
+        Random-walk standard deviation of W per sqrt(second), units of D.
+    coefficient_noise : float
+        Random-walk standard deviation per sqrt(second) of every coefficient
+        (0: static coefficients, the exact least-squares solution; > 0 lets the
+        models track wear or a change of terrain).
+    references : (float, float) or None
+        Reference readings o_1, o_2 with S(o_1) = 0, S(o_2) = D. Default: the
+        25 % and 75 % points of the observation domain (for ``fit(log)`` the
+        range of the log's readings).
+    span : float
+        D, the state difference between the references (1: W in units of it).
+    prior_std : float
+        Standard deviation of the broad zero-mean Gaussian prior on W(0), on
+        the free sensor coefficients u (about the pinned minimum-norm model)
+        and on the action coefficients, in units of D (D per second for a).
+    a0 : None, {"identity", "sign", "constant"} or callable
+        Optional: seeds the prior mean of the action coefficients with the
+        least-squares fit of A0 over the command domain; the action prior
+        standard deviation is then at least 10 times A0's largest value, so
+        the prior stays broad.
+    gauge : {"pinned", "prior"}
+        ``"prior"`` leaves the gauge to the prior alone (the sensor
+        coefficients all free, prior mean the pinned model): it collapses,
+        and is there to show that.
+    snapshot_interval : float
+        Seconds between model snapshots in the history.
+
+    Attributes
+    ----------
+    sensor_model, action_model : GaussianLinearModel
+        Posterior means with ``std(x)``.
+    history : History
+        At each observation: the predicted W (``state_from_action``), the
+        sensor model's reading of it before the update (``state_from_sensor``),
+        the posterior W (``state``) and its standard deviation (``state_std``),
+        and the innovation and its variance (``innovation``,
+        ``innovation_variance``).
+    filter : filterpy.kalman.KalmanFilter
+        The filter itself.
+
+    Examples
+    --------
+    >>> from asami_prob.models import Polynomial
+    >>> from asami_prob.sims import Aibo
+    >>> log = Aibo().simulate(duration=30.0, seed=1)
+    >>> kf = KalmanASAMI(Polynomial(3), Polynomial(4)).fit(log)
+    >>> kf.sensor_model.std(np.array([20.0, 50.0])).shape
+    (2,)
+    """
+
+    def __init__(
+        self,
+        sensor: Basis,
+        action: Basis,
+        measurement_noise: float = 0.05,
+        process_noise: float = 0.02,
+        coefficient_noise: float = 0.0,
+        references=None,
+        span: float = 1.0,
+        prior_std: float = 10.0,
+        a0=None,
+        gauge: str = "pinned",
+        snapshot_interval: float = 10.0,
+    ):
+        self.sensor = sensor
+        self.action = action
+        self.measurement_noise = measurement_noise
+        self.process_noise = process_noise
+        self.coefficient_noise = coefficient_noise
+        self.references = references
+        self.span = span
+        self.prior_std = prior_std
+        self.a0 = a0
+        self.gauge = gauge
+        self.snapshot_interval = snapshot_interval
+        self._started = False
+
+    # ---- streaming -------------------------------------------------------
+    def reset(self, observation_domain=None, command_domain=None) -> None:
+        """Start a new run from the prior."""
+        for name in ("measurement_noise", "prior_std", "snapshot_interval"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be positive and finite, got {value!r}")
+        for name in ("process_noise", "coefficient_noise"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be nonnegative and finite, got {value!r}")
+        if self.gauge not in ("pinned", "prior"):
+            raise ValueError(f"gauge must be 'pinned' or 'prior', got {self.gauge!r}")
+        sensor, action = resolve_bases(self.sensor, self.action, observation_domain, command_domain)
+        self._sensor_basis, self._action_basis = sensor, action
+        references = self.references if self.references is not None else default_references(sensor.domain)
+        offset, null = pin_sensor(sensor, references, self.span)
+        self.references_ = tuple(float(o) for o in references)
+        n_s, n_a = sensor.n_features + 1, action.n_features + 1
+        if self.gauge == "pinned":
+            self._s_offset, self._s_null = offset, null  # s = s_p + N u
+            u_mean = np.zeros(null.shape[1])
+        else:  # the prior alone holds the gauge: s = u, starting at the pinned model
+            self._s_offset, self._s_null = np.zeros(n_s), np.eye(n_s)
+            u_mean = offset
+        n_u = self._s_null.shape[1]
+        self._iu = slice(1, 1 + n_u)
+        self._ia = slice(1 + n_u, 1 + n_u + n_a)
+        dim = 1 + n_u + n_a
+        kf = KalmanFilter(dim_x=dim, dim_z=1)
+        x = np.zeros(dim)
+        x[self._iu] = u_mean
+        a_std = self.prior_std
+        if self.a0 is not None:
+            a0 = starting_action_model(self.a0)
+            grid = np.linspace(*action.domain, 4 * n_a + 1)
+            target = np.array([a0(c) for c in grid])
+            design = np.column_stack([np.ones(grid.size), action.features(grid)])
+            x[self._ia] = np.linalg.lstsq(design, target, rcond=None)[0]
+            a_std = max(a_std, 10.0 * float(np.max(np.abs(target))))
+        kf.x = x.reshape(-1, 1)
+        variances = np.full(dim, self.prior_std**2)
+        variances[self._ia] = a_std**2
+        kf.P = np.diag(variances)
+        kf.R = np.array([[self.measurement_noise**2]])
+        self.filter = kf
+        self._eye = np.eye(dim)
+        self._integrand = None
+        self._t0 = self._t = None
+        self._next_snapshot = 0.0
+        self.history = KalmanHistory()
+        self._started = True
+
+    def on_command(self, t: float, command: float) -> None:
+        """A command issued at time ``t``, held until the next."""
+        command = float(command)
+        if not math.isfinite(command):
+            raise ValueError(f"command must be finite, got {command!r}")
+        self._predict(t)
+        g = np.empty(self._action_basis.n_features + 1)
+        g[0] = 1.0
+        g[1:] = _feature_row(self._action_basis, command)
+        self._integrand = g
+
+    def on_observation(self, t: float, observation: float) -> None:
+        """A reading at time ``t``: predict to ``t``, then the pseudo-measurement update."""
+        observation = float(observation)
+        if not math.isfinite(observation):
+            raise ValueError(f"observation must be finite, got {observation!r}")
+        self._predict(t)
+        kf = self.filter
+        psi = np.empty(self._sensor_basis.n_features + 1)
+        psi[0] = 1.0
+        psi[1:] = _feature_row(self._sensor_basis, observation)
+        h = np.zeros((1, kf.dim_x))
+        h[0, 0] = -1.0  # -W
+        h[0, self._iu] = psi @ self._s_null  # + psi . N u
+        z = np.array([[-(psi @ self._s_offset)]])  # = -psi . s_p
+        w_pred = float(kf.x[0, 0])
+        s_pred = float(psi @ self._s_offset + h[0, self._iu] @ kf.x[self._iu, 0])
+        r = None
+        if getattr(self, "_hetero", None):
+            sigma_o, r0 = self._hetero
+            eps = 1e-3 * (self._sensor_basis.domain[1] - self._sensor_basis.domain[0])
+            s_now = self._s_offset + self._s_null @ kf.x[self._iu, 0]
+            fp = _feature_row(self._sensor_basis, observation + eps)
+            fm = _feature_row(self._sensor_basis, observation - eps)
+            slope = (np.dot(fp, s_now[1:]) - np.dot(fm, s_now[1:])) / (2 * eps)
+            r = np.array([[(sigma_o * slope) ** 2 + r0**2]])
+        kf.update(z, R=r, H=h)
+        rel = t - self._t0
+        self.history.record(rel, w_pred, s_pred)
+        self.history.record_posterior(
+            float(kf.x[0, 0]), math.sqrt(max(kf.P[0, 0], 0.0)), float(kf.y[0, 0]), float(kf.S[0, 0])
+        )
+        if rel >= self._next_snapshot:
+            self.history.snapshots.append(Snapshot(rel, self.sensor_model, self.action_model))
+            while self._next_snapshot <= rel:
+                self._next_snapshot += self.snapshot_interval
+
+    # ---- models ----------------------------------------------------------
+    @property
+    def sensor_model(self) -> GaussianLinearModel:
+        """Posterior sensor model S(obs) = [1, psi(obs)] . (s_p + N u)."""
+        self._require_started()
+        kf = self.filter
+        u = kf.x[self._iu, 0]
+        s = self._s_offset + self._s_null @ u
+        cov = self._s_null @ kf.P[self._iu, self._iu] @ self._s_null.T
+        return GaussianLinearModel(self._sensor_basis, s[0], s[1:], covariance=cov)
+
+    @property
+    def action_model(self) -> GaussianLinearModel:
+        """Posterior action model A(c) = [1, phi(c)] . a, state units (of D) per second."""
+        self._require_started()
+        kf = self.filter
+        a = kf.x[self._ia, 0]
+        return GaussianLinearModel(self._action_basis, a[0], a[1:], covariance=kf.P[self._ia, self._ia])
+
+    # ---- internals -------------------------------------------------------
+    def _require_started(self):
+        if not self._started:
+            raise ValueError("the estimator has not been started: call fit(log) or reset()")
+
+    def _predict(self, t: float) -> None:
+        """Propagate the state from the previous event to ``t`` under the held command."""
+        if not self._started:
+            self.reset()
+        t = float(t)
+        if not math.isfinite(t):
+            raise ValueError(f"time must be finite, got {t!r}")
+        if self._t is None:
+            self._t0 = self._t = t
+            return
+        dt = t - self._t
+        if dt < 0:
+            raise ValueError(f"time goes backwards: {t} s after {self._t} s")
+        if dt == 0.0:
+            return
+        kf = self.filter
+        f = self._eye.copy()
+        if self._integrand is not None:
+            f[0, self._ia] = dt * self._integrand  # W += dt [1, phi(c)] . a   (exact, c held)
+        q = np.zeros_like(f)
+        q[0, 0] = self.process_noise**2 * dt
+        if self.coefficient_noise > 0:
+            idx = np.arange(1, kf.dim_x)
+            q[idx, idx] = self.coefficient_noise**2 * dt
+        kf.predict(F=f, Q=q)
+        self._t = t
+
+    def __repr__(self) -> str:
+        return (
+            f"KalmanASAMI(sensor={self.sensor!r}, action={self.action!r}, "
+            f"measurement_noise={self.measurement_noise!r}, process_noise={self.process_noise!r}, "
+            f"coefficient_noise={self.coefficient_noise!r}, gauge={self.gauge!r})"
+        )
+
+
+class KalmanHistory(History):
+    """History with the filter's posterior state, its std, and the innovations."""
+
+    def __init__(self):
+        super().__init__()
+        self._state, self._state_std, self._innovation, self._innovation_var = [], [], [], []
+
+    def record_posterior(self, state, state_std, innovation, innovation_variance):
+        self._state.append(state)
+        self._state_std.append(state_std)
+        self._innovation.append(innovation)
+        self._innovation_var.append(innovation_variance)
+
+    @property
+    def state(self) -> np.ndarray:
+        return np.array(self._state)
+
+    @property
+    def state_std(self) -> np.ndarray:
+        return np.array(self._state_std)
+
+    @property
+    def innovation(self) -> np.ndarray:
+        return np.array(self._innovation)
+
+    @property
+    def innovation_variance(self) -> np.ndarray:
+        return np.array(self._innovation_var)
+
+    def normalised_innovation_squared(self) -> np.ndarray:
+        """y_k**2 / S_k at each observation: chi-square with 1 degree of freedom if the filter is consistent."""
+        return self.innovation**2 / self.innovation_variance

@@ -1,0 +1,148 @@
+"""Running a protocol: several estimators, several starting conditions, many trials, identical logs.
+
+A protocol is a list of conditions (a starting action model A0 and a
+duration) run for each estimator on the same trial seeds: trial i of every
+condition and every estimator sees the log of seed
+``SeedSequence(seed).spawn(trials)[i]`` (a longer log begins with the shorter
+one), so estimators are compared on identical data.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+from ..evaluation import Floors
+from .trials import TrialResult, TrialSpec, run_trial, summarise, trial_seeds
+
+__all__ = ["Condition", "run_protocol", "condition_summary", "mean_curve", "write_json", "jsonable"]
+
+
+@dataclass(frozen=True)
+class Condition:
+    """A starting action model and a trial duration.
+
+    ``a0`` is passed to each estimator factory as its ``a0`` argument.
+    """
+
+    a0: str
+    label: str
+    duration: float
+
+
+def mean_curve(results: Sequence[TrialResult]) -> dict:
+    """Learning curves averaged over the successful trials (empty when there are none)."""
+    ok = [r for r in results if r.evaluation.success]
+    if not ok or any(r.curve_t.shape != ok[0].curve_t.shape for r in ok):
+        return {}
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns before the models exist
+        sensor = np.nanmean([r.curve_sensor for r in ok], axis=0)
+        action = np.nanmean([r.curve_action for r in ok], axis=0)
+    t = np.mean([r.curve_t for r in ok], axis=0)
+    return {"t": t.tolist(), "sensor_error": sensor.tolist(), "action_error": action.tolist()}
+
+
+def condition_summary(condition: Condition, results: Sequence[TrialResult], floor: Floors, paper=None) -> dict:
+    """Figures of one condition: means ± sample std over the successful trials, per-trial rows, curves."""
+    ok = [r for r in results if r.evaluation.success]
+    return {
+        "a0": condition.a0,
+        "label": condition.label,
+        "duration": condition.duration,
+        "trials": len(results),
+        "successes": len(ok),
+        "sensor_error": summarise(r.evaluation.sensor_error for r in ok),
+        "action_error": summarise(r.evaluation.action_error for r in ok),
+        "scale_consistency": summarise(r.evaluation.scale_consistency for r in ok),
+        "sensor_ratio_to_floor": summarise(r.evaluation.sensor_error / floor.sensor for r in ok),
+        "action_ratio_to_floor": summarise(r.evaluation.action_error / floor.action for r in ok),
+        "paper": paper,
+        "per_trial": [
+            {**r.evaluation.to_dict(), "fit_seconds": r.fit_seconds, "n_observations": r.n_observations}
+            for r in results
+        ],
+        "curve": mean_curve(results),
+    }
+
+
+def run_protocol(
+    domain,
+    estimators: Sequence[tuple[str, Callable]],
+    conditions: Sequence[Condition],
+    trials: int,
+    seed: int,
+    map_fn=map,
+) -> dict[str, list[tuple[Condition, list[TrialResult]]]]:
+    """Run every (estimator, condition, trial).
+
+    Parameters
+    ----------
+    domain : Domain
+    estimators : sequence of (name, factory)
+        ``factory(a0=...)`` returns a fresh estimator; it must pickle for
+        process executors (a class or a ``functools.partial``).
+    conditions : sequence of Condition
+    trials : int
+    seed : int
+    map_fn : callable
+        ``map``-like.
+
+    Returns
+    -------
+    dict
+        name -> [(condition, [TrialResult, ...]), ...] in the order given.
+    """
+    if trials < 1:
+        raise ValueError(f"trials must be at least 1, got {trials}")
+    seeds = trial_seeds(seed, trials)
+    specs, keys = [], []
+    for name, factory in estimators:
+        for ci, condition in enumerate(conditions):
+            for s in seeds:
+                specs.append(TrialSpec(domain, _Bound(factory, condition.a0), condition.duration, s, label=name))
+                keys.append((name, ci))
+    results = list(map_fn(run_trial, specs))
+    out: dict[str, list] = {name: [(c, []) for c in conditions] for name, _ in estimators}
+    for (name, ci), result in zip(keys, results):
+        out[name][ci][1].append(result)
+    return out
+
+
+@dataclass(frozen=True)
+class _Bound:
+    """factory(a0=a0), picklable."""
+
+    factory: Callable
+    a0: object
+
+    def __call__(self):
+        return self.factory(a0=self.a0)
+
+
+def jsonable(x):
+    """Nested figures to plain JSON types; non-finite numbers become None."""
+    if isinstance(x, dict):
+        return {k: jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if hasattr(x, "to_dict"):
+        return x.to_dict()
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def write_json(data: dict, path) -> None:
+    with open(path, "w") as handle:
+        json.dump(jsonable(data), handle, indent=1, allow_nan=False)
+        handle.write("\n")
