@@ -8,6 +8,8 @@ calibrate DOMAIN
     Print the simulator's calibration figures beside the paper's.
 table1 [--trials 15] [--seed 0] [--json PATH] [--jobs 1]
     Reproduce the paper's Table 1 with classic ASAMI.
+compare [--trials 15] [--seed 0] [--json PATH] [--jobs 1]
+    Classic, Kalman and scalar-fused ASAMI on identical logs.
 """
 
 from __future__ import annotations
@@ -70,14 +72,38 @@ def _calibrate(args) -> int:
 def _table1(args) -> int:
     from .experiments.table1 import format_table1, run_table1, to_json
 
-    if args.jobs > 1:
-        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            table = run_table1(args.trials, args.seed, map_fn=lambda f, xs: pool.map(f, xs, chunksize=1))
-    else:
-        table = run_table1(args.trials, args.seed)
+    with _executor_map(args.jobs) as map_fn:
+        table = run_table1(args.trials, args.seed, map_fn=map_fn)
     print(format_table1(table))
     if args.json:
         to_json(table, args.json)
+        print(f"wrote {args.json}")
+    return 0
+
+
+def _executor_map(jobs: int):
+    """A ``map`` over ``jobs`` worker processes (the builtin map for 1), as a context manager."""
+    from contextlib import contextmanager
+
+    @contextmanager
+    def context():
+        if jobs <= 1:
+            yield map
+            return
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            yield lambda f, xs: pool.map(f, xs, chunksize=1)
+
+    return context()
+
+
+def _compare(args) -> int:
+    from .experiments.compare import format_compare, run_compare, to_json
+
+    with _executor_map(args.jobs) as map_fn:
+        comparison = run_compare(args.trials, args.seed, map_fn=map_fn)
+    print(format_compare(comparison))
+    if args.json:
+        to_json(comparison, args.json)
         print(f"wrote {args.json}")
     return 0
 
@@ -106,6 +132,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
     p.add_argument("--jobs", type=_positive_int, default=1, help="worker processes (default 1)")
     p.set_defaults(run=_table1)
+
+    p = sub.add_parser("compare", help="classic, Kalman and scalar-fused ASAMI on identical logs")
+    p.add_argument("--trials", type=_positive_int, default=15, help="trials per condition (default 15)")
+    p.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
+    p.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
+    p.add_argument("--jobs", type=_positive_int, default=1, help="worker processes (default 1)")
+    p.set_defaults(run=_compare)
     return parser
 
 

@@ -55,3 +55,15 @@ def test_bad_arguments_exit_with_usage_errors(argv):
 def test_unwritable_output_is_reported(tmp_path, capsys):
     code = main(["simulate", "aibo", "--duration", "1", "--seed", "0", "--out", str(tmp_path / "no" / "x.csv")])
     assert code == 2 and "error" in capsys.readouterr().err
+
+
+def test_compare_runs_every_estimator_on_identical_logs(tmp_path, capsys):
+    path = tmp_path / "compare.json"
+    assert main(["compare", "--trials", "1", "--seed", "4", "--json", str(path)]) == 0
+    data = json.loads(path.read_text())
+    assert set(data["estimators"]) == {"classic", "kalman", "scalar-fused"}
+    for entry in data["estimators"].values():
+        assert [c["duration"] for c in entry["conditions"]] == [150.0, 150.0, 150.0, 300.0]
+        assert entry["conditions"][0]["per_trial"][0]["n_observations"] > 2900
+    out = capsys.readouterr().out
+    assert "learning curves" in out and "kalman" in out

@@ -203,8 +203,8 @@ class KalmanASAMI(StreamingEstimator):
         self,
         sensor: Basis,
         action: Basis,
-        measurement_noise: float = 0.05,
-        process_noise: float = 0.02,
+        measurement_noise: float = 0.1,
+        process_noise: float = 0.002,
         coefficient_noise: float = 0.0,
         references=None,
         span: float = 1.0,
@@ -306,16 +306,7 @@ class KalmanASAMI(StreamingEstimator):
         z = np.array([[-(psi @ self._s_offset)]])  # = -psi . s_p
         w_pred = float(kf.x[0, 0])
         s_pred = float(psi @ self._s_offset + h[0, self._iu] @ kf.x[self._iu, 0])
-        r = None
-        if getattr(self, "_hetero", None):
-            sigma_o, r0 = self._hetero
-            eps = 1e-3 * (self._sensor_basis.domain[1] - self._sensor_basis.domain[0])
-            s_now = self._s_offset + self._s_null @ kf.x[self._iu, 0]
-            fp = _feature_row(self._sensor_basis, observation + eps)
-            fm = _feature_row(self._sensor_basis, observation - eps)
-            slope = (np.dot(fp, s_now[1:]) - np.dot(fm, s_now[1:])) / (2 * eps)
-            r = np.array([[(sigma_o * slope) ** 2 + r0**2]])
-        kf.update(z, R=r, H=h)
+        kf.update(z, H=h)
         rel = t - self._t0
         self.history.record(rel, w_pred, s_pred)
         self.history.record_posterior(

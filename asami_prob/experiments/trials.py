@@ -46,7 +46,7 @@ class TrialResult:
     evaluation : Evaluation
         The final models' figures.
     curve_t : ndarray
-        Snapshot times, seconds.
+        Snapshot times, seconds, and last the end of the log (the final models).
     curve_sensor, curve_action : ndarray
         Sensor and action errors of the snapshot models (NaN before a model exists).
     fit_seconds : float
@@ -74,15 +74,21 @@ def run_trial(spec: TrialSpec) -> TrialResult:
     evaluation = evaluate(estimator.sensor_model, estimator.action_model, truth, spec.criteria)
     times, sensor, action = [], [], []
     history = getattr(estimator, "history", None)
-    for snap in history.snapshots if history is not None else []:
-        times.append(snap.t)
-        if snap.sensor_model is None or snap.action_model is None:
+    snapshots = [(s.t, s.sensor_model, s.action_model) for s in (history.snapshots if history is not None else [])]
+    snapshots.append((log.duration, None, None))  # the final models, evaluated above
+    for t, sensor_model, action_model in snapshots:
+        times.append(t)
+        if t == log.duration:
+            e = evaluation
+        elif sensor_model is None or action_model is None:
             sensor.append(math.nan)
             action.append(math.nan)
             continue
-        e = evaluate(snap.sensor_model, snap.action_model, truth, spec.criteria)
-        sensor.append(e.sensor_error)
-        action.append(e.action_error)
+        else:
+            e = evaluate(sensor_model, action_model, truth, spec.criteria)
+        # a model that carries no information yet (zero or not finite) has no error to average
+        sensor.append(e.sensor_error if math.isfinite(e.sensor_error) else math.nan)
+        action.append(e.action_error if math.isfinite(e.action_error) else math.nan)
     return TrialResult(
         label=spec.label,
         evaluation=evaluation,
