@@ -7,7 +7,7 @@ of the span D between the reference readings); for each, the Table 1
 protocol's A0(c) = c condition (150 s; A0 only seeds the Kalman prior) on the
 simulated Aibo. Prints mean sensor and action errors as ratios to the floors,
 successes and the mean normalised innovation squared over the second half of
-each run (1 for a consistent filter).
+each run (1 for a consistent filter), and the sensor error at 60 s.
 """
 
 from __future__ import annotations
@@ -34,7 +34,9 @@ def one(args):
     est.fit(aibo.simulate(150.0, seed))
     e = evaluate(est.sensor_model, est.action_model, truth)
     nis = est.history.normalised_innovation_squared()
-    return e.sensor_error, e.action_error, e.success, nis[nis.size // 2 :].mean()
+    at60 = next(snap for snap in est.history.snapshots if snap.t >= 60.0)
+    e60 = evaluate(at60.sensor_model, at60.action_model, truth)
+    return e.sensor_error, e.action_error, e.success, nis[nis.size // 2 :].mean(), e60.sensor_error
 
 
 def main(argv=None):
@@ -49,12 +51,13 @@ def main(argv=None):
     f = floors(Polynomial(3), Polynomial(4), Aibo().ground_truth())
     seeds = trial_seeds(args.seed, args.trials)
     print(f"KalmanASAMI on the Aibo, A0 = c, 150 s, {args.trials} trials of seed {args.seed}; extra {extra}")
-    print(f"{'r':>6}{'q':>8}{'S/floor':>9}{'A/floor':>9}{'success':>9}{'NIS':>7}")
+    print(f"{'r':>6}{'q':>8}{'S/floor':>9}{'A/floor':>9}{'success':>9}{'NIS':>7}{'S60/floor':>11}")
     with ProcessPoolExecutor(2) as pool:
         for r, q in itertools.product(args.r, args.q):
             rows = np.array(list(pool.map(one, [((r, q, extra), s) for s in seeds])))
             print(f"{r:>6g}{q:>8g}{rows[:, 0].mean() / f.sensor:>9.2f}{rows[:, 1].mean() / f.action:>9.2f}"
-                  f"{int(rows[:, 2].sum()):>6}/{args.trials}{rows[:, 3].mean():>7.2f}")
+                  f"{int(rows[:, 2].sum()):>6}/{args.trials}{rows[:, 3].mean():>7.2f}"
+                  f"{rows[:, 4].mean() / f.sensor:>11.2f}")
 
 
 if __name__ == "__main__":

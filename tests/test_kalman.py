@@ -121,8 +121,9 @@ def test_is_an_estimator_and_fit_equals_streaming(short_log):
 
 
 def test_agrees_with_a_hand_written_numpy_filter(short_log):
-    est = KalmanASAMI(Polynomial(3), Polynomial(4), process_noise=0.01, measurement_noise=0.08).fit(short_log)
-    fresh = KalmanASAMI(Polynomial(3), Polynomial(4), process_noise=0.01, measurement_noise=0.08)
+    kwargs = dict(process_noise=0.01, measurement_noise=0.08, measurement="state")
+    est = KalmanASAMI(Polynomial(3), Polynomial(4), **kwargs).fit(short_log)
+    fresh = KalmanASAMI(Polynomial(3), Polynomial(4), **kwargs)
     fresh.reset(*domains(short_log))
     steps, n_u, n_a = linear_system(short_log, est)
     x, p = numpy_kalman(steps, n_u, n_a, fresh.filter.x[:, 0], fresh.filter.P, 0.01, 0.08)
@@ -132,8 +133,8 @@ def test_agrees_with_a_hand_written_numpy_filter(short_log):
 
 @pytest.mark.parametrize("prior_std", [10.0, 100.0])
 def test_final_coefficients_equal_the_batch_least_squares_solution(short_log, prior_std):
-    est = KalmanASAMI(Polynomial(3), Polynomial(4), prior_std=prior_std).fit(short_log)
-    fresh = KalmanASAMI(Polynomial(3), Polynomial(4), prior_std=prior_std)
+    est = KalmanASAMI(Polynomial(3), Polynomial(4), prior_std=prior_std, measurement="state").fit(short_log)
+    fresh = KalmanASAMI(Polynomial(3), Polynomial(4), prior_std=prior_std, measurement="state")
     fresh.reset(*domains(short_log))
     steps, n_u, n_a = linear_system(short_log, est)
     batch = batch_least_squares(steps, n_u, n_a, fresh.filter.x[:, 0], fresh.filter.P, est.process_noise, est.measurement_noise)
@@ -209,17 +210,24 @@ def simulate_exact_model(seed, duration=200.0, q=0.002, r=0.04):
     return Log(ts, cs, os_, ws)
 
 
-def test_innovations_are_consistent_when_the_model_is_right():
+@pytest.mark.parametrize(
+    "settings",
+    [dict(measurement="state", measurement_noise=0.04), dict(measurement="reading", reading_noise=0.8, measurement_noise=0.04)],
+    ids=["state", "reading"],
+)
+def test_innovations_are_consistent_when_the_model_is_right(settings):
     """NIS ~ chi-square(1): its mean over n innovations lies within 4 sigma of 1, sigma = sqrt(2 / n).
 
-    The references are the readings of W = 0 and W = 1, so the filter's units are the simulation's.
+    The references are the readings of W = 0 and W = 1, so the filter's units are the simulation's;
+    the reading noise is 20 * 0.04 = 0.8 in reading units.
     """
     nis = []
     for seed in range(3):
         log = simulate_exact_model(seed)
-        est = KalmanASAMI(
-            Polynomial(1), Polynomial(3), measurement_noise=0.04, process_noise=0.002, references=(10.0, 30.0)
-        ).fit(log)
+        est = KalmanASAMI(Polynomial(1), Polynomial(3), process_noise=0.002, references=(10.0, 30.0), **settings)
+        est.fit(log)
+        if settings["measurement"] == "reading":
+            assert est.history.reading_update[200:].mean() > 0.99
         nis.append(est.history.normalised_innovation_squared()[200:])  # after the prior has washed out
     nis = np.concatenate(nis)
     assert abs(nis.mean() - 1.0) < 4 * math.sqrt(2.0 / nis.size)
@@ -232,7 +240,9 @@ def test_innovations_are_consistent_when_the_model_is_right():
 def test_posterior_band_covers_the_truth_when_the_model_is_right():
     """With the exact model, the action model's 2-sigma band covers the true curve on most of the domain."""
     log = simulate_exact_model(7, duration=300.0)
-    est = KalmanASAMI(Polynomial(1), Polynomial(3), measurement_noise=0.04, process_noise=0.002, references=(10.0, 30.0)).fit(log)
+    est = KalmanASAMI(
+        Polynomial(1), Polynomial(3), measurement_noise=0.04, process_noise=0.002, references=(10.0, 30.0), measurement="state"
+    ).fit(log)
     c = np.linspace(-0.9, 0.9, 19)
     true = 0.2 * c + 0.05 * c**2 - 0.02 * c**3
     z = np.abs(est.action_model(c) - true) / est.action_model.std(c)
@@ -249,6 +259,9 @@ def test_errors():
         (dict(gauge="none"), "gauge"),
         (dict(references=(30.0, 30.0)), "differ"),
         (dict(span=0.0), "span"),
+        (dict(measurement="raw"), "measurement"),
+        (dict(reading_noise=0.0), "reading_noise"),
+        (dict(gate=0.0), "gate"),
     ]:
         with pytest.raises(ValueError, match=message):
             KalmanASAMI(Polynomial(3), Polynomial(4), **kwargs).fit(log)
@@ -258,3 +271,38 @@ def test_errors():
     live.on_command(1.0, 10.0)
     with pytest.raises(ValueError, match="backwards"):
         live.on_observation(0.5, 20.0)
+
+
+def test_reading_noise_estimate_from_triples():
+    """A state moving at constant speed and noise of known std: the estimate finds the std."""
+    from asami_prob.estimators.kalman import ReadingNoise
+
+    rng = np.random.default_rng(0)
+    est = ReadingNoise()
+    t = np.cumsum(rng.uniform(0.04, 0.06, 4001))
+    readings = 30.0 + 40.0 * t + 0.7 * rng.standard_normal(t.size)
+    for ti, oi in zip(t[:10], readings[:10]):
+        est.add(ti, oi)
+    assert math.isnan(est.std())  # too few triples yet
+    for ti, oi in zip(t[10:], readings[10:]):
+        est.add(ti, oi)
+    # the mean of e^2 / c over n (correlated) triples: relative std of the variance about sqrt(2 * 3 / n)
+    assert abs(est.std() ** 2 / 0.49 - 1) < 4 * math.sqrt(6.0 / est.count)
+
+
+def test_reading_measurement_switches_on_and_beats_the_pseudo_measurement_on_the_aibo():
+    """On 5 Aibo trials (seeds 3000-3004) the reading measurement's mean sensor error is lower.
+
+    Tuning seeds (benchmarks/tune_kalman.py, seed 1): 1.08 x floor against 1.48 x floor.
+    """
+    aibo = Aibo()
+    truth = aibo.ground_truth()
+    reading, state = [], []
+    for seed in range(3000, 3005):
+        log = aibo.simulate(150.0, seed)
+        est = KalmanASAMI(Polynomial(3), Polynomial(4)).fit(log)
+        assert est.switch_time_ is not None and est.history.reading_update.mean() > 0.5
+        reading.append(evaluate(est.sensor_model, est.action_model, truth).sensor_error)
+        plain = KalmanASAMI(Polynomial(3), Polynomial(4), measurement="state").fit(log)
+        state.append(evaluate(plain.sensor_model, plain.action_model, truth).sensor_error)
+    assert np.mean(reading) < np.mean(state)

@@ -42,6 +42,22 @@ span D between the references, which is what makes the default noise
 settings dimensionless. With static coefficients the filter is the exact
 recursive solution of the weighted least-squares problem over all states and
 coefficients (prior included); there is no A0, lambda or t_start.
+
+Noise in the reading
+--------------------
+The pseudo-measurement puts all noise on S(obs) - W. But the noise arises in
+the reading: S is evaluated at a noisy obs, and the joint fit then regresses
+the state on noisy features (errors in variables), which bends the learned S
+at the ends of its range. On the simulated Aibo this costs more than any
+other source of error (``benchmarks/kalman_error_sources.py``). The default
+``measurement="reading"`` therefore switches, once the filter predicts the
+reading better than the reading's own noise, to the reading itself as the
+measurement: obs = S^{-1}(W) + n with n ~ N(0, sigma_o**2). It is nonlinear in
+(W, s), and linearised about the predicted reading o_hat = S^{-1}(W_hat) (an
+extended Kalman update; the implicit function theorem gives the Jacobian:
+d o_hat = (dW - [1, psi(o_hat)] . ds) / S'(o_hat)). sigma_o is estimated from
+the readings themselves. With ``measurement="state"`` the filter stays
+linear and exact.
 """
 
 from __future__ import annotations
@@ -173,6 +189,26 @@ class KalmanASAMI(StreamingEstimator):
         ``"prior"`` leaves the gauge to the prior alone (the sensor
         coefficients all free, prior mean the pinned model): it collapses,
         and is there to show that.
+    measurement : {"reading", "state"}
+        ``"state"``: the linear pseudo-measurement 0 = S(obs) - W + e for
+        every observation (the filter is then the exact recursive solution of
+        a weighted least-squares problem). ``"reading"`` (default): the same
+        until the switch, then the reading itself, obs = S^{-1}(W) + n,
+        linearised about the predicted reading (an extended Kalman update;
+        see the module docstring): the noise is where it arises, in the
+        reading, which removes the errors-in-variables bias of regressing the
+        state on a noisy reading.
+    reading_noise : float or None
+        Standard deviation of a reading, in the reading's units. Default:
+        estimated as the run goes from triples of consecutive readings
+        (:class:`ReadingNoise`).
+    switch_ratio : float
+        The reading measurement starts once the predicted reading's standard
+        deviation falls below ``switch_ratio`` times the reading noise: the
+        linearisation point is then better known than a reading tells.
+    gate : float
+        A reading update whose innovation exceeds ``gate`` standard
+        deviations falls back to the pseudo-measurement.
     snapshot_interval : float
         Seconds between model snapshots in the history.
 
@@ -188,6 +224,8 @@ class KalmanASAMI(StreamingEstimator):
         ``innovation_variance``).
     filter : filterpy.kalman.KalmanFilter
         The filter itself.
+    switch_time_ : float or None
+        When the reading measurement started (seconds since the first event).
 
     Examples
     --------
@@ -203,14 +241,18 @@ class KalmanASAMI(StreamingEstimator):
         self,
         sensor: Basis,
         action: Basis,
-        measurement_noise: float = 0.1,
-        process_noise: float = 0.002,
+        measurement_noise: float = 0.2,
+        process_noise: float = 0.01,
         coefficient_noise: float = 0.0,
         references=None,
         span: float = 1.0,
         prior_std: float = 10.0,
         a0=None,
         gauge: str = "pinned",
+        measurement: str = "reading",
+        reading_noise: float | None = None,
+        switch_ratio: float = 1.0,
+        gate: float = 4.0,
         snapshot_interval: float = 10.0,
     ):
         self.sensor = sensor
@@ -223,6 +265,10 @@ class KalmanASAMI(StreamingEstimator):
         self.prior_std = prior_std
         self.a0 = a0
         self.gauge = gauge
+        self.measurement = measurement
+        self.reading_noise = reading_noise
+        self.switch_ratio = switch_ratio
+        self.gate = gate
         self.snapshot_interval = snapshot_interval
         self._started = False
 
@@ -237,6 +283,14 @@ class KalmanASAMI(StreamingEstimator):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be nonnegative and finite, got {value!r}")
+        if self.measurement not in ("reading", "state"):
+            raise ValueError(f"measurement must be 'reading' or 'state', got {self.measurement!r}")
+        if self.reading_noise is not None and not (math.isfinite(self.reading_noise) and self.reading_noise > 0):
+            raise ValueError(f"reading_noise must be positive, got {self.reading_noise!r}")
+        for name in ("switch_ratio", "gate"):
+            value = getattr(self, name)
+            if not value > 0:
+                raise ValueError(f"{name} must be positive, got {value!r}")
         if self.gauge not in ("pinned", "prior"):
             raise ValueError(f"gauge must be 'pinned' or 'prior', got {self.gauge!r}")
         sensor, action = resolve_bases(self.sensor, self.action, observation_domain, command_domain)
@@ -271,7 +325,13 @@ class KalmanASAMI(StreamingEstimator):
         variances[self._ia] = a_std**2
         kf.P = np.diag(variances)
         kf.R = np.array([[self.measurement_noise**2]])
+        self._r_state = kf.R.copy()
         self.filter = kf
+        self._noise = ReadingNoise()
+        self.switch_time_ = None
+        width = sensor.domain[1] - sensor.domain[0]
+        self._eps = 1e-6 * width
+        self._secant = self.span / (self.references_[1] - self.references_[0])
         self._eye = np.eye(dim)
         self._integrand = None
         self._t0 = self._t = None
@@ -285,37 +345,113 @@ class KalmanASAMI(StreamingEstimator):
         if not math.isfinite(command):
             raise ValueError(f"command must be finite, got {command!r}")
         self._predict(t)
+        self._noise.break_run()  # a new command may change the velocity: no triple across it
         g = np.empty(self._action_basis.n_features + 1)
         g[0] = 1.0
         g[1:] = _feature_row(self._action_basis, command)
         self._integrand = g
 
     def on_observation(self, t: float, observation: float) -> None:
-        """A reading at time ``t``: predict to ``t``, then the pseudo-measurement update."""
+        """A reading at time ``t``: predict to ``t``, then the measurement update."""
         observation = float(observation)
         if not math.isfinite(observation):
             raise ValueError(f"observation must be finite, got {observation!r}")
         self._predict(t)
+        self._noise.add(t, observation)
         kf = self.filter
-        psi = np.empty(self._sensor_basis.n_features + 1)
-        psi[0] = 1.0
-        psi[1:] = _feature_row(self._sensor_basis, observation)
-        h = np.zeros((1, kf.dim_x))
-        h[0, 0] = -1.0  # -W
-        h[0, self._iu] = psi @ self._s_null  # + psi . N u
-        z = np.array([[-(psi @ self._s_offset)]])  # = -psi . s_p
         w_pred = float(kf.x[0, 0])
-        s_pred = float(psi @ self._s_offset + h[0, self._iu] @ kf.x[self._iu, 0])
-        kf.update(z, H=h)
+        s = self._s_offset + self._s_null @ kf.x[self._iu, 0]
+        psi = self._sensor_row(observation)
+        s_pred = float(psi @ s)
+        used_reading = self.measurement == "reading" and self._reading_update(observation, s)
+        if not used_reading:
+            self._state_update(psi)
         rel = t - self._t0
         self.history.record(rel, w_pred, s_pred)
         self.history.record_posterior(
-            float(kf.x[0, 0]), math.sqrt(max(kf.P[0, 0], 0.0)), float(kf.y[0, 0]), float(kf.S[0, 0])
+            float(kf.x[0, 0]), math.sqrt(max(kf.P[0, 0], 0.0)), float(kf.y[0, 0]), float(kf.S[0, 0]), used_reading
         )
         if rel >= self._next_snapshot:
             self.history.snapshots.append(Snapshot(rel, self.sensor_model, self.action_model))
             while self._next_snapshot <= rel:
                 self._next_snapshot += self.snapshot_interval
+
+    def _sensor_row(self, observation: float) -> np.ndarray:
+        psi = np.empty(self._sensor_basis.n_features + 1)
+        psi[0] = 1.0
+        psi[1:] = _feature_row(self._sensor_basis, observation)
+        return psi
+
+    def _state_update(self, psi: np.ndarray) -> None:
+        """The linear pseudo-measurement 0 = S(obs) - W + e, e ~ N(0, r)."""
+        kf = self.filter
+        h = np.zeros((1, kf.dim_x))
+        h[0, 0] = -1.0  # -W
+        h[0, self._iu] = psi @ self._s_null  # + psi . N u
+        z = np.array([[-(psi @ self._s_offset)]])  # = -psi . s_p
+        kf.update(z, R=self._r_state, H=h)
+
+    def _reading_update(self, observation: float, s: np.ndarray) -> bool:
+        """The reading itself as the measurement: obs = S^{-1}(W) + n, n ~ N(0, sigma_o**2), linearised.
+
+        By the implicit function theorem on S(o(W, s); s) = W, the predicted
+        reading o_hat = S^{-1}(W_hat) moves by dW / S'(o_hat) with W and by
+        -[1, psi(o_hat)] ds / S'(o_hat) with the sensor coefficients. The
+        features are evaluated at o_hat, not at the noisy reading, which is
+        what removes the errors-in-variables bias of the pseudo-measurement.
+        Returns False (and updates nothing) where it does not apply: no
+        reading-noise estimate yet, no inverse of S near the reading, S not
+        monotonic there, a prediction still less certain than the reading
+        (before the switch), or an innovation beyond ``gate`` sigmas.
+        """
+        sigma = self.reading_noise if self.reading_noise is not None else self._noise.std()
+        if not sigma > 0:
+            return False
+        kf = self.filter
+        o_hat = self._invert(s, float(kf.x[0, 0]), observation)
+        if o_hat is None:
+            return False
+        slope = self._slope(s, o_hat)
+        if slope * self._secant <= 0:  # not monotonic like the pinned secant: no unique inverse
+            return False
+        row = self._sensor_row(o_hat)
+        h = np.zeros((1, kf.dim_x))
+        h[0, 0] = 1.0 / slope  # d o_hat / dW
+        h[0, self._iu] = -(row @ self._s_null) / slope  # d o_hat / du
+        predicted_var = float(h[0] @ kf.P @ h[0])
+        if self.switch_time_ is None:
+            if math.sqrt(predicted_var) >= self.switch_ratio * sigma:
+                return False
+            self.switch_time_ = self._t - self._t0
+        innovation = observation - o_hat
+        if innovation * innovation > self.gate**2 * (predicted_var + sigma * sigma):
+            return False
+        # filterpy computes y = z - H x: pass z = y + H x so that y is the nonlinear innovation
+        z = np.array([[innovation + float(h[0] @ kf.x[:, 0])]])
+        kf.update(z, R=np.array([[sigma * sigma]]), H=h)
+        return True
+
+    def _slope(self, s: np.ndarray, o: float) -> float:
+        """S'(o) by a central difference (exact to rounding for polynomials)."""
+        eps = self._eps
+        return float((self._sensor_row(o + eps) - self._sensor_row(o - eps)) @ s) / (2.0 * eps)
+
+    def _invert(self, s: np.ndarray, w: float, start: float):
+        """o with S(o) = w by Newton's method from the reading; None if it fails or leaves the domain."""
+        low, high = self._sensor_basis.domain
+        width = high - low
+        o = start
+        for _ in range(12):
+            slope = self._slope(s, o)
+            if slope == 0.0:
+                return None
+            step = (float(self._sensor_row(o) @ s) - w) / slope
+            o -= step
+            if not (low - 0.5 * width < o < high + 0.5 * width):
+                return None
+            if abs(step) < 1e-10 * width:
+                return o
+        return None
 
     # ---- models ----------------------------------------------------------
     @property
@@ -376,18 +512,62 @@ class KalmanASAMI(StreamingEstimator):
         )
 
 
+class ReadingNoise:
+    """Running estimate of the reading noise from triples of consecutive readings under one command.
+
+    For readings (t_0, o_0), (t_1, o_1), (t_2, o_2) the residual of o_1 from the
+    straight line through the other two, e = o_1 - (alpha o_0 + beta o_2) with
+    alpha = (t_2 - t_1) / (t_2 - t_0), beta = (t_1 - t_0) / (t_2 - t_0), is free of
+    any state moving at constant speed and has variance sigma**2 (1 + alpha**2 +
+    beta**2) for independent noise of variance sigma**2. The estimate is the mean
+    of e**2 / (1 + alpha**2 + beta**2) (it includes quantisation). Triples never
+    span a command change. Fewer than ``minimum`` triples give no estimate (NaN).
+    """
+
+    def __init__(self, minimum: int = 20):
+        self.minimum = minimum
+        self.count = 0
+        self._sum = 0.0
+        self._last: list[tuple[float, float]] = []
+
+    def break_run(self) -> None:
+        self._last = []
+
+    def add(self, t: float, o: float) -> None:
+        self._last.append((t, o))
+        if len(self._last) > 3:
+            self._last.pop(0)
+        if len(self._last) == 3:
+            (t0, o0), (t1, o1), (t2, o2) = self._last
+            if t2 > t0:
+                alpha, beta = (t2 - t1) / (t2 - t0), (t1 - t0) / (t2 - t0)
+                e = o1 - (alpha * o0 + beta * o2)
+                self._sum += e * e / (1.0 + alpha * alpha + beta * beta)
+                self.count += 1
+
+    def std(self) -> float:
+        return math.sqrt(self._sum / self.count) if self.count >= self.minimum else math.nan
+
+
 class KalmanHistory(History):
     """History with the filter's posterior state, its std, and the innovations."""
 
     def __init__(self):
         super().__init__()
         self._state, self._state_std, self._innovation, self._innovation_var = [], [], [], []
+        self._reading = []
 
-    def record_posterior(self, state, state_std, innovation, innovation_variance):
+    def record_posterior(self, state, state_std, innovation, innovation_variance, reading_update=False):
         self._state.append(state)
         self._state_std.append(state_std)
         self._innovation.append(innovation)
         self._innovation_var.append(innovation_variance)
+        self._reading.append(reading_update)
+
+    @property
+    def reading_update(self) -> np.ndarray:
+        """Whether each observation used the reading measurement (else the pseudo-measurement)."""
+        return np.array(self._reading, dtype=bool)
 
     @property
     def state(self) -> np.ndarray:
