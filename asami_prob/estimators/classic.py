@@ -32,6 +32,7 @@ import numpy as np
 from ..models.bases import Basis
 from ..models.regressions import LinearModel, _feature_row
 from ..models.least_squares import WeightedLeastSquares
+from ..models.selection import selection_for
 from .base import History, Snapshot, StreamingEstimator, resolve_bases
 
 __all__ = ["ClassicASAMI", "starting_action_model"]
@@ -151,6 +152,9 @@ class ClassicASAMI(StreamingEstimator):
         # S_t: direct regression; A_t: integrated regression (features [1, phi(c)] integrated)
         self._s_learner = WeightedLeastSquares(self._sensor_basis.n_features, self.gamma)
         self._a_learner = WeightedLeastSquares(self._action_basis.n_features + 1, self.gamma)
+        # which leading features each regression uses (all, unless the basis selects its degree)
+        self._s_select = selection_for(self._sensor_basis, self._s_learner, integrated=False)
+        self._a_select = selection_for(self._action_basis, self._a_learner, integrated=True)
         self._integrals = np.zeros(self._action_basis.n_features + 1)
         self._integrand = None  # [1, phi(C)] for the held command
         self._command = math.nan
@@ -176,6 +180,7 @@ class ClassicASAMI(StreamingEstimator):
         self._integrand = g
         self._a0_velocity = self._a0(command)
         self._learned_velocity = None
+        self._a_select.new_command()
 
     def on_observation(self, t: float, observation: float) -> None:
         """The robot reads ``observation`` at time ``t``: one pass of Algorithm 1's observation branch."""
@@ -191,8 +196,10 @@ class ClassicASAMI(StreamingEstimator):
             w_s = self._sensor_value(phi)  # W_s <- S_t(obs)
             action_target, self._w_a = self._combine(self._w_a, w_s)
             self._a_learner.update(self._integrals, action_target)  # UPDATE A_t with (t, W_s), Eq. 3
+            self._a_select.observe(rel, observation, action_target)
             self._learned_velocity = None
         self._s_learner.update(phi, self._w_a)  # UPDATE S_t with (obs, W_a)
+        self._s_select.observe(rel, observation, self._w_a)
         self.history.record(rel, w_a_before, w_s)
         if rel >= self._next_snapshot:
             self.history.snapshots.append(Snapshot(rel, self._sensor_or_none(), self._action_or_none()))
@@ -216,8 +223,8 @@ class ClassicASAMI(StreamingEstimator):
         self._require_started()
         if not self._s_learner.n_updates:
             raise ValueError("no sensor model yet: no observation has been seen")
-        alpha, beta = self._s_learner.solve()
-        return LinearModel(self._sensor_basis, alpha, beta)
+        alpha, beta = self._s_learner.solve(self._s_select.n_active)
+        return LinearModel(self._s_select.model_basis, alpha, beta)
 
     @property
     def action_model(self) -> LinearModel:
@@ -227,8 +234,8 @@ class ClassicASAMI(StreamingEstimator):
             raise ValueError(
                 f"no action model yet: it is learned from observations after t_start = {self.t_start} s"
             )
-        _, a = self._a_learner.solve()
-        return LinearModel(self._action_basis, a[0], a[1:])
+        _, a = self._a_learner.solve(self._a_select.n_active)
+        return LinearModel(self._a_select.model_basis, a[0], a[1:])
 
     # ---- internals -------------------------------------------------------
     def _require_started(self):
@@ -236,18 +243,25 @@ class ClassicASAMI(StreamingEstimator):
             raise ValueError("the estimator has not been started: call fit(log) or reset()")
 
     def _sensor_value(self, phi) -> float:
-        alpha, beta = self._s_learner._solved()
+        alpha, beta = self._s_learner._solved(self._s_select.n_active)
         total = alpha
-        for p, b in zip(phi, beta):
+        for p, b in zip(phi, beta.tolist()):  # zip stops at the active features
             total += b * p
         return total
+
+    @property
+    def degree_changes(self) -> dict[str, list[tuple[float, int]]]:
+        """(time, new degree) of each change, per model, for bases that select their degree."""
+        self._require_started()
+        return {"sensor": list(self._s_select.changes), "action": list(self._a_select.changes)}
 
     def _velocity(self) -> float:
         """A_t(C), the learned velocity of the held command (solved once per change of A_t)."""
         if self._learned_velocity is None:
             if self._a_learner.n_updates:
-                _, a = self._a_learner._solved()
-                self._learned_velocity = float(self._integrand @ a)
+                k = self._a_select.n_active
+                _, a = self._a_learner._solved(k)
+                self._learned_velocity = float(self._integrand[:k] @ a)
             else:
                 self._learned_velocity = self._a0_velocity  # nothing learned: A_t = A_0
         return self._learned_velocity

@@ -98,13 +98,17 @@ def sensor_from_constant_action(log, basis: Basis, gamma: float = 1.0) -> Linear
 
 def sensor_from_action(log, basis: Basis, action_model, gamma: float = 1.0) -> LinearModel:
     """A sensor model trained on the state integrated from an action model (Section 3.2)."""
+    return _sensor_regression_from_action(log, basis, action_model, gamma).model()
+
+
+def _sensor_regression_from_action(log, basis, action_model, gamma) -> DirectRegression:
     events = _events(log)
-    _, w_a = state_from_action(events, action_model)
+    t, w_a = state_from_action(events, action_model)
     _, obs = _observed(events)
     regression = DirectRegression(resolve_domain(basis, obs, "observation"), gamma)
-    for x, y in zip(obs.tolist(), w_a.tolist()):
-        regression.update(x, y)
-    return regression.model()
+    for ti, x, y in zip((t - events.t[0]).tolist(), obs.tolist(), w_a.tolist()):
+        regression.update(x, y, t=ti)
+    return regression
 
 
 def action_from_sensor(log, basis: Basis, sensor_model, gamma: float = 1.0) -> LinearModel:

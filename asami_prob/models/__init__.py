@@ -1,6 +1,6 @@
 """Linear-in-parameters function approximators: bases, the incremental learner, the two regressions.
 
-Public names: :class:`Basis` (the protocol), :class:`Polynomial`, :class:`RBF`,
+Public names: :class:`Basis` (the protocol), :class:`Polynomial`, :class:`RBF`, :class:`AutoPolynomial`,
 :class:`WeightedLeastSquares`, :class:`DirectRegression`,
 :class:`IntegratedRegression`, :class:`LinearModel`, :func:`integrated_features`.
 """
@@ -8,11 +8,14 @@ Public names: :class:`Basis` (the protocol), :class:`Polynomial`, :class:`RBF`,
 from .bases import RBF, Basis, Polynomial, check_domain, resolve_domain
 from .least_squares import WeightedLeastSquares
 from .regressions import DirectRegression, IntegratedRegression, LinearModel, integrated_features
+from .selection import AutoPolynomial, DegreeSelector
 
 __all__ = [
     "Basis",
     "Polynomial",
     "RBF",
+    "AutoPolynomial",
+    "DegreeSelector",
     "WeightedLeastSquares",
     "DirectRegression",
     "IntegratedRegression",

@@ -135,8 +135,16 @@ class WeightedLeastSquares:
         """M^T D M of Eq. 4, shape (p, p)."""
         return self._comoment[:-1, :-1].copy()
 
-    def solve(self) -> tuple[float, np.ndarray]:
+    def solve(self, n_active: int | None = None) -> tuple[float, np.ndarray]:
         """The coefficients of Eq. 4: ``(alpha, beta)``.
+
+        Parameters
+        ----------
+        n_active : int, optional
+            Fit only the first ``n_active`` features (default: all). The
+            running sums of a fit on the leading features are the leading
+            blocks of the full ones, so one learner serves every prefix of its
+            features (automatic degree selection uses this).
 
         With fewer distinct points than unknowns the normal matrix is
         singular; the minimum-norm beta is returned then (``lstsq``, singular
@@ -148,18 +156,24 @@ class WeightedLeastSquares:
         Raises
         ------
         ValueError
-            Before the first update.
+            Before the first update, or for ``n_active`` outside 1..n_features.
         """
-        alpha, beta = self._solved()
+        alpha, beta = self._solved(n_active)
         return alpha, beta.copy()
 
-    def _solved(self) -> tuple[float, np.ndarray]:
+    def _solved(self, n_active: int | None = None) -> tuple[float, np.ndarray]:
         """Like :meth:`solve`, cached until the next update; the array is not to be modified."""
+        k = self.n_features if n_active is None else n_active
         if self._solution is None:
+            self._solution = {}
+        cached = self._solution.get(k)
+        if cached is None:
             if self.n_updates == 0:
                 raise ValueError("no data: update the learner before solving")
-            mtm = self._comoment[:-1, :-1]
-            mty = self._comoment[:-1, -1]
+            if not 1 <= k <= self.n_features:
+                raise ValueError(f"n_active must lie in 1..{self.n_features}, got {k}")
+            mtm = self._comoment[:k, :k]
+            mty = self._comoment[:k, -1]
             # Eq. 4, beta = (M^T D M)^-1 M^T D Y, by Cholesky (M^T D M is symmetric
             # positive semi-definite; LAPACK's dposv directly, numpy's solve costs 4x more here)
             factor, beta, info = _cholesky_solve(mtm, mty)
@@ -167,13 +181,14 @@ class WeightedLeastSquares:
                 # singular, or nearly: fewer distinct points than unknowns
                 beta = np.linalg.lstsq(mtm, mty, rcond=_RCOND)[0]
             # Eq. 4, alpha = (1/N) sum_k D_kk (y_k - v_k . beta) = ybar - vbar . beta
-            alpha = float(self._mean[-1] - self._mean[:-1] @ beta)
-            self._solution = (alpha, beta)
-        return self._solution
+            alpha = float(self._mean[-1] - self._mean[:k] @ beta)
+            cached = self._solution[k] = (alpha, beta)
+        return cached
 
-    def residual_sum_of_squares(self) -> float:
-        """sum_k D_kk (y_k - alpha - v_k . beta)**2 at the current solution."""
-        alpha, beta = self._solved()
+    def residual_sum_of_squares(self, n_active: int | None = None) -> float:
+        """sum_k D_kk (y_k - alpha - v_k . beta)**2 at the current solution (on the leading features)."""
+        k = self.n_features if n_active is None else n_active
+        alpha, beta = self._solved(k)
         c = self._comoment
-        rss = c[-1, -1] - 2.0 * beta @ c[:-1, -1] + beta @ c[:-1, :-1] @ beta
+        rss = c[-1, -1] - 2.0 * beta @ c[:k, -1] + beta @ c[:k, :k] @ beta
         return float(max(rss, 0.0))

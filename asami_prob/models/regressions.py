@@ -28,6 +28,7 @@ import numpy as np
 
 from .bases import Basis, _require_domain
 from .least_squares import WeightedLeastSquares
+from .selection import selection_for
 
 __all__ = ["LinearModel", "DirectRegression", "IntegratedRegression", "integrated_features"]
 
@@ -111,15 +112,17 @@ class DirectRegression:
         _require_domain(basis)
         self.basis = basis
         self.learner = WeightedLeastSquares(basis.n_features, gamma)
+        self.selection = selection_for(basis, self.learner, integrated=False)
 
-    def update(self, x: float, target: float, weight: float = 1.0) -> None:
-        """Add the point (x, target)."""
+    def update(self, x: float, target: float, weight: float = 1.0, t: float | None = None) -> None:
+        """Add the point (x, target); ``t`` (default: the point's index) dates any change of degree."""
         self.learner.update(_feature_row(self.basis, x), target, weight)
+        self.selection.observe(self.learner.n_updates if t is None else t, x, target)
 
     def model(self) -> LinearModel:
-        """The current fit as a :class:`LinearModel` (Eq. 4)."""
-        alpha, beta = self.learner.solve()
-        return LinearModel(self.basis, alpha, beta)
+        """The current fit as a :class:`LinearModel` (Eq. 4), at the selected degree."""
+        alpha, beta = self.learner.solve(self.selection.n_active)
+        return LinearModel(self.selection.model_basis, alpha, beta)
 
 
 def integrated_features(basis: Basis, t, command, t_eval) -> np.ndarray:
@@ -201,7 +204,9 @@ class IntegratedRegression:
         _require_domain(basis)
         self.basis = basis
         self.learner = WeightedLeastSquares(basis.n_features + 1, gamma)
+        self.selection = selection_for(basis, self.learner, integrated=True)
         self.integrals = np.zeros(basis.n_features + 1)
+        self.time = 0.0  # seconds integrated so far
         self._integrand = None
 
     def set_command(self, command: float) -> None:
@@ -210,6 +215,7 @@ class IntegratedRegression:
         g[0] = 1.0
         g[1:] = _feature_row(self.basis, command)
         self._integrand = g
+        self.selection.new_command()
 
     @property
     def holding_command(self) -> bool:
@@ -223,16 +229,18 @@ class IntegratedRegression:
         if self._integrand is None:
             raise ValueError("no command is held yet: call set_command first")
         self.integrals += dt * self._integrand
+        self.time += dt
 
     def update(self, target: float, weight: float = 1.0) -> None:
         """Add the point (integrals now, target)."""
         self.learner.update(self.integrals, target, weight)
+        self.selection.observe(self.time, math.nan, target)
 
     def model(self) -> LinearModel:
-        """The action model A(c) = a_0 + sum_j a_j phi_j(c) of the current fit."""
-        _, a = self.learner.solve()
-        return LinearModel(self.basis, a[0], a[1:])
+        """The action model A(c) = a_0 + sum_j a_j phi_j(c) of the current fit, at the selected degree."""
+        _, a = self.learner.solve(self.selection.n_active)
+        return LinearModel(self.selection.model_basis, a[0], a[1:])
 
     def initial_state(self) -> float:
         """The fitted W(0), the intercept of Eq. 3."""
-        return self.learner.solve()[0]
+        return self.learner.solve(self.selection.n_active)[0]
