@@ -8,8 +8,8 @@ calibrate DOMAIN
     Print the simulator's calibration figures beside the paper's.
 table1 [--trials 15] [--seed 0] [--json PATH] [--jobs 1]
     Reproduce the paper's Table 1 with classic ASAMI.
-compare [--trials 15] [--seed 0] [--json PATH] [--jobs 1]
-    Classic, Kalman and scalar-fused ASAMI on identical logs.
+compare [--trials 15] [--seed 0] [--json PATH] [--jobs 1] [--backend polynomial auto rbf]
+    Classic, Kalman and scalar-fused ASAMI on identical logs, per model backend.
 """
 
 from __future__ import annotations
@@ -97,13 +97,19 @@ def _executor_map(jobs: int):
 
 
 def _compare(args) -> int:
-    from .experiments.compare import format_compare, run_compare, to_json
+    from .experiments.compare import format_backend_table, format_compare, run_compare, write_compare_json
 
+    comparisons = []
     with _executor_map(args.jobs) as map_fn:
-        comparison = run_compare(args.trials, args.seed, map_fn=map_fn)
-    print(format_compare(comparison))
+        for backend in args.backend:
+            comparison = run_compare(args.trials, args.seed, map_fn=map_fn, backend=backend)
+            print(format_compare(comparison))
+            print()
+            comparisons.append(comparison)
+    if len(comparisons) > 1:
+        print(format_backend_table(comparisons))
     if args.json:
-        to_json(comparison, args.json)
+        write_compare_json(comparisons, args.json)
         print(f"wrote {args.json}")
     return 0
 
@@ -138,6 +144,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
     p.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
     p.add_argument("--jobs", type=_positive_int, default=1, help="worker processes (default 1)")
+    p.add_argument(
+        "--backend",
+        nargs="+",
+        default=["polynomial"],
+        choices=["polynomial", "auto", "rbf"],
+        help="model backends: polynomial (cubic sensor, quartic action), auto (AutoPolynomial up to "
+        "degree 7), rbf (4 centres each); several give a table of estimator by backend",
+    )
     p.set_defaults(run=_compare)
     return parser
 

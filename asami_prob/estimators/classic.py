@@ -180,7 +180,7 @@ class ClassicASAMI(StreamingEstimator):
         self._integrand = g
         self._a0_velocity = self._a0(command)
         self._learned_velocity = None
-        self._a_select.new_command()
+        self._a_select.new_command(self._t - self._t0, command)
 
     def on_observation(self, t: float, observation: float) -> None:
         """The robot reads ``observation`` at time ``t``: one pass of Algorithm 1's observation branch."""

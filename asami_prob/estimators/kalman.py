@@ -70,9 +70,15 @@ from filterpy.kalman import KalmanFilter
 from scipy.linalg import null_space
 
 from ..models.bases import Basis
+from ..models.least_squares import WeightedLeastSquares
 from ..models.regressions import LinearModel, _feature_row
+from ..models.selection import selection_for
 from .base import History, Snapshot, StreamingEstimator, resolve_bases
 from .classic import starting_action_model
+
+#: Forgetting factor of the side regressions that degree selection tests (as classic ASAMI's):
+#: the filter's early state estimates, made before the models are known, fade from the test.
+SIDE_GAMMA = 0.999
 
 __all__ = ["KalmanASAMI", "GaussianLinearModel", "pin_sensor", "default_references"]
 
@@ -112,6 +118,14 @@ class GaussianLinearModel(LinearModel):
         g = np.column_stack([np.ones(flat.size), self.basis.features(flat)])
         var = np.einsum("ij,jk,ik->i", g, self.covariance, g)
         return np.sqrt(np.maximum(var, 0.0)).reshape(x.shape)
+
+
+def _integrand(basis: Basis, command: float) -> np.ndarray:
+    """[1, phi(command)]: the rate at which the action features integrate under a held command."""
+    g = np.empty(basis.n_features + 1)
+    g[0] = 1.0
+    g[1:] = _feature_row(basis, command)
+    return g
 
 
 def default_references(observation_domain) -> tuple[float, float]:
@@ -294,24 +308,28 @@ class KalmanASAMI(StreamingEstimator):
         if self.gauge not in ("pinned", "prior"):
             raise ValueError(f"gauge must be 'pinned' or 'prior', got {self.gauge!r}")
         sensor, action = resolve_bases(self.sensor, self.action, observation_domain, command_domain)
-        self._sensor_basis, self._action_basis = sensor, action
         references = self.references if self.references is not None else default_references(sensor.domain)
-        offset, null = pin_sensor(sensor, references, self.span)
         self.references_ = tuple(float(o) for o in references)
-        n_s, n_a = sensor.n_features + 1, action.n_features + 1
-        if self.gauge == "pinned":
-            self._s_offset, self._s_null = offset, null  # s = s_p + N u
-            u_mean = np.zeros(null.shape[1])
-        else:  # the prior alone holds the gauge: s = u, starting at the pinned model
-            self._s_offset, self._s_null = np.zeros(n_s), np.eye(n_s)
-            u_mean = offset
-        n_u = self._s_null.shape[1]
-        self._iu = slice(1, 1 + n_u)
-        self._ia = slice(1 + n_u, 1 + n_u + n_a)
-        dim = 1 + n_u + n_a
+        # degree selection (AutoPolynomial): side regressions of the posterior state, as in the
+        # classic estimator, hold the running sums the selectors test; the filter's state grows
+        # or shrinks when a selected degree changes
+        self._adaptive = hasattr(sensor, "selector") or hasattr(action, "selector")
+        if self._adaptive:
+            self._s_side = WeightedLeastSquares(sensor.n_features, SIDE_GAMMA)
+            self._a_side = WeightedLeastSquares(action.n_features + 1, SIDE_GAMMA)
+            self._s_select = selection_for(sensor, self._s_side, integrated=False)
+            self._a_select = selection_for(action, self._a_side, integrated=True)
+            self._sensor_spec, self._action_spec = sensor, action
+            self._side_integrals = np.zeros(action.n_features + 1)
+            self._side_integrand = None
+            sensor, action = self._s_select.model_basis, self._a_select.model_basis
+        self._sensor_basis, self._action_basis = sensor, action
+        self._layout(sensor, action)
+        dim = 1 + self._n_u + action.n_features + 1
         kf = KalmanFilter(dim_x=dim, dim_z=1)
         x = np.zeros(dim)
-        x[self._iu] = u_mean
+        x[self._iu] = self._u_prior_mean
+        n_a = action.n_features + 1
         a_std = self.prior_std
         if self.a0 is not None:
             a0 = starting_action_model(self.a0)
@@ -329,11 +347,12 @@ class KalmanASAMI(StreamingEstimator):
         self.filter = kf
         self._noise = ReadingNoise()
         self.switch_time_ = None
-        width = sensor.domain[1] - sensor.domain[0]
+        width = self._sensor_basis.domain[1] - self._sensor_basis.domain[0]
         self._eps = 1e-6 * width
         self._secant = self.span / (self.references_[1] - self.references_[0])
         self._eye = np.eye(dim)
         self._integrand = None
+        self._command = math.nan
         self._t0 = self._t = None
         self._next_snapshot = 0.0
         self.history = KalmanHistory()
@@ -346,10 +365,12 @@ class KalmanASAMI(StreamingEstimator):
             raise ValueError(f"command must be finite, got {command!r}")
         self._predict(t)
         self._noise.break_run()  # a new command may change the velocity: no triple across it
-        g = np.empty(self._action_basis.n_features + 1)
-        g[0] = 1.0
-        g[1:] = _feature_row(self._action_basis, command)
-        self._integrand = g
+        self._command = command
+        self._integrand = _integrand(self._action_basis, command)
+        if self._adaptive:
+            self._side_integrand = _integrand(self._action_spec, command)
+            if self._a_select.new_command(self._t - self._t0, command):
+                self._resize(self._s_select.model_basis, self._a_select.model_basis)
 
     def on_observation(self, t: float, observation: float) -> None:
         """A reading at time ``t``: predict to ``t``, then the measurement update."""
@@ -360,6 +381,7 @@ class KalmanASAMI(StreamingEstimator):
         self._noise.add(t, observation)
         kf = self.filter
         w_pred = float(kf.x[0, 0])
+        w_pred_std = math.sqrt(max(kf.P[0, 0], 0.0))
         s = self._s_offset + self._s_null @ kf.x[self._iu, 0]
         psi = self._sensor_row(observation)
         s_pred = float(psi @ s)
@@ -371,6 +393,10 @@ class KalmanASAMI(StreamingEstimator):
         self.history.record_posterior(
             float(kf.x[0, 0]), math.sqrt(max(kf.P[0, 0], 0.0)), float(kf.y[0, 0]), float(kf.S[0, 0]), used_reading
         )
+        if self._adaptive and w_pred_std < self.measurement_noise:
+            # only once the state is predicted better than one measurement tells: before that
+            # the predictions carry the prior, not the data, and would swamp the test
+            self._select_degrees(rel, observation, w_pred, s_pred)
         if rel >= self._next_snapshot:
             self.history.snapshots.append(Snapshot(rel, self.sensor_model, self.action_model))
             while self._next_snapshot <= rel:
@@ -453,6 +479,87 @@ class KalmanASAMI(StreamingEstimator):
                 return o
         return None
 
+    # ---- the state's layout, and degree selection ------------------------
+    def _layout(self, sensor: Basis, action: Basis) -> None:
+        """Index ranges of x = [W, u, a] and the sensor's re-parametrisation s = s_p + N u."""
+        offset, null = pin_sensor(sensor, self.references_, self.span)
+        n_s, n_a = sensor.n_features + 1, action.n_features + 1
+        if self.gauge == "pinned":
+            self._s_offset, self._s_null = offset, null  # s = s_p + N u
+            self._u_prior_mean = np.zeros(null.shape[1])
+        else:  # the prior alone holds the gauge: s = u, starting at the pinned model
+            self._s_offset, self._s_null = np.zeros(n_s), np.eye(n_s)
+            self._u_prior_mean = offset
+        self._n_u = self._s_null.shape[1]
+        self._iu = slice(1, 1 + self._n_u)
+        self._ia = slice(1 + self._n_u, 1 + self._n_u + n_a)
+
+    def _select_degrees(self, rel: float, observation: float, w_pred: float, s_pred: float) -> None:
+        """Feed the side regressions; resize the filter if a degree changed.
+
+        As in classic ASAMI each model is judged by the other's information:
+        the sensor side regression takes the state predicted before this
+        reading (action-based), the action side regression the sensor model's
+        reading of it.
+        """
+        self._s_side.update(_feature_row(self._sensor_spec, observation), w_pred)
+        changed = self._s_select.observe(rel, observation, w_pred)
+        self._a_side.update(self._side_integrals, s_pred)
+        changed = self._a_select.observe(rel, math.nan, s_pred) or changed
+        if changed:
+            self._resize(self._s_select.model_basis, self._a_select.model_basis)
+
+    def _resize(self, sensor: Basis, action: Basis) -> None:
+        """Carry the posterior over to new sensor and action bases (nested polynomials).
+
+        With z = [W, s, a] = M x + m the explicit coefficients, kept entries
+        carry over, new coefficients get the broad prior N(0, prior_std**2)
+        independent of the rest, dropped ones are marginalised out, and the
+        sensor coefficients are projected onto the new pinned constraints:
+        u' = N'^T (s' - s_p').
+        """
+        kf = self.filter
+        old_ns, old_na = self._sensor_basis.n_features + 1, self._action_basis.n_features + 1
+        m_old = np.zeros((1 + old_ns + old_na, kf.dim_x))
+        m_old[0, 0] = 1.0
+        m_old[1 : 1 + old_ns, self._iu] = self._s_null
+        m_old[1 + old_ns :, self._ia] = np.eye(old_na)
+        z_mean = m_old @ kf.x[:, 0]
+        z_mean[1 : 1 + old_ns] += self._s_offset
+        z_cov = m_old @ kf.P @ m_old.T
+        new_ns, new_na = sensor.n_features + 1, action.n_features + 1
+        keep = [0] + [1 + i for i in range(min(old_ns, new_ns))] + [1 + old_ns + i for i in range(min(old_na, new_na))]
+        slots = [0] + [1 + i for i in range(min(old_ns, new_ns))] + [1 + new_ns + i for i in range(min(old_na, new_na))]
+        n_z = 1 + new_ns + new_na
+        mean = np.zeros(n_z)
+        cov = np.eye(n_z) * self.prior_std**2  # new coefficients: the broad prior
+        mean[slots] = z_mean[keep]
+        cov[np.ix_(slots, slots)] = z_cov[np.ix_(keep, keep)]
+        self._sensor_basis, self._action_basis = sensor, action
+        self._layout(sensor, action)
+        dim = 1 + self._n_u + new_na
+        g = np.zeros((dim, n_z))
+        g[0, 0] = 1.0
+        g[self._iu, 1 : 1 + new_ns] = self._s_null.T
+        g[self._ia, 1 + new_ns :] = np.eye(new_na)
+        mean[1 : 1 + new_ns] -= self._s_offset
+        new = KalmanFilter(dim_x=dim, dim_z=1)
+        new.x = (g @ mean).reshape(-1, 1)
+        new.P = g @ cov @ g.T
+        new.R = self._r_state.copy()
+        self.filter = new
+        self._eye = np.eye(dim)
+        if not math.isnan(self._command):
+            self._integrand = _integrand(action, self._command)
+
+    @property
+    def degree_changes(self) -> dict[str, list[tuple[float, int]]]:
+        """(time, new degree) of each change, per model, for bases that select their degree."""
+        self._require_started()
+        if not self._adaptive:
+            return {"sensor": [], "action": []}
+        return {"sensor": list(self._s_select.changes), "action": list(self._a_select.changes)}
+
     # ---- models ----------------------------------------------------------
     @property
     def sensor_model(self) -> GaussianLinearModel:
@@ -493,6 +600,8 @@ class KalmanASAMI(StreamingEstimator):
         if dt == 0.0:
             return
         kf = self.filter
+        if self._adaptive and self._side_integrand is not None:
+            self._side_integrals += dt * self._side_integrand
         f = self._eye.copy()
         if self._integrand is not None:
             f[0, self._ia] = dt * self._integrand  # W += dt [1, phi(c)] . a   (exact, c held)

@@ -8,8 +8,11 @@ only seeds its broad action prior.
 
 JSON form (``to_json``)::
 
-    {"protocol": {...}, "floors": {"sensor", "action"}, "units": {...},
+    {"protocol": {"trials", "seed", "domain", "backend", "sensor", "action"},
+     "floors": {"sensor", "action"}, "units": {...},
      "estimators": {NAME: {"repr": str, "conditions": [CONDITION, ...]}, ...}}
+
+and for several backends ``{"backends": {BACKEND: <the form above>, ...}}``.
 
 where each CONDITION has the form documented in
 :mod:`asami_prob.experiments.table1` (errors, successes, scale consistency,
@@ -26,11 +29,22 @@ import numpy as np
 
 from ..estimators import ClassicASAMI, KalmanASAMI, ScalarFusedASAMI
 from ..evaluation import floors
-from ..models.bases import Polynomial
+from ..models.bases import RBF, Polynomial
+from ..models.selection import AutoPolynomial
 from ..sims.aibo import Aibo
 from .protocol import Condition, condition_summary, run_protocol, write_json
 
-__all__ = ["COMPARE_CONDITIONS", "default_estimators", "run_compare", "format_compare", "to_json", "Comparison"]
+__all__ = [
+    "BACKENDS",
+    "COMPARE_CONDITIONS",
+    "default_estimators",
+    "run_compare",
+    "format_compare",
+    "format_backend_table",
+    "to_json",
+    "write_compare_json",
+    "Comparison",
+]
 
 COMPARE_CONDITIONS = (
     Condition("identity", "A0(c) = c", 150.0),
@@ -38,6 +52,15 @@ COMPARE_CONDITIONS = (
     Condition("constant", "A0(c) = 1", 150.0),
     Condition("constant", "A0(c) = 1", 300.0),
 )
+
+
+#: Backends for ``asami-prob compare --backend``: (sensor basis, action basis). The RBF pair has
+#: 4 centres each (5 coefficients with the constant, like the quartic), chosen on tuning seed 1.
+BACKENDS = {
+    "polynomial": (Polynomial(3), Polynomial(4)),
+    "auto": (AutoPolynomial(max_degree=7), AutoPolynomial(max_degree=7)),
+    "rbf": (RBF(4), RBF(4)),
+}
 
 
 def default_estimators(sensor=None, action=None) -> list[tuple[str, object]]:
@@ -59,16 +82,31 @@ class Comparison:
     estimators: dict
 
 
-def run_compare(trials: int = 15, seed: int = 0, domain=None, estimators=None, map_fn=map) -> Comparison:
-    """Run every estimator through the compare conditions on identical logs."""
+def run_compare(
+    trials: int = 15, seed: int = 0, domain=None, estimators=None, map_fn=map, backend: str = "polynomial"
+) -> Comparison:
+    """Run every estimator through the compare conditions on identical logs.
+
+    ``backend`` names a pair in :data:`BACKENDS` (used when ``estimators`` is not given).
+    """
     domain = domain if domain is not None else Aibo()
-    estimators = estimators if estimators is not None else default_estimators()
+    if estimators is None:
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown backend {backend!r}; known: {sorted(BACKENDS)}")
+        estimators = default_estimators(*BACKENDS[backend])
     runs = run_protocol(domain, estimators, COMPARE_CONDITIONS, trials, seed, map_fn)
     first = estimators[0][1]
     sensor, action = first.args[0], first.args[1]
     floor = floors(sensor, action, domain.ground_truth())
     return Comparison(
-        protocol={"trials": trials, "seed": seed, "domain": domain.name, "sensor": repr(sensor), "action": repr(action)},
+        protocol={
+            "trials": trials,
+            "seed": seed,
+            "domain": domain.name,
+            "backend": backend,
+            "sensor": repr(sensor),
+            "action": repr(action),
+        },
         floors={"sensor": floor.sensor, "action": floor.action},
         units={"sensor": domain.state_unit, "action": domain.velocity_unit},
         estimators={
@@ -128,13 +166,50 @@ def format_compare(comparison: Comparison) -> str:
     return "\n".join(lines)
 
 
+def format_backend_table(comparisons: list[Comparison], condition: int = 0) -> str:
+    """Estimator by backend for one condition (default A0(c) = c, 150 s): errors, floors, ratios, successes.
+
+    An AutoPolynomial backend's floor is that of its largest degree.
+    """
+    first = comparisons[0]
+    c0 = next(iter(first.estimators.values()))["conditions"][condition]
+    us, ua = first.units["sensor"], first.units["action"]
+    lines = [
+        f"estimator by backend, {c0['label']}, {c0['duration']:.0f} s, {first.protocol['trials']} trials, "
+        f"seed {first.protocol['seed']}",
+        f"{'estimator':<14}{'backend':<12}{'sensor (' + us + ')':<16}{'floor':>7}{'x':>6}  "
+        f"{'action (' + ua + ')':<16}{'floor':>7}{'x':>6}  {'success':<8}",
+    ]
+    for comparison in comparisons:
+        fs, fa = comparison.floors["sensor"], comparison.floors["action"]
+        for name, entry in comparison.estimators.items():
+            c = entry["conditions"][condition]
+            rs = c["sensor_ratio_to_floor"].mean if c["successes"] else math.nan
+            ra = c["action_ratio_to_floor"].mean if c["successes"] else math.nan
+            lines.append(
+                f"{name:<14}{comparison.protocol['backend']:<12}{format(c['sensor_error']):<16}{fs:>7.1f}{rs:>6.2f}  "
+                f"{format(c['action_error']):<16}{fa:>7.1f}{ra:>6.2f}  {c['successes']}/{c['trials']}"
+            )
+    return "\n".join(lines)
+
+
+def _as_dict(comparison: Comparison) -> dict:
+    return {
+        "protocol": comparison.protocol,
+        "floors": comparison.floors,
+        "units": comparison.units,
+        "estimators": comparison.estimators,
+    }
+
+
 def to_json(comparison: Comparison, path) -> None:
-    write_json(
-        {
-            "protocol": comparison.protocol,
-            "floors": comparison.floors,
-            "units": comparison.units,
-            "estimators": comparison.estimators,
-        },
-        path,
-    )
+    """One comparison in the documented JSON form."""
+    write_json(_as_dict(comparison), path)
+
+
+def write_compare_json(comparisons: list[Comparison], path) -> None:
+    """One comparison as :func:`to_json`; several as ``{"backends": {NAME: comparison, ...}}``."""
+    if len(comparisons) == 1:
+        to_json(comparisons[0], path)
+    else:
+        write_json({"backends": {c.protocol["backend"]: _as_dict(c) for c in comparisons}}, path)

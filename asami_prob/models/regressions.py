@@ -215,7 +215,7 @@ class IntegratedRegression:
         g[0] = 1.0
         g[1:] = _feature_row(self.basis, command)
         self._integrand = g
-        self.selection.new_command()
+        self.selection.new_command(self.time, command)
 
     @property
     def holding_command(self) -> bool:

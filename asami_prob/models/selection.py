@@ -19,10 +19,14 @@ the formulas; here they are:
   and a straight line is fitted in each (weighted, discounted like the
   learner): the pooled residual variance. Points in one bin come from
   different passes, so it includes the drift of the state estimate between
-  passes as well as the noise. For an integrated regression (input the held
-  command), consecutive targets under one command: the residual of each from
-  the straight line in time through its two neighbours, scaled to the
-  variance of one target, discounted mean.
+  passes as well as the noise.
+* An integrated regression (input the held command) is judged in velocity
+  space, where "neighbouring inputs" has a meaning: each stretch under one
+  command (at least ``min_segment`` seconds) gives a measured velocity, the
+  least-squares slope of its targets against time; those (command, velocity)
+  pairs feed a direct regression of the same maximum degree, whose test (as
+  above, bins over the command domain) chooses the degree for the integrated
+  regression.
 * The test (``criterion="noise"``): degree d is satisfactory while
   RSS_d / (N - p_d) <= ``threshold`` * pure-error variance; otherwise the
   degree is raised by one (never lowered, as in the paper). It is checked
@@ -46,6 +50,10 @@ from .bases import Basis, Polynomial, _require_domain, check_domain
 from .least_squares import WeightedLeastSquares
 
 __all__ = ["AutoPolynomial", "DegreeSelector", "FixedSelection", "selection_for"]
+
+
+def _feature_list(spec, x: float) -> list[float]:
+    return spec.features_one(x)
 
 CRITERIA = ("noise", "aic", "bic")
 
@@ -74,7 +82,10 @@ class AutoPolynomial:
     check_every : int
         Points between tests.
     n_bins : int
-        Bins of the input domain for the pure-error estimate of a direct regression.
+        Bins of the input domain for the pure-error estimate.
+    min_segment : float
+        Shortest stretch under one command (seconds) that yields a velocity
+        for the integrated regression's test.
     domain : (float, float) or None
         As for :class:`~asami_prob.models.Polynomial`.
 
@@ -92,6 +103,7 @@ class AutoPolynomial:
     min_points: int = 200
     check_every: int = 20
     n_bins: int = 16
+    min_segment: float = 1.0
     domain: tuple[float, float] | None = None
 
     def __post_init__(self):
@@ -152,8 +164,8 @@ class FixedSelection:
     def observe(self, t: float, x: float, target: float) -> bool:
         return False
 
-    def new_command(self) -> None:
-        pass
+    def new_command(self, t: float, command: float) -> bool:
+        return False
 
 
 def selection_for(basis: Basis, learner: WeightedLeastSquares, integrated: bool):
@@ -200,32 +212,38 @@ class _InputBins:
         return total / dof if dof > 0 else math.nan
 
 
-class _TimeTriples:
-    """Discounted mean of the residual of each target from the line in time through its neighbours."""
+class _Segments:
+    """The velocity of each stretch under one command: least-squares slope of the targets in time."""
 
-    def __init__(self, gamma: float):
-        self.gamma = gamma
-        self.weight = 0.0
-        self.total = 0.0
-        self.last: list[tuple[float, float]] = []
+    def __init__(self):
+        self.command = math.nan
+        self._reset()
 
-    def new_command(self) -> None:
-        self.last = []
+    def _reset(self):
+        self.n, self.t0, self.st, self.sy, self.stt, self.sty = 0, 0.0, 0.0, 0.0, 0.0, 0.0
+        self.y0 = 0.0
 
     def add(self, t: float, y: float) -> None:
-        self.last.append((t, y))
-        if len(self.last) > 3:
-            self.last.pop(0)
-        if len(self.last) == 3:
-            (t0, y0), (t1, y1), (t2, y2) = self.last
-            if t2 > t0:
-                alpha, beta = (t2 - t1) / (t2 - t0), (t1 - t0) / (t2 - t0)
-                e = y1 - (alpha * y0 + beta * y2)
-                self.weight = self.gamma * self.weight + 1.0
-                self.total = self.gamma * self.total + e * e / (1.0 + alpha * alpha + beta * beta)
+        if self.n == 0:
+            self.t0, self.y0 = t, y
+        u, v = t - self.t0, y - self.y0
+        self.n += 1
+        self.st += u
+        self.sy += v
+        self.stt += u * u
+        self.sty += u * v
 
-    def variance(self) -> float:
-        return self.total / self.weight if self.weight > 0 else math.nan
+    def close(self, min_duration: float):
+        """(command, velocity) of the stretch just ended, or None; then start the next."""
+        out = None
+        if self.n >= 3 and not math.isnan(self.command):
+            span_var = self.stt - self.st * self.st / self.n
+            duration = math.sqrt(12.0 * span_var / self.n)  # of evenly spread times
+            if duration >= min_duration and span_var > 0:
+                slope = (self.sty - self.st * self.sy / self.n) / span_var
+                out = (self.command, slope)
+        self._reset()
+        return out
 
 
 class DegreeSelector:
@@ -250,7 +268,14 @@ class DegreeSelector:
         self.extra = 1 if integrated else 0
         self.degree = spec.start_degree
         self.changes: list[tuple[float, int]] = []
-        self._pure = _TimeTriples(learner.gamma) if integrated else _InputBins(spec.n_bins, spec.domain, learner.gamma)
+        if integrated:
+            # judged in velocity space: a direct regression of segment velocities on the command
+            self._segments = _Segments()
+            self._velocity = WeightedLeastSquares(spec.max_degree, learner.gamma)
+            self._judged, self._judged_extra = self._velocity, 0
+        else:
+            self._judged, self._judged_extra = learner, 0
+        self._pure = _InputBins(spec.n_bins, spec.domain, learner.gamma)
         self._since_change = 0
 
     @property
@@ -261,9 +286,21 @@ class DegreeSelector:
     def model_basis(self) -> Polynomial:
         return self.spec.basis_of_degree(self.degree)
 
-    def new_command(self) -> None:
-        if self.integrated:
-            self._pure.new_command()
+    def new_command(self, t: float, command: float) -> bool:
+        """A new command from time ``t`` (integrated regressions: closes a velocity segment).
+
+        Returns whether the degree changed.
+        """
+        if not self.integrated:
+            return False
+        segment = self._segments.close(self.spec.min_segment)
+        self._segments.command = command
+        if segment is None:
+            return False
+        c, v = segment
+        self._velocity.update(_feature_list(self.spec, c), v)
+        self._pure.add(c, v)
+        return self._count_and_check(t)
 
     def observe(self, t: float, x: float, target: float) -> bool:
         """After the learner took the point (t, x, target): update the noise estimate, maybe change degree.
@@ -272,12 +309,19 @@ class DegreeSelector:
         Returns whether the degree changed.
         """
         if self.integrated:
-            self._pure.add(t, target)
-        else:
-            self._pure.add(x, target)
+            self._segments.add(t, target)
+            return False
+        self._pure.add(x, target)
+        return self._count_and_check(t)
+
+    def _count_and_check(self, t: float) -> bool:
         self._since_change += 1
         spec = self.spec
-        if self._since_change < spec.min_points or self._since_change % spec.check_every:
+        if self.integrated:  # one point per segment: test each, once enough segments are in
+            ready = self._since_change >= max(2 * (spec.max_degree + 1), spec.min_points // spec.check_every)
+        else:
+            ready = self._since_change >= spec.min_points and self._since_change % spec.check_every == 0
+        if not ready:
             return False
         new = self._choose()
         if new == self.degree:
@@ -289,12 +333,12 @@ class DegreeSelector:
 
     def criterion_values(self) -> dict[int, float]:
         """The criterion's value for each degree (the noise criterion: the variance ratio)."""
-        learner, spec = self.learner, self.spec
+        learner, spec = self._judged, self.spec
         n = learner.total_weight
         out = {}
         for d in range(1, spec.max_degree + 1):
-            p = self.extra + d + 1
-            rss = learner.residual_sum_of_squares(self.extra + d)
+            p = d + 1
+            rss = learner.residual_sum_of_squares(d)
             if spec.criterion == "noise":
                 out[d] = (rss / max(n - p, 1.0)) / self._pure.variance()
             else:
@@ -308,11 +352,15 @@ class DegreeSelector:
             if self.degree >= spec.max_degree:
                 return self.degree
             noise = self._pure.variance()
-            if not (noise > 0):
+            if math.isnan(noise):
                 return self.degree
-            learner = self.learner
-            p = self.n_active + 1
-            fit = learner.residual_sum_of_squares(self.n_active) / max(learner.total_weight - p, 1.0)
+            learner = self._judged
+            p = self.degree + 1
+            fit = learner.residual_sum_of_squares(self.degree) / max(learner.total_weight - p, 1.0)
+            # noise-free data (pure error 0): any fit error above rounding is a misfit
+            scale = abs(learner._comoment[-1, -1]) / max(learner.total_weight, 1e-300)
+            if noise <= 1e-24 * scale and fit <= 1e-20 * scale:
+                return self.degree
             return self.degree + 1 if fit > spec.threshold * noise else self.degree
         values = self.criterion_values()
         return min(values, key=values.get)
