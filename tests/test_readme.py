@@ -11,7 +11,8 @@ def test_readme_python_example_runs(capsys):
     assert blocks, "the README has a Python example"
     for block in blocks:
         exec(compile(block, str(README), "exec"), {})
-    assert "Evaluation(" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "Evaluation(" in out and "sensor" in out
 
 
 def test_ci_runs_the_readme_test_command():
