@@ -108,6 +108,14 @@ class History:
         return np.array(self._ws)
 
 
+def finite(value, what: str) -> float:
+    """``value`` as a float, or a ValueError naming ``what`` if it is not finite."""
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{what} must be finite, got {value!r}")
+    return value
+
+
 def data_domains(events: Events) -> tuple[tuple[float, float] | None, tuple[float, float] | None]:
     """The observation and command ranges of a log: the domain rule for bases without one.
 
@@ -150,9 +158,41 @@ def resolve_bases(
 class StreamingEstimator:
     """Base class: ``fit`` replays a log's events through the streaming methods.
 
-    Subclasses implement :meth:`reset`, :meth:`on_command`, :meth:`on_observation`
-    and the model properties; they never see a :class:`~asami_prob.Log`.
+    Subclasses implement :meth:`reset` (which must set ``_t0 = _t = None`` and
+    ``_started = True``), :meth:`on_command`, :meth:`on_observation` and the
+    model properties; they never see a :class:`~asami_prob.Log`.
     """
+
+    _started = False
+
+    def _require_started(self) -> None:
+        if not self._started:
+            raise ValueError("the estimator has not been started: call fit(log) or reset()")
+
+    def _clock(self, t: float) -> tuple[float, float]:
+        """Move the event clock to ``t``: returns (previous event time, seconds elapsed).
+
+        Starts the run (``reset()``) on the first event if it was not started;
+        the first event returns (t, 0) and fixes the time origin ``_t0``.
+
+        Raises
+        ------
+        ValueError
+            For a non-finite time or one before the previous event.
+        """
+        if not self._started:
+            self.reset()
+        t = float(t)
+        if not math.isfinite(t):
+            raise ValueError(f"time must be finite, got {t!r}")
+        if self._t is None:
+            self._t0 = self._t = t
+            return t, 0.0
+        previous = self._t
+        if t < previous:
+            raise ValueError(f"time goes backwards: {t} s after {previous} s")
+        self._t = t
+        return previous, t - previous
 
     def fit(self, log: Log):
         """Consume a whole log and return the estimator.

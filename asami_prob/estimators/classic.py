@@ -33,7 +33,7 @@ from ..models.bases import Basis
 from ..models.regressions import LinearModel, _feature_row
 from ..models.least_squares import WeightedLeastSquares
 from ..models.selection import selection_for
-from .base import History, Snapshot, StreamingEstimator, resolve_bases
+from .base import History, Snapshot, StreamingEstimator, finite, resolve_bases
 
 __all__ = ["ClassicASAMI", "starting_action_model"]
 
@@ -128,7 +128,6 @@ class ClassicASAMI(StreamingEstimator):
         self.lam = lam
         self.t_start = t_start
         self.snapshot_interval = snapshot_interval
-        self._started = False
 
     # ---- streaming -------------------------------------------------------
     def reset(self, observation_domain=None, command_domain=None) -> None:
@@ -169,9 +168,7 @@ class ClassicASAMI(StreamingEstimator):
 
     def on_command(self, t: float, command: float) -> None:
         """The robot issues ``command`` at time ``t``; it is held until the next one."""
-        command = float(command)
-        if not math.isfinite(command):
-            raise ValueError(f"command must be finite, got {command!r}")
+        command = finite(command, "command")
         self._advance(t)
         self._command = command
         g = np.empty(self._action_basis.n_features + 1)
@@ -184,9 +181,7 @@ class ClassicASAMI(StreamingEstimator):
 
     def on_observation(self, t: float, observation: float) -> None:
         """The robot reads ``observation`` at time ``t``: one pass of Algorithm 1's observation branch."""
-        observation = float(observation)
-        if not math.isfinite(observation):
-            raise ValueError(f"observation must be finite, got {observation!r}")
+        observation = finite(observation, "observation")
         self._advance(t)
         rel = t - self._t0
         w_a_before = self._w_a
@@ -238,10 +233,6 @@ class ClassicASAMI(StreamingEstimator):
         return LinearModel(self._a_select.model_basis, a[0], a[1:])
 
     # ---- internals -------------------------------------------------------
-    def _require_started(self):
-        if not self._started:
-            raise ValueError("the estimator has not been started: call fit(log) or reset()")
-
     def _sensor_value(self, phi) -> float:
         alpha, beta = self._s_learner._solved(self._s_select.n_active)
         total = alpha
@@ -268,30 +259,19 @@ class ClassicASAMI(StreamingEstimator):
 
     def _advance(self, t: float) -> None:
         """Let time run from the previous event to ``t``: integrate W_a and the action features."""
-        if not self._started:
-            self.reset()
-        t = float(t)
-        if not math.isfinite(t):
-            raise ValueError(f"time must be finite, got {t!r}")
-        if self._t is None:
-            self._t0 = self._t = t
-            return
-        dt = t - self._t
-        if dt < 0:
-            raise ValueError(f"time goes backwards: {t} s after {self._t} s")
+        previous, dt = self._clock(t)
         if dt == 0.0 or self._integrand is None:
-            self._t = t  # before the first command nothing is known to move the state
-            return
+            return  # before the first command nothing is known to move the state
+        t = self._t
         self._integrals += dt * self._integrand  # int phi(C(s)) ds, exact for constant C
         self._grow(dt)
         switch = self._t0 + 2.0 * self.t_start
-        ramp = min(t, switch) - self._t
+        ramp = min(t, switch) - previous
         if ramp > 0:
             self._w_a += self._a0_velocity * ramp  # W_a <- W_a + A_0(C) dt
-        learned = t - max(self._t, switch)
+        learned = t - max(previous, switch)
         if learned > 0:
             self._w_a += self._velocity() * learned  # W_a <- W_a + A_t(C) dt
-        self._t = t
 
     def _sensor_or_none(self):
         return self.sensor_model if self._s_learner.n_updates else None

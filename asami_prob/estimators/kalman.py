@@ -73,7 +73,7 @@ from ..models.bases import Basis
 from ..models.least_squares import WeightedLeastSquares
 from ..models.regressions import LinearModel, _feature_row
 from ..models.selection import selection_for
-from .base import History, Snapshot, StreamingEstimator, resolve_bases
+from .base import History, Snapshot, StreamingEstimator, finite, resolve_bases
 from .classic import starting_action_model
 
 #: Forgetting factor of the side regressions that degree selection tests (as classic ASAMI's):
@@ -284,7 +284,6 @@ class KalmanASAMI(StreamingEstimator):
         self.switch_ratio = switch_ratio
         self.gate = gate
         self.snapshot_interval = snapshot_interval
-        self._started = False
 
     # ---- streaming -------------------------------------------------------
     def reset(self, observation_domain=None, command_domain=None) -> None:
@@ -360,9 +359,7 @@ class KalmanASAMI(StreamingEstimator):
 
     def on_command(self, t: float, command: float) -> None:
         """A command issued at time ``t``, held until the next."""
-        command = float(command)
-        if not math.isfinite(command):
-            raise ValueError(f"command must be finite, got {command!r}")
+        command = finite(command, "command")
         self._predict(t)
         self._noise.break_run()  # a new command may change the velocity: no triple across it
         self._command = command
@@ -374,9 +371,7 @@ class KalmanASAMI(StreamingEstimator):
 
     def on_observation(self, t: float, observation: float) -> None:
         """A reading at time ``t``: predict to ``t``, then the measurement update."""
-        observation = float(observation)
-        if not math.isfinite(observation):
-            raise ValueError(f"observation must be finite, got {observation!r}")
+        observation = finite(observation, "observation")
         self._predict(t)
         self._noise.add(t, observation)
         kf = self.filter
@@ -580,23 +575,9 @@ class KalmanASAMI(StreamingEstimator):
         return GaussianLinearModel(self._action_basis, a[0], a[1:], covariance=kf.P[self._ia, self._ia])
 
     # ---- internals -------------------------------------------------------
-    def _require_started(self):
-        if not self._started:
-            raise ValueError("the estimator has not been started: call fit(log) or reset()")
-
     def _predict(self, t: float) -> None:
         """Propagate the state from the previous event to ``t`` under the held command."""
-        if not self._started:
-            self.reset()
-        t = float(t)
-        if not math.isfinite(t):
-            raise ValueError(f"time must be finite, got {t!r}")
-        if self._t is None:
-            self._t0 = self._t = t
-            return
-        dt = t - self._t
-        if dt < 0:
-            raise ValueError(f"time goes backwards: {t} s after {self._t} s")
+        _, dt = self._clock(t)
         if dt == 0.0:
             return
         kf = self.filter
@@ -611,7 +592,6 @@ class KalmanASAMI(StreamingEstimator):
             idx = np.arange(1, kf.dim_x)
             q[idx, idx] = self.coefficient_noise**2 * dt
         kf.predict(F=f, Q=q)
-        self._t = t
 
     def __repr__(self) -> str:
         return (
