@@ -29,13 +29,16 @@ def _band(ax, x, mean, std, sigmas, label, color):
     return line
 
 
-def plot_sensor_model(model, truth: GroundTruth, ax=None, sigmas: float = 2.0, label: str = "learned", n: int = 200):
+def plot_sensor_model(
+    model, truth: GroundTruth, ax=None, sigmas: float = 2.0, label: str = "learned", n: int = 200, measured: bool = True
+):
     """Draw a learned sensor model in true units, with its band, against the measured points.
 
     The model is mapped by the evaluation's least-squares affine map a + b S
     (Section 5.3); a model with ``std(x)`` (a
     :class:`~asami_prob.estimators.GaussianLinearModel`) gets a band of
-    ``sigmas`` standard deviations, scaled by |b|.
+    ``sigmas`` standard deviations, scaled by |b|. ``measured=False`` leaves
+    out the measured points (when several models share the axes).
 
     Returns
     -------
@@ -47,14 +50,17 @@ def plot_sensor_model(model, truth: GroundTruth, ax=None, sigmas: float = 2.0, l
     mean = a + b * model(obs)
     std = abs(b) * model.std(obs) if hasattr(model, "std") else None
     _band(ax, obs, mean, std, sigmas, label, None)
-    ax.plot(truth.observations, truth.states, "k.", label="measured")
+    if measured:
+        ax.plot(truth.observations, truth.states, "k.", label="measured")
     ax.set_xlabel("observation")
     ax.set_ylabel(f"state ({truth.state_unit})" if truth.state_unit else "state")
     ax.legend()
     return ax
 
 
-def plot_action_model(model, truth: GroundTruth, ax=None, sigmas: float = 2.0, label: str = "learned", n: int = 200):
+def plot_action_model(
+    model, truth: GroundTruth, ax=None, sigmas: float = 2.0, label: str = "learned", n: int = 200, measured: bool = True
+):
     """Draw a learned action model in true units (after the scale k), with its band, against the measured points."""
     ax = _axes(ax)
     _, k = action_error(model, truth)
@@ -62,7 +68,8 @@ def plot_action_model(model, truth: GroundTruth, ax=None, sigmas: float = 2.0, l
     mean = k * model(commands)
     std = abs(k) * model.std(commands) if hasattr(model, "std") else None
     _band(ax, commands, mean, std, sigmas, label, None)
-    ax.plot(truth.commands, truth.velocities, "k.", label="measured")
+    if measured:
+        ax.plot(truth.commands, truth.velocities, "k.", label="measured")
     ax.set_xlabel("command")
     ax.set_ylabel(f"state velocity ({truth.velocity_unit})" if truth.velocity_unit else "state velocity")
     ax.legend()
