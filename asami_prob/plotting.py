@@ -21,12 +21,19 @@ def _axes(ax):
     return ax
 
 
-def _band(ax, x, mean, std, sigmas, label, color):
-    line = ax.plot(x, mean, color=color, label=label)[0]
+def _draw(ax, x, mean, std, sigmas, label, measured_xy, xlabel, ylabel):
+    """One mapped model with its band (if it has a std), optionally the measured points, labels."""
+    ax = _axes(ax)
+    line = ax.plot(x, mean, label=label)[0]
     if std is not None:
         ax.fill_between(x, mean - sigmas * std, mean + sigmas * std, color=line.get_color(), alpha=0.25,
                         label=f"± {sigmas:g} std")
-    return line
+    if measured_xy is not None:
+        ax.plot(*measured_xy, "k.", label="measured")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.legend()
+    return ax
 
 
 def plot_sensor_model(
@@ -44,33 +51,21 @@ def plot_sensor_model(
     -------
     matplotlib.axes.Axes
     """
-    ax = _axes(ax)
     _, a, b = sensor_error(model, truth)
     obs = np.linspace(truth.observations.min(), truth.observations.max(), n)
-    mean = a + b * model(obs)
     std = abs(b) * model.std(obs) if hasattr(model, "std") else None
-    _band(ax, obs, mean, std, sigmas, label, None)
-    if measured:
-        ax.plot(truth.observations, truth.states, "k.", label="measured")
-    ax.set_xlabel("observation")
-    ax.set_ylabel(f"state ({truth.state_unit})" if truth.state_unit else "state")
-    ax.legend()
-    return ax
+    unit = f" ({truth.state_unit})" if truth.state_unit else ""
+    points = (truth.observations, truth.states) if measured else None
+    return _draw(ax, obs, a + b * model(obs), std, sigmas, label, points, "observation", "state" + unit)
 
 
 def plot_action_model(
     model, truth: GroundTruth, ax=None, sigmas: float = 2.0, label: str = "learned", n: int = 200, measured: bool = True
 ):
     """Draw a learned action model in true units (after the scale k), with its band, against the measured points."""
-    ax = _axes(ax)
     _, k = action_error(model, truth)
     commands = np.linspace(truth.commands.min(), truth.commands.max(), n)
-    mean = k * model(commands)
     std = abs(k) * model.std(commands) if hasattr(model, "std") else None
-    _band(ax, commands, mean, std, sigmas, label, None)
-    if measured:
-        ax.plot(truth.commands, truth.velocities, "k.", label="measured")
-    ax.set_xlabel("command")
-    ax.set_ylabel(f"state velocity ({truth.velocity_unit})" if truth.velocity_unit else "state velocity")
-    ax.legend()
-    return ax
+    unit = f" ({truth.velocity_unit})" if truth.velocity_unit else ""
+    points = (truth.commands, truth.velocities) if measured else None
+    return _draw(ax, commands, k * model(commands), std, sigmas, label, points, "command", "state velocity" + unit)

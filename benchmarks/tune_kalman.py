@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import itertools
 from concurrent.futures import ProcessPoolExecutor
-from functools import partial
 
 import numpy as np
 

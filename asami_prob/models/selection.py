@@ -52,9 +52,6 @@ from .least_squares import WeightedLeastSquares
 __all__ = ["AutoPolynomial", "DegreeSelector", "FixedSelection", "selection_for"]
 
 
-def _feature_list(spec, x: float) -> list[float]:
-    return spec.features_one(x)
-
 CRITERIA = ("noise", "aic", "bic")
 
 
@@ -298,7 +295,7 @@ class DegreeSelector:
         if segment is None:
             return False
         c, v = segment
-        self._velocity.update(_feature_list(self.spec, c), v)
+        self._velocity.update(self.spec.features_one(c), v)
         self._pure.add(c, v)
         return self._count_and_check(t)
 
