@@ -113,6 +113,14 @@ class SuccessCriteria:
         Largest action error, as a fraction of the measured velocity range.
     max_scale_inconsistency : float
         Largest | |k|/|b| - 1 |.
+
+    Examples
+    --------
+    >>> from asami_prob.sims import Aibo
+    >>> truth = Aibo().ground_truth()
+    >>> strict = SuccessCriteria(sensor_fraction=0.01)
+    >>> round(strict.sensor_fraction * truth.state_range, 1)   # mm
+    24.0
     """
 
     sensor_fraction: float = 0.1

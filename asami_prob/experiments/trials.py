@@ -27,6 +27,17 @@ class TrialSpec:
     ``make_estimator`` is called with no arguments and must return a fresh
     estimator; use a class or a ``functools.partial`` so the spec pickles
     (for process executors).
+
+    Examples
+    --------
+    >>> from functools import partial
+    >>> from asami_prob.estimators import ClassicASAMI
+    >>> from asami_prob.models import Polynomial
+    >>> from asami_prob.sims import Aibo
+    >>> spec = TrialSpec(Aibo(), partial(ClassicASAMI, Polynomial(3), Polynomial(4)), 60.0, seed=4)
+    >>> result = run_trial(spec)
+    >>> result.n_observations > 1000, bool(result.curve_t[-1] > 59.9)
+    (True, True)
     """
 
     domain: Domain

@@ -28,6 +28,13 @@ class GroundTruth:
         Mean sensor reading at each of those states.
     state_unit, velocity_unit : str
         Units for reports (for example ``"mm"`` and ``"mm/s"``).
+
+    Examples
+    --------
+    >>> truth = GroundTruth(commands=[-1.0, 0.0, 1.0], velocities=[-2.0, 0.0, 2.0],
+    ...                     states=[10.0, 20.0], observations=[5.0, 3.0])
+    >>> truth.state_range, truth.velocity_range
+    (10.0, 4.0)
     """
 
     commands: np.ndarray

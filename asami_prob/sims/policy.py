@@ -36,7 +36,13 @@ class Policy(Protocol):
 
 @dataclass(frozen=True)
 class Constant:
-    """One command, held for the whole run (Section 3.2's constant action, Figure 7a)."""
+    """One command, held for the whole run (Section 3.2's constant action, Figure 7a).
+
+    Examples
+    --------
+    >>> Constant(250.0).draw(-1, np.random.default_rng(0)), Constant(250.0).turn(1, 99.0)
+    (250.0, 1)
+    """
 
     command: float
     hold: float = math.inf
@@ -72,6 +78,14 @@ class BackAndForth:
         Seconds each random command is held.
     positive_raises_reading : bool
         Whether positive commands move the state towards higher readings.
+
+    Examples
+    --------
+    >>> policy = BackAndForth(low_reading=17.0, high_reading=53.0)
+    >>> policy.turn(+1, 54.0), policy.turn(+1, 40.0), policy.turn(-1, 16.0)
+    (-1, 1, 1)
+    >>> 0.0 <= policy.draw(+1, np.random.default_rng(0)) <= 300.0
+    True
     """
 
     low_reading: float
