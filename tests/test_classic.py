@@ -211,3 +211,18 @@ def test_custom_starting_model_is_used():
     _, w = state_from_action(log, lambda c: 2.0 * np.asarray(c))
     early = est.history.t <= T_START
     np.testing.assert_allclose(est.history.state_from_action[early], w[early], rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("estimator", ["classic", "kalman"])
+def test_fit_refuses_a_log_whose_range_is_one_value(estimator):
+    from asami_prob.estimators import KalmanASAMI
+
+    make = {"classic": ClassicASAMI, "kalman": KalmanASAMI}[estimator]
+    flat = Log([0.0, 0.1, 0.2], [50.0, np.nan, np.nan], [30.0, 30.0, 30.0])
+    with pytest.raises(ValueError, match="observation basis .* has no domain"):
+        make(Polynomial(3), Polynomial(4)).fit(flat)
+    one_command = Log([0.0, 0.1, 0.2], [50.0, np.nan, np.nan], [30.0, 31.0, 32.0])
+    with pytest.raises(ValueError, match="command basis .* has no domain"):
+        make(Polynomial(3), Polynomial(4)).fit(one_command)
+    # with domains given, the same log is accepted
+    make(Polynomial(3, (0.0, 60.0)), Polynomial(4, (-300.0, 300.0))).fit(one_command)
