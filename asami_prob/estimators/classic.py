@@ -30,7 +30,7 @@ from typing import Callable
 import numpy as np
 
 from ..models.bases import Basis
-from ..models.regressions import LinearModel, _feature_row
+from ..models.regressions import LinearModel, _feature_row, constant_and_features
 from ..models.least_squares import WeightedLeastSquares
 from ..models.selection import selection_for
 from .base import History, Snapshot, StreamingEstimator, finite, resolve_bases
@@ -171,10 +171,7 @@ class ClassicASAMI(StreamingEstimator):
         command = finite(command, "command")
         self._advance(t)
         self._command = command
-        g = np.empty(self._action_basis.n_features + 1)
-        g[0] = 1.0
-        g[1:] = _feature_row(self._action_basis, command)
-        self._integrand = g
+        self._integrand = constant_and_features(self._action_basis, command)  # [1, phi(C)]
         self._a0_velocity = self._a0(command)
         self._learned_velocity = None
         self._a_select.new_command(self._t - self._t0, command)

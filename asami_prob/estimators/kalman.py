@@ -71,7 +71,7 @@ from scipy.linalg import null_space
 
 from ..models.bases import Basis
 from ..models.least_squares import WeightedLeastSquares
-from ..models.regressions import LinearModel, _feature_row
+from ..models.regressions import LinearModel, _feature_row, constant_and_features
 from ..models.selection import selection_for
 from .base import History, Snapshot, StreamingEstimator, finite, resolve_bases
 from .classic import starting_action_model
@@ -118,14 +118,6 @@ class GaussianLinearModel(LinearModel):
         g = np.column_stack([np.ones(flat.size), self.basis.features(flat)])
         var = np.einsum("ij,jk,ik->i", g, self.covariance, g)
         return np.sqrt(np.maximum(var, 0.0)).reshape(x.shape)
-
-
-def _integrand(basis: Basis, command: float) -> np.ndarray:
-    """[1, phi(command)]: the rate at which the action features integrate under a held command."""
-    g = np.empty(basis.n_features + 1)
-    g[0] = 1.0
-    g[1:] = _feature_row(basis, command)
-    return g
 
 
 def default_references(observation_domain) -> tuple[float, float]:
@@ -363,9 +355,9 @@ class KalmanASAMI(StreamingEstimator):
         self._predict(t)
         self._noise.break_run()  # a new command may change the velocity: no triple across it
         self._command = command
-        self._integrand = _integrand(self._action_basis, command)
+        self._integrand = constant_and_features(self._action_basis, command)
         if self._adaptive:
-            self._side_integrand = _integrand(self._action_spec, command)
+            self._side_integrand = constant_and_features(self._action_spec, command)
             if self._a_select.new_command(self._t - self._t0, command):
                 self._resize(self._s_select.model_basis, self._a_select.model_basis)
 
@@ -398,10 +390,7 @@ class KalmanASAMI(StreamingEstimator):
                 self._next_snapshot += self.snapshot_interval
 
     def _sensor_row(self, observation: float) -> np.ndarray:
-        psi = np.empty(self._sensor_basis.n_features + 1)
-        psi[0] = 1.0
-        psi[1:] = _feature_row(self._sensor_basis, observation)
-        return psi
+        return constant_and_features(self._sensor_basis, observation)
 
     def _state_update(self, psi: np.ndarray) -> None:
         """The linear pseudo-measurement 0 = S(obs) - W + e, e ~ N(0, r)."""
@@ -545,7 +534,7 @@ class KalmanASAMI(StreamingEstimator):
         self.filter = new
         self._eye = np.eye(dim)
         if not math.isnan(self._command):
-            self._integrand = _integrand(action, self._command)
+            self._integrand = constant_and_features(action, self._command)
 
     @property
     def degree_changes(self) -> dict[str, list[tuple[float, int]]]:

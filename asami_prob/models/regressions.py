@@ -41,6 +41,18 @@ def _feature_row(basis: Basis, x: float):
     return basis.features(np.array([x], dtype=float))[0]
 
 
+def constant_and_features(basis: Basis, x: float) -> np.ndarray:
+    """[1, phi_1(x), ..., phi_p(x)] for one scalar input: a model's full row, constant first.
+
+    For a command it is also the rate at which the integrated features of
+    Eq. 3 grow while that command is held.
+    """
+    row = np.empty(basis.n_features + 1)
+    row[0] = 1.0
+    row[1:] = _feature_row(basis, x)
+    return row
+
+
 @dataclass(frozen=True)
 class LinearModel:
     """A fitted model f(x) = intercept + features(x) @ coefficients.
@@ -211,10 +223,7 @@ class IntegratedRegression:
 
     def set_command(self, command: float) -> None:
         """Hold ``command`` from now on."""
-        g = np.empty(self.basis.n_features + 1)
-        g[0] = 1.0
-        g[1:] = _feature_row(self.basis, command)
-        self._integrand = g
+        self._integrand = constant_and_features(self.basis, command)
         self.selection.new_command(self.time, command)
 
     @property
