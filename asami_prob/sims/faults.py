@@ -1,0 +1,332 @@
+"""Faults injected into a log: what a real machine's log may suffer, as pure seeded functions Log -> Log.
+
+Each injector takes a :class:`~asami_prob.Log` and a seed (an int, a
+``numpy.random.SeedSequence`` or a ``numpy.random.Generator``) and returns a
+new log; the same log and seed give the same faulty log bit for bit, and the
+input is never changed. The ``state`` column (the truth, for evaluation) is
+carried along row for row: a fault damages what the robot *logged*, not what
+it did.
+
+Every band is relative to the log's own ranges, so that each fault applies to
+every domain: a value "outside the sensor's range" is so by a multiple of the
+span of the log's readings, whether they are pixels, ADC counts or timer
+ticks. Readings that are all integers (the Aibo's pixels, the temperature
+block's counts, the throttle's ticks) stay integers.
+
+The faults (:data:`FAULTS`, the issue's list, with their parameters):
+
+==========================  ===========================================================
+``30 % dropouts``           :func:`drop_frames`: 30 % of the readings lost
+``5 s blackout``            :func:`blackout`: no reading for 5 s (commands go on)
+``20 s blackout``           :func:`blackout`: no reading for 20 s
+``1 % outliers``            :func:`gross_outliers`: 1 % wrong detections, anywhere in range
+``5 % outliers``            :func:`gross_outliers`: 5 %
+``0.5 % out of range``      :func:`out_of_range_readings`: 0.5 % of the readings 1-2 spans
+                            above the top of the range
+``clock jitter + repeats``  :func:`clock_faults`: times jittered by a quarter of the
+                            median interval, 5 % of the events stamped with the previous
+                            event's time
+``frozen sensor``           :func:`frozen_sensor`: from a time in 50-70 % of the run to its
+                            end, the last reading repeated
+``dead sensor``             :func:`dead_sensor`: from a time in 50-70 % of the run, no reading
+``out-of-range command``    :func:`out_of_range_command`: one command, in the middle half of
+                            the run, 2-3 spans of the command range beyond it
+==========================  ===========================================================
+
+Blackout lengths are in seconds, as the issue states them (on the temperature
+block, read at 1 Hz for 1800 s, they are mild); the other faults scale with
+the log.
+
+Examples
+--------
+>>> from asami_prob.sims import Aibo
+>>> log = Aibo().simulate(duration=10.0, seed=1)
+>>> faulty = FAULTS["30 % dropouts"](log, seed=7)
+>>> round(1 - faulty.n_observations / log.n_observations, 2)
+0.3
+>>> np.array_equal(FAULTS["30 % dropouts"](log, seed=7).t, faulty.t)
+True
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Callable, Mapping
+
+import numpy as np
+
+from ..log import Log
+from .base import as_generator
+
+__all__ = [
+    "Fault",
+    "FAULTS",
+    "drop_frames",
+    "blackout",
+    "gross_outliers",
+    "out_of_range_readings",
+    "clock_faults",
+    "frozen_sensor",
+    "dead_sensor",
+    "out_of_range_command",
+    "reading_range",
+    "command_range",
+]
+
+
+# ---- helpers -----------------------------------------------------------------
+def _range(values: np.ndarray, what: str) -> tuple[float, float]:
+    values = values[~np.isnan(values)]
+    low, high = float(values.min()), float(values.max())
+    if not high > low:
+        raise ValueError(f"the log's {what} are a single value, {low!r}: a band relative to their range is undefined")
+    return low, high
+
+
+def reading_range(log: Log) -> tuple[float, float]:
+    """(lowest, highest) reading of the log: the range the reading bands are relative to."""
+    return _range(log.observation, "readings")
+
+
+def command_range(log: Log) -> tuple[float, float]:
+    """(lowest, highest) command of the log: the range the command band is relative to."""
+    return _range(log.command, "commands")
+
+
+def _like_readings(log: Log, values: np.ndarray) -> np.ndarray:
+    """``values`` rounded to integers where the log's readings are all integers."""
+    seen = log.observation[~np.isnan(log.observation)]
+    return np.round(values) if np.all(seen == np.round(seen)) else values
+
+
+def _replace(log: Log, keep: np.ndarray | None = None, **arrays) -> Log:
+    """A new log from ``log`` with some arrays replaced, then only the rows ``keep`` (all by default)."""
+    columns = {"t": log.t, "command": log.command, "observation": log.observation, "state": log.state}
+    columns.update(arrays)
+    if keep is not None:
+        columns = {k: (None if v is None else np.asarray(v)[keep]) for k, v in columns.items()}
+    return Log(**columns)
+
+
+def _empty_rows(command: np.ndarray, observation: np.ndarray) -> np.ndarray:
+    """Rows with neither a command nor a reading (a logger writes no line for them)."""
+    return np.isnan(command) & np.isnan(observation)
+
+
+def _time_in(log: Log, rng: np.random.Generator, fractions: tuple[float, float]) -> float:
+    """A time drawn uniformly between the given fractions of the run."""
+    t0, span = float(log.t[0]), log.duration
+    return t0 + span * rng.uniform(*fractions)
+
+
+def _readings(log: Log) -> np.ndarray:
+    return np.flatnonzero(~np.isnan(log.observation))
+
+
+def _pick(rng: np.random.Generator, indices: np.ndarray, fraction: float) -> np.ndarray:
+    """``round(fraction * n)`` of the indices, drawn without replacement, sorted."""
+    if not 0.0 <= fraction <= 1.0:
+        raise ValueError(f"fraction must lie in [0, 1], got {fraction!r}")
+    return np.sort(rng.choice(indices, size=int(round(fraction * indices.size)), replace=False))
+
+
+# ---- the injectors -----------------------------------------------------------
+def drop_frames(log: Log, seed, fraction: float = 0.3) -> Log:
+    """Lose a fraction of the readings (frames), drawn at random.
+
+    A frame's reading is removed; a row left with neither command nor reading
+    is removed too (a logger writes no line for it), a row with a command keeps
+    it. Times, commands and the other readings are unchanged.
+
+    Parameters
+    ----------
+    log : Log
+    seed : int, SeedSequence or Generator
+    fraction : float
+        Of the readings, in [0, 1].
+
+    Returns
+    -------
+    Log
+        ``round(fraction * n_observations)`` fewer readings.
+    """
+    rng = as_generator(seed)
+    hit = _pick(rng, _readings(log), fraction)
+    observation = log.observation.copy()
+    observation[hit] = np.nan
+    return _replace(log, keep=~_empty_rows(log.command, observation), observation=observation)
+
+
+def blackout(log: Log, seed, duration: float = 5.0, where: tuple[float, float] = (0.25, 0.75)) -> Log:
+    """No reading for ``duration`` seconds; commands go on being logged.
+
+    The blackout starts at a time drawn uniformly so that it lies within the
+    ``where`` fractions of the run (a blackout longer than that stretch
+    starts at its beginning). Readings in [start, start + duration) are
+    removed, as are rows left empty.
+
+    Parameters
+    ----------
+    log : Log
+    seed : int, SeedSequence or Generator
+    duration : float
+        Seconds, nonnegative.
+    where : (float, float)
+        Fractions of the run the blackout lies within.
+    """
+    if not duration >= 0:
+        raise ValueError(f"duration must be nonnegative, got {duration!r}")
+    rng = as_generator(seed)
+    t0, span = float(log.t[0]), log.duration
+    earliest, latest = t0 + where[0] * span, t0 + where[1] * span - duration
+    start = earliest + max(latest - earliest, 0.0) * rng.uniform()
+    observation = log.observation.copy()
+    observation[(log.t >= start) & (log.t < start + duration)] = np.nan
+    return _replace(log, keep=~_empty_rows(log.command, observation), observation=observation)
+
+
+def gross_outliers(log: Log, seed, fraction: float = 0.01) -> Log:
+    """Wrong detections: a fraction of the readings replaced by values uniform over the log's reading range.
+
+    Each such reading is plausible on its own (it lies within the range) but
+    unrelated to the state: the Aibo's camera seeing the wrong object.
+    Times, commands and the other readings are unchanged.
+    """
+    rng = as_generator(seed)
+    hit = _pick(rng, _readings(log), fraction)
+    observation = log.observation.copy()
+    observation[hit] = _like_readings(log, rng.uniform(*reading_range(log), hit.size))
+    return _replace(log, observation=observation)
+
+
+def out_of_range_readings(log: Log, seed, fraction: float = 0.005, band: tuple[float, float] = (1.0, 2.0)) -> Log:
+    """A fraction of the readings replaced by values beyond the top of the sensor's range.
+
+    With (low, high) the log's reading range and s = high - low, each is
+    uniform in [high + band[0] s, high + band[1] s]: a glitch no state could
+    give (on the Aibo, 97-137 px against 17-57 px seen).
+    """
+    rng = as_generator(seed)
+    low, high = reading_range(log)
+    hit = _pick(rng, _readings(log), fraction)
+    observation = log.observation.copy()
+    span = high - low
+    observation[hit] = _like_readings(log, rng.uniform(high + band[0] * span, high + band[1] * span, hit.size))
+    return _replace(log, observation=observation)
+
+
+def clock_faults(log: Log, seed, jitter: float = 0.25, repeats: float = 0.05) -> Log:
+    """Clock jitter and repeated timestamps.
+
+    Each time is moved by a normal error of standard deviation ``jitter``
+    times the median interval between events, then made nondecreasing (a
+    logger's clock may stall but is read in order: each time becomes the
+    largest so far); then a fraction ``repeats`` of the events after the first
+    are stamped with the previous event's time. Commands, readings and their
+    order are unchanged.
+    """
+    rng = as_generator(seed)
+    t = log.t.copy()
+    step = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    t = np.maximum.accumulate(t + jitter * step * rng.standard_normal(t.size))
+    later = _pick(rng, np.arange(1, t.size), repeats)
+    t[later] = t[later - 1]  # each picked event takes its predecessor's (jittered) time
+    t = np.maximum.accumulate(t)
+    return _replace(log, t=t)
+
+
+def frozen_sensor(log: Log, seed, start: tuple[float, float] = (0.5, 0.7), value: float | None = None) -> Log:
+    """From a time drawn in the ``start`` fractions of the run to its end, every reading is the same.
+
+    ``value``: that reading (default: the last reading before the freeze, the
+    sensor stuck where it was; a value outside the range is a sensor stuck at
+    a rail).
+    """
+    rng = as_generator(seed)
+    t_freeze = _time_in(log, rng, start)
+    observation = log.observation.copy()
+    after = (log.t >= t_freeze) & ~np.isnan(observation)
+    if value is None:
+        before = np.flatnonzero(~np.isnan(observation) & (log.t < t_freeze))
+        value = observation[before[-1]] if before.size else observation[np.flatnonzero(after)[0]]
+    observation[after] = value
+    return _replace(log, observation=observation)
+
+
+def dead_sensor(log: Log, seed, start: tuple[float, float] = (0.5, 0.7)) -> Log:
+    """From a time drawn in the ``start`` fractions of the run to its end, no reading at all (commands go on)."""
+    rng = as_generator(seed)
+    t_dead = _time_in(log, rng, start)
+    observation = log.observation.copy()
+    observation[log.t >= t_dead] = np.nan
+    if np.isnan(observation).all():
+        raise ValueError("the sensor would be dead from the first reading on: no log is left")
+    return _replace(log, keep=~_empty_rows(log.command, observation), observation=observation)
+
+
+def out_of_range_command(
+    log: Log, seed, band: tuple[float, float] = (2.0, 3.0), where: tuple[float, float] = (0.25, 0.75)
+) -> Log:
+    """One logged command far outside the command range.
+
+    One command event among those within the ``where`` fractions of the run
+    (drawn uniformly; the whole run if there is none) gets, with equal
+    chances, high + u s or low - u s, u uniform in ``band`` and (low, high),
+    s the log's command range and its span: a corrupt command field (the
+    machine did what it did; the log says otherwise).
+    """
+    rng = as_generator(seed)
+    low, high = command_range(log)
+    issued = np.flatnonzero(~np.isnan(log.command))
+    rel = (log.t[issued] - log.t[0]) / log.duration if log.duration > 0 else np.zeros(issued.size)
+    middle = issued[(rel >= where[0]) & (rel <= where[1])]
+    i = rng.choice(middle if middle.size else issued)
+    u = rng.uniform(*band) * (high - low)
+    command = log.command.copy()
+    command[i] = high + u if rng.uniform() < 0.5 else low - u
+    return _replace(log, command=command)
+
+
+# ---- the registry ------------------------------------------------------------
+@dataclass(frozen=True)
+class Fault:
+    """A named fault: an injector and its parameters.
+
+    Calling it, ``fault(log, seed)``, is ``function(log, seed, **parameters)``.
+
+    Examples
+    --------
+    >>> fault = Fault("10 % dropouts", drop_frames, {"fraction": 0.1})
+    >>> fault.parameters["fraction"]
+    0.1
+    """
+
+    name: str
+    function: Callable[..., Log]
+    parameters: Mapping[str, object] = field(default_factory=dict)
+
+    def __post_init__(self):
+        object.__setattr__(self, "parameters", MappingProxyType(dict(self.parameters)))
+
+    def __call__(self, log: Log, seed) -> Log:
+        return self.function(log, seed, **self.parameters)
+
+
+def _registry(*faults: Fault) -> Mapping[str, Fault]:
+    return MappingProxyType({fault.name: fault for fault in faults})
+
+
+#: The issue's faults, by name, in the issue's order (read-only).
+FAULTS: Mapping[str, Fault] = _registry(
+    Fault("30 % dropouts", drop_frames, {"fraction": 0.3}),
+    Fault("5 s blackout", blackout, {"duration": 5.0}),
+    Fault("20 s blackout", blackout, {"duration": 20.0}),
+    Fault("1 % outliers", gross_outliers, {"fraction": 0.01}),
+    Fault("5 % outliers", gross_outliers, {"fraction": 0.05}),
+    Fault("0.5 % out of range", out_of_range_readings, {"fraction": 0.005}),
+    Fault("clock jitter + repeats", clock_faults, {"jitter": 0.25, "repeats": 0.05}),
+    Fault("frozen sensor", frozen_sensor, {}),
+    Fault("dead sensor", dead_sensor, {}),
+    Fault("out-of-range command", out_of_range_command, {}),
+)
