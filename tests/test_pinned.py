@@ -9,9 +9,15 @@ fits there use the former fixed noise settings, passed explicitly). ``compare_se
 self-tuned noise, a change meant to alter its models. Regenerate a pin only for such a change,
 and say so in the commit.
 
-Tolerance: 1e-9 relative. The restructured code does the same arithmetic in the same order
-where it can; where it cannot (a sum regrouped), the difference is rounding, many orders
-below 1e-9 after a few thousand updates of well-conditioned sums.
+Tolerance: 1e-9 relative for the readable code (``engine="python"``). The restructured code
+does the same arithmetic in the same order where it can; where it cannot (a sum regrouped), the
+difference is rounding, many orders below 1e-9 after a few thousand updates of well-conditioned sums.
+
+The compiled kernels (the default engine) do the same arithmetic with other summation orders
+(their own Cholesky and dot products), and classic ASAMI's feedback of W_a into both regressions
+amplifies a rounding difference: measured over these pins, at most 6e-7 relative after a 60 s
+run (classic, A0 = sgn(c)). They are held to ``KERNEL_RTOL`` = 1e-5 here, and to the readable
+code over many logs in ``tests/test_kernels.py``.
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ from asami_prob.sims import Aibo
 
 DATA = Path(__file__).parent / "data"
 RTOL = 1e-9
+KERNEL_RTOL = 1e-5
 
 BACKENDS = {
     "polynomial": lambda: (Polynomial(3), Polynomial(4)),
@@ -57,10 +64,13 @@ SEEDS = {"polynomial": 3, "auto": 5, "rbf": 7}
 DURATION = {"polynomial": 60.0, "auto": 150.0, "rbf": 60.0}
 
 
-def learned(estimator_name: str, backend: str) -> dict:
+def learned(estimator_name: str, backend: str, engine: str = "python") -> dict:
     """The models (intercept, coefficients, degree) and the last W estimates of one fit."""
     log = Aibo().simulate(DURATION[backend], SEEDS[backend])
-    est = ESTIMATORS[estimator_name](*BACKENDS[backend]()).fit(log)
+    est = ESTIMATORS[estimator_name](*BACKENDS[backend]())
+    if "engine" in est.get_params():
+        est.set_params(engine=engine)
+    est.fit(log)
     out = {}
     for key, model in (("sensor", est.sensor_model), ("action", est.action_model)):
         out[key] = [model.intercept, *model.coefficients.tolist()]
@@ -69,18 +79,19 @@ def learned(estimator_name: str, backend: str) -> dict:
     return out
 
 
-def _close(actual, expected):
+def _close(actual, expected, rtol=RTOL):
     actual, expected = np.asarray(actual, float), np.asarray(expected, float)
     assert actual.shape == expected.shape
-    np.testing.assert_allclose(actual, expected, rtol=RTOL, atol=RTOL * max(1.0, np.abs(expected).max()))
+    np.testing.assert_allclose(actual, expected, rtol=rtol, atol=rtol * max(1.0, np.abs(expected).max()))
 
 
+@pytest.mark.parametrize("engine", ["python", "auto"])
 @pytest.mark.parametrize("estimator_name, backend", CASES)
-def test_models_are_pinned(estimator_name, backend):
+def test_models_are_pinned(estimator_name, backend, engine):
     pinned = json.loads((DATA / "pinned_models.json").read_text())[f"{estimator_name}/{backend}"]
-    got = learned(estimator_name, backend)
+    got = learned(estimator_name, backend, engine)
     for key in pinned:
-        _close(got[key], pinned[key])
+        _close(got[key], pinned[key], RTOL if engine == "python" else KERNEL_RTOL)
 
 
 def _per_trial(conditions):

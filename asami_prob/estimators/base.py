@@ -17,6 +17,7 @@ from typing import Callable, Protocol, runtime_checkable
 import numpy as np
 
 from ..log import Events, Log
+from ..screening import screen_for_fit
 from ..models.bases import Basis, check_domain
 from .units import action_in_units, check_units, drift_in_units, sensor_in_units, unit_map
 
@@ -100,6 +101,9 @@ class History:
         Models at regular times (every ``snapshot_interval`` seconds).
     columns : tuple of str
         The names recorded.
+    keep : bool
+        False: nothing is recorded, no snapshot kept (an estimator's memory then stays the
+        same however long the run; its ``record_history`` parameter).
 
     Examples
     --------
@@ -111,26 +115,54 @@ class History:
 
     _BOOLEAN = frozenset({"reading_update", "rejected"})
 
-    def __init__(self, extra: tuple[str, ...] = ()):
+    def __init__(self, extra: tuple[str, ...] = (), keep: bool = True):
         self.columns = CORE_COLUMNS + tuple(extra)
-        self._data = {name: [] for name in self.columns}
-        self._append = [(name, self._data[name].append) for name in self.columns]
+        self.keep = bool(keep)
+        # one float row per observation (booleans as 0/1), grown by doubling: 8 bytes a column
+        self._buffer = np.empty((64 if self.keep else 0, len(self.columns)))
+        self._n = 0
         self.snapshots: list[Snapshot] = []
 
     def record(self, **values) -> None:
-        """One observation's entries, one keyword per column (all of them)."""
-        for name, append in self._append:
-            append(values[name])
+        """One observation's entries, one keyword per column (all of them); nothing when not kept."""
+        if not self.keep:
+            return
+        n = self.reserve()  # first: the buffer may grow
+        row = self._buffer[n]
+        for j, name in enumerate(self.columns):
+            row[j] = values[name]
+
+    def reserve(self) -> int:
+        """The index of a new row (the compiled kernels write it themselves); -1 when not kept."""
+        if not self.keep:
+            return -1
+        n = self._n
+        if n == self._buffer.shape[0]:
+            grown = np.empty((2 * n, self._buffer.shape[1]))
+            grown[:n] = self._buffer
+            self._buffer = grown
+        self._n = n + 1
+        return n
+
+    def _rows(self, n: int) -> np.ndarray:
+        """Room for ``n`` more rows, returned as a view of the buffer (for a compiled replay)."""
+        need = self._n + n
+        if need > self._buffer.shape[0]:
+            grown = np.empty((need, self._buffer.shape[1]))
+            grown[: self._n] = self._buffer[: self._n]
+            self._buffer = grown
+        return self._buffer
 
     def __len__(self) -> int:
-        return len(self._data["t"])
+        return self._n
 
     def __getattr__(self, name: str) -> np.ndarray:
-        data = self.__dict__.get("_data")
-        if data is None or name not in data:
-            recorded = ", ".join(self.__dict__.get("columns", ()))
+        columns = self.__dict__.get("columns")
+        if columns is None or name not in columns:
+            recorded = ", ".join(columns or ())
             raise AttributeError(f"this history records {recorded}; it has no {name!r}")
-        return np.array(data[name], dtype=bool if name in self._BOOLEAN else float)
+        values = self._buffer[: self._n, columns.index(name)]
+        return values.astype(bool) if name in self._BOOLEAN else values.copy()
 
     def normalised_innovation_squared(self) -> np.ndarray:
         """y_k**2 / S_k at each observation: chi-square with 1 degree of freedom if the filter is consistent."""
@@ -248,7 +280,7 @@ class StreamingEstimator:
         """Reset the event clock and the history; called at the end of :meth:`reset`."""
         self._t0 = self._t = None
         self._next_snapshot = 0.0
-        self.history_ = History(self.history_columns)
+        self.history_ = History(self.history_columns, keep=getattr(self, "record_history", True))
         self._started = True
 
     def _require_started(self) -> None:
@@ -289,6 +321,9 @@ class StreamingEstimator:
     def _snapshot(self, rel: float) -> None:
         """Keep the models when a snapshot is due at ``rel`` seconds (one per interval reached)."""
         if rel >= self._next_snapshot:
+            if not self.history_.keep:
+                self._next_snapshot = math.inf
+                return
             self.history_.snapshots.append(Snapshot(rel, *self._snapshot_models()))
             interval = self.snapshot_interval
             self._next_snapshot = interval * (math.floor(rel / interval) + 1.0)
@@ -361,19 +396,53 @@ class StreamingEstimator:
         a, b = self._unit_map()
         return a + b * np.asarray(states, dtype=float)
 
-    def fit(self, log, progress=None):
+    def fit(self, log, progress=None, screening=None):
         """Consume a whole log (a :class:`~asami_prob.Log` or its :class:`~asami_prob.Events`).
 
         Bases without a domain take the log's observation range (sensor) and
         command range (action). The state column, if any, is never read.
         ``progress``, if given, is called with the fraction of events replayed
         (about a hundred times, and with 1.0 at the end).
+        ``screening``: the bad-event screening before the replay
+        (:mod:`asami_prob.screening`): None for its defaults, a
+        :class:`~asami_prob.screening.Screening`, or False for none. Its
+        report is ``fit_report_``; a :class:`~asami_prob.screening.FitWarning`
+        says when it skipped or flagged anything.
         """
         events = as_events(log)
+        events, self.fit_report_ = screen_for_fit(events, screening)  # bad events: raise, or skip and count
         observation_domain, command_domain = data_domains(events)
         self.reset(observation_domain=observation_domain, command_domain=command_domain)
-        replay(self, events, progress)
+        self._replay(events, progress)
         return self
+
+    def _replay(self, events: Events, progress=None) -> None:
+        """Feed the events of ``fit`` (estimators with a compiled kernel replace this)."""
+        replay(self, events, progress)
+
+    def fit_many(self, logs, progress=None) -> list:
+        """One fitted clone of this estimator per log, each the same as ``clone(self).fit(log)``.
+
+        Estimators with a compiled kernel run each log's whole replay in compiled code;
+        the others fit the clones one after the other.
+
+        Parameters
+        ----------
+        logs : sequence of Log or Events
+        progress : callable, optional
+            Called with the fraction of logs done after each log.
+
+        Returns
+        -------
+        list of estimators, one per log, in order.
+        """
+        logs = list(logs)
+        fitted = []
+        for i, log in enumerate(logs, 1):
+            fitted.append(clone(self).fit(log))
+            if progress is not None:
+                progress(i / len(logs))
+        return fitted
 
 
 def as_events(log) -> Events:

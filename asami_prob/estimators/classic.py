@@ -32,6 +32,9 @@ import numpy as np
 from ..models.bases import Basis
 from ..models.regressions import DirectRegression, IntegratedRegression, LinearModel
 from .base import StreamingEstimator, finite, resolve_bases
+from .kernels import check_engine, raise_status
+from .kernels import classic as _kernel
+from .kernels.linear import pack_basis, supports_basis
 from .units import check_units
 
 __all__ = ["ClassicASAMI", "starting_action_model", "PAPER_GAMMA", "PAPER_LAM"]
@@ -124,6 +127,24 @@ class ClassicASAMI(StreamingEstimator):
         command domain: the scale of W_a at the end of the first ramp-up (for
         a polynomial basis this sets only the conditioning: the span is the
         same on any domain). See :attr:`drift_model` for what is identifiable.
+    engine : {"auto", "compiled", "python"}
+        ``"auto"``: the compiled kernel (:mod:`asami_prob.estimators.kernels.classic`) where it
+        covers the configuration (plain ``Polynomial`` / ``RBF`` bases, no ``drift``), else the
+        readable code; ``"python"``: always the readable code; ``"compiled"``: the kernel or an
+        error. Both give the same models to rounding (tested).
+    record_history : bool
+        False: no history and no snapshots are kept, so the estimator's memory does not grow
+        with the run (a robot's main loop).
+    sensor_constraints, action_constraints : Constraint or sequence of them, optional
+        Shape constraints on S_t (over the observation domain) and A_t (over the
+        command domain), :mod:`asami_prob.models.constraints`: e.g.
+        ``Monotone("decreasing")`` for a sensor, ``[Monotone(), FixedValue(0.0, 0.0)]``
+        for an action model. Values (``FixedValue``, ``Bounds``) are in the
+        estimator's own units. The regressions then solve the constrained fit
+        (from their running sums, only when the unconstrained one breaks a
+        constraint), and Algorithm 1 runs on it: W_s and W_a are built from the
+        constrained models (the readable code path: the compiled kernel does not
+        take constraints).
 
     Attributes
     ----------
@@ -164,6 +185,10 @@ class ClassicASAMI(StreamingEstimator):
         half_life: float | None = None,
         pull_rate: float | None = None,
         units=None,
+        engine: str = "auto",
+        record_history: bool = True,
+        sensor_constraints=None,
+        action_constraints=None,
     ):
         self.sensor = sensor
         self.action = action
@@ -176,6 +201,10 @@ class ClassicASAMI(StreamingEstimator):
         self.half_life = half_life
         self.pull_rate = pull_rate
         self.units = units
+        self.engine = engine
+        self.record_history = record_history
+        self.sensor_constraints = sensor_constraints
+        self.action_constraints = action_constraints
 
     # ---- streaming -------------------------------------------------------
     def reset(self, observation_domain=None, command_domain=None) -> None:
@@ -208,15 +237,31 @@ class ClassicASAMI(StreamingEstimator):
             grid = np.linspace(*action.domain, 61)
             m = self.t_start * max(abs(self._a0(float(c))) for c in grid)
             drift = drift.with_domain((-m, m) if m > 0 else (-1.0, 1.0))
-        self._sensor_regression = DirectRegression(sensor, self.gamma)  # S_t, Eqs. 1-2
-        self._action_regression = IntegratedRegression(action, self.gamma, drift=drift)  # A_t (+ D_t), Eq. 3
+        self._sensor_regression = DirectRegression(  # S_t, Eqs. 1-2
+            sensor, self.gamma, constraints=getattr(self, "sensor_constraints", None))
+        self._action_regression = IntegratedRegression(  # A_t (+ D_t), Eq. 3
+            action, self.gamma, drift=drift, constraints=getattr(self, "action_constraints", None))
         self._last_update = {"sensor": None, "action": None, "observation": None}  # times, for the per-second forms
         self._a0_velocity = math.nan  # A_0(C)
         self._w_a = 0.0  # W_a <- 0
         self._start_run()
+        self._kernel = check_engine(self.engine, self._kernel_unsupported(sensor, action))
+        if self._kernel:
+            self._start_kernel(sensor, action)
 
     def on_command(self, t: float, command: float) -> None:
         """The robot issues ``command`` at time ``t``; it is held until the next one."""
+        if not self._started:
+            self.reset()
+        if self._kernel:
+            k = self._k
+            status = _kernel.command(
+                k.par, k.st, k.a_basis, k.a_mean, k.a_com, k.a_sol, k.integrals, k.integrand, float(t),
+                float(command), self._a0(command) if math.isfinite(command) else 0.0,
+            )
+            if status:
+                raise_status(status, t, command, "command", k.st[_kernel.T])
+            return
         command = finite(command, "command")
         self._advance(t)
         self._action_regression.set_command(command, t=self._t - self._t0)
@@ -224,6 +269,23 @@ class ClassicASAMI(StreamingEstimator):
 
     def on_observation(self, t: float, observation: float) -> None:
         """The robot reads ``observation`` at time ``t``: one pass of Algorithm 1's observation branch."""
+        if not self._started:
+            self.reset()
+        if self._kernel:
+            k, history = self._k, self.history_
+            previous = k.st[_kernel.T]
+            row = history.reserve()  # before the buffer is passed: it may grow
+            status = _kernel.observation(
+                k.par, k.st, k.s_basis, k.s_mean, k.s_com, k.s_sol, k.a_mean, k.a_com, k.a_sol, k.integrals,
+                k.integrand, k.scratch, float(t), float(observation), history._buffer, row,
+            )
+            if status:
+                history._n -= history.keep
+                raise_status(status, t, observation, "observation", previous)
+            rel = t - k.st[_kernel.T0]
+            if rel >= self._next_snapshot:
+                self._snapshot(rel)
+            return
         observation = finite(observation, "observation")
         self._advance(t)
         rel = t - self._t0
@@ -265,6 +327,115 @@ class ClassicASAMI(StreamingEstimator):
 
     def _grow(self, dt: float) -> None:
         """Hook for subclasses: time ``dt`` passes under the held command (nothing here)."""
+
+    # ---- the compiled kernel -----------------------------------------------
+    def _kernel_unsupported(self, sensor, action) -> str | None:
+        """What of this configuration the kernel does not cover, or None."""
+        if type(self) is not ClassicASAMI:
+            return f"the subclass {type(self).__name__}"
+        if self.drift is not None:
+            return "a drift basis"
+        for basis in (sensor, action):
+            if not supports_basis(basis):
+                return f"the basis {type(basis).__name__}"
+        for name in ("sensor_constraints", "action_constraints", "divergence", "robust"):
+            if getattr(self, name, None):
+                return f"{name}={getattr(self, name)!r}"
+        return None
+
+    def _start_kernel(self, sensor, action) -> None:
+        """The kernel's arrays; the regressions' sums are shared with the readable objects."""
+        sensor_learner, action_learner = self._sensor_regression.learner, self._action_regression.learner
+        n_c = action.n_features + 1
+        par = np.full(_kernel.PARAM_SIZE, math.nan)
+        par[_kernel.T_START], par[_kernel.GAMMA], par[_kernel.LAM] = self.t_start, self.gamma, self.lam
+        par[_kernel.SNAPSHOT_INTERVAL] = self.snapshot_interval
+        if self.half_life is not None:
+            par[_kernel.HALF_LIFE] = self.half_life
+        if self.pull_rate is not None:
+            par[_kernel.PULL_RATE] = self.pull_rate
+        self._k = _Arrays(
+            par=par, st=_kernel.new_state(), s_basis=pack_basis(sensor), a_basis=pack_basis(action),
+            s_mean=sensor_learner._mean, s_com=sensor_learner._comoment, s_sol=np.zeros(sensor.n_features + 1),
+            a_mean=action_learner._mean, a_com=action_learner._comoment, a_sol=np.zeros(n_c + 1),
+            integrals=self._action_regression.integrals, integrand=np.zeros(n_c),
+            scratch=np.zeros(sensor.n_features + n_c + 2),
+        )
+
+    def _sync(self) -> None:
+        """Copy the kernel's scalars into the readable objects (before a model or the state is read)."""
+        if not (self._started and self._kernel):
+            return
+        k, st = self._k, self._k.st
+        for learner, n, count in (
+            (self._sensor_regression.learner, _kernel.S_N, _kernel.S_COUNT),
+            (self._action_regression.learner, _kernel.A_N, _kernel.A_COUNT),
+        ):
+            learner.total_weight, learner.n_updates, learner._solution = float(st[n]), int(st[count]), None
+        action = self._action_regression
+        action.time = float(st[_kernel.ACTION_TIME])
+        action._integrand = k.integrand.copy() if st[_kernel.HOLDING] else None
+        action._velocity = None
+        self._w_a, self._a0_velocity = float(st[_kernel.W_A]), float(st[_kernel.A0_VELOCITY])
+        self._t0, self._t = (None, None) if math.isnan(st[_kernel.T]) else (float(st[_kernel.T0]), float(st[_kernel.T]))
+        for which, index in (("sensor", _kernel.LAST_SENSOR), ("action", _kernel.LAST_ACTION),
+                             ("observation", _kernel.LAST_OBSERVATION)):
+            self._last_update[which] = None if math.isnan(st[index]) else float(st[index])
+
+    def _require_started(self) -> None:
+        super()._require_started()
+        self._sync()
+
+    def _replay(self, events, progress=None) -> None:
+        """``fit``'s replay: the whole log in compiled code where the kernel runs."""
+        if not self._kernel:
+            return super()._replay(events, progress)
+        commands = events.command
+        a0 = np.zeros(commands.size)
+        given = np.flatnonzero(np.isfinite(commands))
+        a0[given] = [self._a0(c) for c in commands[given].tolist()]  # A_0(C) of each command
+        k, history = self._k, self.history_
+        n_obs = int(np.count_nonzero(~np.isnan(events.observation)))
+        buffer = history._rows(n_obs) if history.keep else history._buffer
+        snapshots = np.empty((_snapshot_rows(events, self.snapshot_interval, n_obs) if history.keep else 0,
+                              1 + k.s_mean.size + k.integrals.size + 1))
+        k.st[_kernel.NEXT_SNAPSHOT] = self._next_snapshot
+        t = np.ascontiguousarray(events.t, dtype=float)
+        observed = ~np.isnan(events.observation)
+        step = max(1, t.size // 100) if progress is not None else max(1, t.size)
+        for start in range(0, t.size, step):  # in chunks only to report progress
+            stop = min(t.size, start + step)
+            status, _, n_snap = _kernel.replay(
+                k.par, k.st, k.s_basis, k.s_mean, k.s_com, k.s_sol, k.a_basis, k.a_mean, k.a_com, k.a_sol,
+                k.integrals, k.integrand, k.scratch, t[start:stop], commands[start:stop],
+                events.observation[start:stop], a0[start:stop], buffer[history._n :], snapshots,
+            )
+            if status:  # replay the readable way, which raises the error naming the event
+                self.engine, engine = "python", self.engine
+                try:
+                    self.reset(*_domains(self))
+                    return super()._replay(events, progress)
+                finally:
+                    self.engine = engine
+            if history.keep:
+                history._n += int(np.count_nonzero(observed[start:stop]))
+            self._collect_snapshots(snapshots[:n_snap])
+            snapshots = snapshots[n_snap:]
+            if progress is not None:
+                progress(stop / t.size)
+        self._next_snapshot = float(k.st[_kernel.NEXT_SNAPSHOT])
+
+    def _collect_snapshots(self, rows) -> None:
+        from .base import Snapshot
+
+        n_s1 = self._k.s_mean.size
+        sensor_basis = self._sensor_regression.basis
+        action_basis = self._action_regression.basis
+        for row in rows:
+            sensor = None if math.isnan(row[1]) else LinearModel(sensor_basis, row[1], row[2 : 1 + n_s1])
+            a = row[1 + n_s1 + 1 :]
+            action = None if math.isnan(row[1 + n_s1]) else LinearModel(action_basis, a[0], a[1:])
+            self.history_.snapshots.append(Snapshot(float(row[0]), sensor, action))
 
     # ---- models ----------------------------------------------------------
     def _sensor_model_raw(self) -> LinearModel:
@@ -345,6 +516,28 @@ class ClassicASAMI(StreamingEstimator):
         self._grow(dt)
 
     def _snapshot_models(self):
+        self._sync()
         sensor = self._sensor_model_raw() if self._sensor_regression.n_updates else None
         action = self._action_model_raw() if self._action_regression.n_updates else None
         return sensor, action
+
+
+class _Arrays:
+    """The kernel's arrays, as attributes (one object, so that a call passes them quickly)."""
+
+    def __init__(self, **arrays):
+        self.__dict__.update(arrays)
+
+
+def _snapshot_rows(events, interval: float, n_obs: int) -> int:
+    """An upper bound on the snapshots of a replay: one per interval reached, at most one per observation."""
+    t = events.t
+    if t.size == 0:
+        return 0
+    span = float(t[-1] - t[0])
+    return int(min(n_obs, math.floor(span / interval) + 2)) if math.isfinite(span) else n_obs
+
+
+def _domains(estimator):
+    """The domains the estimator's bases were resolved to (for a readable re-run of a fit)."""
+    return estimator._sensor_regression.basis.domain, estimator._action_regression.basis.domain

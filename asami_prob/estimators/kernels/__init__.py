@@ -1,0 +1,49 @@
+"""Compiled cores of the estimators (numba), behind ``fit``, ``fit_many`` and the streaming calls.
+
+One kernel per estimator, next to the readable implementation it mirrors and is tested against
+(``tests/test_kernels.py``): :mod:`.classic` (Algorithm 1) and :mod:`.kalman` (the joint filter),
+on the shared compiled pieces of :mod:`.linear`. An estimator runs on its kernel when its
+``engine`` is ``"auto"`` (the default) and its configuration is one the kernel covers (plain
+polynomial or RBF bases, no drift basis, ...); ``engine="python"`` runs the readable code, and
+``engine="compiled"`` insists on the kernel (an error names what it does not cover).
+
+The kernels are compiled on first use and cached on disk (numba's ``cache=True``, in
+``__pycache__`` next to these files), so only the first run after an install pays the compile
+time (measured in ``benchmarks/bench_estimators.py``).
+"""
+
+from __future__ import annotations
+
+__all__ = ["ENGINES", "check_engine", "raise_status"]
+
+#: The values of an estimator's ``engine`` parameter.
+ENGINES = ("auto", "compiled", "python")
+
+
+def check_engine(engine: str, unsupported: str | None) -> bool:
+    """Whether to run on the kernel; ``unsupported`` names what the kernel does not cover (or None).
+
+    Raises
+    ------
+    ValueError
+        For an unknown engine, or ``"compiled"`` with a configuration the kernel does not cover.
+    """
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    if engine == "compiled" and unsupported is not None:
+        raise ValueError(f"engine='compiled' does not cover {unsupported}: use engine='auto' or 'python'")
+    return engine != "python" and unsupported is None
+
+
+def raise_status(status: int, t: float, value: float, what: str, previous: float) -> None:
+    """Raise the error the readable path raises for a kernel's status code (1-4; 0 is no error)."""
+    if status == 1:
+        raise ValueError(f"time must be finite, got {float(t)!r}")
+    if status == 2:
+        raise ValueError(f"time goes backwards: {float(t)} s after {previous} s")
+    if status == 3:
+        raise ValueError(f"{what} must be finite, got {float(value)!r}")
+    if status == 4:
+        raise FloatingPointError("overflow or invalid value: the fit has diverged numerically")
+    if status != 0:
+        raise RuntimeError(f"unknown kernel status {status}")

@@ -1,0 +1,157 @@
+"""Compiled pieces shared by the kernels: basis features and the weighted least squares of Eqs. 1-5.
+
+Each function here is the compiled twin of a method of :mod:`asami_prob.models`, written with
+the same operations in the same order, so that a kernel and the readable estimator agree to
+rounding (tested in ``tests/test_kernels.py``):
+
+* :func:`features` is ``Polynomial.features_one`` (Bonnet's recursion on the scaled input) or
+  ``RBF.features_one``, for a basis packed by :func:`pack_basis`;
+* :func:`wls_update` is ``WeightedLeastSquares.update`` (West's weighted recurrence, Eq. 5 in
+  centred form), :func:`wls_solve` its ``solution`` (Eq. 4 by Cholesky, the minimum-norm
+  least-squares solution where the normal matrix is singular).
+
+A basis is packed into one float array ``[kind, n_features, low, high, width, centres...]``
+(kind 0: :class:`~asami_prob.models.Polynomial`, 1: :class:`~asami_prob.models.RBF`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ...models.bases import RBF, Polynomial
+
+__all__ = ["pack_basis", "supports_basis", "features", "wls_update", "wls_solve", "RCOND"]
+
+#: As in :mod:`asami_prob.models.least_squares`: a squared Cholesky pivot below RCOND times the
+#: largest diagonal entry of the normal matrix counts as singular.
+RCOND = 1e-12
+
+POLYNOMIAL, RADIAL = 0.0, 1.0
+
+
+def supports_basis(basis) -> bool:
+    """Whether the kernels can evaluate this basis (a plain Polynomial or RBF with a domain)."""
+    return type(basis) in (Polynomial, RBF) and basis.domain is not None
+
+
+def pack_basis(basis) -> np.ndarray:
+    """The basis as the float array the kernels read: ``[kind, n, low, high, width, centres...]``."""
+    low, high = basis.domain
+    if type(basis) is Polynomial:
+        return np.array([POLYNOMIAL, basis.degree, low, high, 0.0])
+    if type(basis) is RBF:
+        return np.concatenate(([RADIAL, basis.n_centers, low, high, basis.resolved_width], basis.centers))
+    raise TypeError(f"no kernel for the basis {type(basis).__name__}")
+
+
+@njit(cache=True)
+def features(basis, x, out):
+    """phi_1(x) .. phi_n(x) into ``out[:n]`` (``Polynomial.features_one`` / ``RBF.features_one``)."""
+    n = int(basis[1])
+    if basis[0] == POLYNOMIAL:
+        low, high = basis[2], basis[3]
+        z = (2.0 * x - (low + high)) / (high - low)  # the domain onto [-1, 1]
+        out[0] = z
+        p_prev, p = 1.0, z
+        for k in range(1, n):  # (k+1) P_{k+1} = (2k+1) z P_k - k P_{k-1}
+            p_prev, p = p, ((2 * k + 1) * z * p - k * p_prev) / (k + 1)
+            out[k] = p
+    else:
+        width = basis[4]
+        for j in range(n):
+            u = (x - basis[5 + j]) / width
+            out[j] = math.exp(-0.5 * u * u)  # exp(-(x - c_j)**2 / (2 width**2))
+
+
+@njit(cache=True)
+def wls_update(mean, comoment, scalars, features_and_target, weight, gamma):
+    """One point into the running sums (``WeightedLeastSquares.update``), in place.
+
+    ``scalars`` holds [N (total weight), n_updates, solution valid]; ``features_and_target`` is
+    z = [v, y] and is overwritten (with z - mean). Returns False for a non-finite point.
+    """
+    delta = features_and_target
+    total = 0.0
+    for j in range(delta.size):
+        total += delta[j]
+    if not math.isfinite(total):
+        return False
+    # N_{n+1} = gamma N_n + w
+    scalars[0] = total = gamma * scalars[0] + weight
+    m = delta.size
+    for j in range(m):
+        delta[j] -= mean[j]  # z - mean_n
+    f = weight / total
+    for j in range(m):
+        mean[j] += f * delta[j]
+    # C_{n+1} = gamma C_n + w (1 - w/N_{n+1}) delta delta^T   (West 1979)
+    scale = weight * (1.0 - f)
+    for i in range(m):
+        di = delta[i]
+        for j in range(m):
+            comoment[i, j] = comoment[i, j] * gamma + di * (scale * delta[j])
+    scalars[1] += 1.0
+    scalars[2] = 0.0
+    return True
+
+
+@njit(cache=True)
+def wls_solve(mean, comoment, k, solution):
+    """Eq. 4 on the first ``k`` features into ``solution`` = [alpha, beta_1 .. beta_k].
+
+    beta = (M^T D M)^-1 M^T D Y by Cholesky; where a squared pivot is below ``RCOND`` of the
+    largest diagonal entry (fewer distinct points than unknowns), the minimum-norm least-squares
+    beta; alpha = ybar - vbar . beta.
+    """
+    m = comoment.shape[0]
+    a = np.empty((k, k))
+    b = np.empty(k)
+    largest = -np.inf
+    for i in range(k):
+        b[i] = comoment[i, m - 1]
+        for j in range(k):
+            a[i, j] = comoment[i, j]
+        if a[i, i] > largest:
+            largest = a[i, i]
+    # Cholesky, upper: A = U^T U (as LAPACK's dposv)
+    u = np.zeros((k, k))
+    ok = True
+    smallest = np.inf
+    for j in range(k):
+        s = a[j, j]
+        for p in range(j):
+            s -= u[p, j] * u[p, j]
+        if not s > 0.0:
+            ok = False
+            break
+        u[j, j] = math.sqrt(s)
+        if u[j, j] < smallest:
+            smallest = u[j, j]
+        for i in range(j + 1, k):
+            s = a[j, i]
+            for p in range(j):
+                s -= u[p, j] * u[p, i]
+            u[j, i] = s / u[j, j]
+    if ok and smallest * smallest > RCOND * largest:
+        y = np.empty(k)
+        for i in range(k):  # U^T y = b
+            s = b[i]
+            for p in range(i):
+                s -= u[p, i] * y[p]
+            y[i] = s / u[i, i]
+        for i in range(k - 1, -1, -1):  # U beta = y
+            s = y[i]
+            for p in range(i + 1, k):
+                s -= u[i, p] * solution[1 + p]
+            solution[1 + i] = s / u[i, i]
+    else:
+        beta = np.linalg.lstsq(a, b, rcond=RCOND)[0]  # singular, or nearly
+        for i in range(k):
+            solution[1 + i] = beta[i]
+    alpha = mean[m - 1]
+    for i in range(k):
+        alpha -= mean[i] * solution[1 + i]
+    solution[0] = alpha
