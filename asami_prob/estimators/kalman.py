@@ -68,6 +68,7 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 
 from ..models.bases import Basis
+from ..models.constraints import LinearConstraints, ProjectionCache, as_constraints, linear_constraints, project_gaussian
 from ..models.gaussian import GaussianLinearModel
 from ..models.regressions import DirectRegression, IntegratedRegression, constant_and_features
 from ..models.regressions import _feature_row as _row
@@ -186,6 +187,17 @@ class KalmanASAMI(StreamingEstimator):
         Outliers: a reading whose innovation exceeds ``gate`` standard deviations is
         not used at all (by default a reading the reading update gates falls back to
         the pseudo-measurement, which has no gate). ``history.rejected`` marks them.
+    sensor_constraints, action_constraints : Constraint or sequence of them, optional
+        Shape constraints on S and A (:mod:`asami_prob.models.constraints`), in the
+        filter's units (D; D per second). The reported models (``sensor_model``,
+        ``action_model``, ``drift_model``, the snapshots) then have as their mean
+        the projection of the Gaussian posterior mean of x = [W, u, a (, d)] onto the
+        constraint set in the posterior's metric, argmin (x - m)^T P^{-1} (x - m)
+        (a QP, :func:`~asami_prob.models.constraints.project_gaussian`), solved only
+        when m breaks a constraint; their covariance stays the posterior's. The
+        projection is NOT fed back into the filter: the filter stays the exact
+        recursive solution of its least-squares problem, its innovations and
+        bands unbiased by a constraint it was never told about.
 
     Attributes
     ----------
@@ -235,6 +247,8 @@ class KalmanASAMI(StreamingEstimator):
         drift: Basis | None = None,
         units=None,
         robust: bool = False,
+        sensor_constraints=None,
+        action_constraints=None,
     ):
         self.sensor = sensor
         self.action = action
@@ -254,6 +268,8 @@ class KalmanASAMI(StreamingEstimator):
         self.drift = drift
         self.units = units
         self.robust = robust
+        self.sensor_constraints = sensor_constraints
+        self.action_constraints = action_constraints
 
     history_columns = ("state_std", "innovation", "innovation_variance", "reading_update", "rejected")
 
@@ -320,6 +336,8 @@ class KalmanASAMI(StreamingEstimator):
 
     def _validate(self) -> None:
         check_units(self.units)
+        as_constraints(getattr(self, "sensor_constraints", None))  # a TypeError for anything else
+        as_constraints(getattr(self, "action_constraints", None))
         for name in ("measurement_noise", "prior_std", "snapshot_interval"):
             value = getattr(self, name)
             if value is None and name == "measurement_noise":
@@ -482,7 +500,7 @@ class KalmanASAMI(StreamingEstimator):
         """Posterior sensor model S(obs) = [1, psi(obs)] . (s_p + N u)."""
         self._require_started()
         kf, layout = self.filter_, self._layout
-        s = layout.sensor_coefficients(kf.x[layout.iu, 0])
+        s = layout.sensor_coefficients(self._reported_mean()[layout.iu])
         cov = layout.null @ kf.P[layout.iu, layout.iu] @ layout.null.T
         return GaussianLinearModel(layout.sensor, s[0], s[1:], covariance=cov)
 
@@ -490,7 +508,7 @@ class KalmanASAMI(StreamingEstimator):
         """Posterior action model A(c) = [1, phi(c)] . a, state units (of D) per second."""
         self._require_started()
         kf, layout = self.filter_, self._layout
-        a = kf.x[layout.ia, 0]
+        a = self._reported_mean()[layout.ia]
         return GaussianLinearModel(layout.action, a[0], a[1:], covariance=kf.P[layout.ia, layout.ia])
 
     def _drift_model_raw(self):
@@ -506,13 +524,56 @@ class KalmanASAMI(StreamingEstimator):
         if self._drift is None:
             raise ValueError("no drift model: construct the estimator with drift=a basis")
         kf, layout = self.filter_, self._layout
-        d = kf.x[layout.id, 0]
+        d = self._reported_mean()[layout.id]
         cov = np.zeros((layout.n_d + 1, layout.n_d + 1))
         cov[1:, 1:] = kf.P[layout.id, layout.id]
         return GaussianLinearModel(layout.drift, 0.0, d, covariance=cov)
 
     def _snapshot_models(self):
         return self._sensor_model_raw(), self._action_model_raw()
+
+    # ---- shape constraints on the reported models -------------------------
+    _projection = None  # (key of the posterior, its constrained mean)
+    _constraint_rows = None  # (layout, LinearConstraints on x or None)
+    #: How many times the posterior mean was projected (it broke a constraint).
+    n_projections_ = 0
+
+    def _reported_mean(self) -> np.ndarray:
+        """The filter's mean x, or its projection onto the constraint set in the metric P^{-1}."""
+        kf, layout = self.filter_, self._layout
+        x = kf.x[:, 0]
+        rows = self._rows_on_x(layout)
+        if rows is None:
+            return x
+        key = (x.tobytes(), kf.P.tobytes())
+        if self._projection is not None and self._projection[0] == key:
+            return self._projection[1]
+        if rows.satisfied_by(x):
+            mean = x
+        else:
+            if getattr(self, "_projection_cache", None) is None:
+                self._projection_cache = ProjectionCache()
+            mean = project_gaussian(x, kf.P, rows, self._projection_cache)
+            self.n_projections_ += 1
+        self._projection = (key, mean)
+        return mean
+
+    def _rows_on_x(self, layout: StateLayout):
+        """The constraints on the reported models as linear constraints on x = [W, u, a (, d)]."""
+        if self._constraint_rows is not None and self._constraint_rows[0] is layout:
+            return self._constraint_rows[1]
+        sensor_c = as_constraints(getattr(self, "sensor_constraints", None))
+        action_c = as_constraints(getattr(self, "action_constraints", None))
+        rows = None
+        if sensor_c or action_c:
+            rows = LinearConstraints.empty(layout.dim)
+            if sensor_c:  # on s = s_p + N u, so on u, then placed at u's slots
+                on_u = linear_constraints(sensor_c, layout.sensor).substitute(layout.null, layout.offset)
+                rows = rows.stack(on_u.embed(layout.dim, layout.iu.start))
+            if action_c:
+                rows = rows.stack(linear_constraints(action_c, layout.action).embed(layout.dim, layout.ia.start))
+        self._constraint_rows = (layout, rows)
+        return rows
 
     # ---- the prediction --------------------------------------------------
     def _predict(self, t: float) -> None:

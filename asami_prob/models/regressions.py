@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .bases import Basis, _require_domain
+from .constraints import ProjectionCache, as_constraints, constrained_least_squares, linear_constraints
 from .least_squares import WeightedLeastSquares
 from .selection import SelectsDegree, selection_for
 
@@ -201,6 +202,10 @@ class DirectRegression:
         leading features are in use.
     gamma : float
         Forgetting factor of the learner.
+    constraints : Constraint or sequence of them, optional
+        Shape constraints on the model (:mod:`asami_prob.models.constraints`):
+        :meth:`value` and :meth:`model` are then the constrained fit, solved
+        from the running sums only when the unconstrained one breaks them.
 
     Attributes
     ----------
@@ -208,6 +213,8 @@ class DirectRegression:
         The running sums.
     selection : Selection
         Which leading features are in use.
+    n_solves : int
+        How many times the constrained problem was solved (with ``constraints``).
 
     Examples
     --------
@@ -219,11 +226,13 @@ class DirectRegression:
     (array([2.25]), 2.25)
     """
 
-    def __init__(self, basis: Basis, gamma: float = 1.0):
+    def __init__(self, basis: Basis, gamma: float = 1.0, constraints=None):
         _require_domain(basis)
         self.basis = basis
         self.learner = WeightedLeastSquares(basis.n_features, gamma)
         self.selection = selection_for(basis, self.learner, integrated=False)
+        self.constraints = as_constraints(constraints)
+        self._solution = self.learner.solution if not self.constraints else _Constrained(self, 0).solution
 
     @property
     def n_updates(self) -> int:
@@ -241,7 +250,7 @@ class DirectRegression:
         ValueError
             Before the first update.
         """
-        alpha, beta = self.learner.solution(self.selection.n_active)
+        alpha, beta = self._solution(self.selection.n_active)
         total = alpha
         for p, b in zip(self.features(x) if row is None else row, beta.tolist()):  # stops at the active features
             total += b * p
@@ -261,8 +270,12 @@ class DirectRegression:
 
     def model(self) -> LinearModel:
         """The current fit as a :class:`LinearModel` (Eq. 4), at the selected degree."""
-        alpha, beta = self.learner.solve(self.selection.n_active)
-        return LinearModel(self.selection.model_basis, alpha, beta)
+        alpha, beta = self._solution(self.selection.n_active)
+        return LinearModel(self.selection.model_basis, alpha, np.array(beta))
+
+    @property
+    def n_solves(self) -> int:
+        return self._solution.__self__.n_solves if self.constraints else 0
 
 
 def integrated_features(basis: Basis, t, command, t_eval) -> np.ndarray:
@@ -329,6 +342,11 @@ class IntegratedRegression:
     drift : Basis, optional
         With a resolved domain (over the states). Not with a basis that
         selects its degree (the selection works on leading features).
+    constraints : Constraint or sequence of them, optional
+        Shape constraints on the action model A (over the command domain):
+        :meth:`velocity`, :meth:`model`, :meth:`initial_state` and the drift
+        are then the constrained fit (W(0) and any drift coefficients free),
+        solved from the running sums only when the unconstrained one breaks them.
 
     Attributes
     ----------
@@ -355,7 +373,7 @@ class IntegratedRegression:
     (array([0.2, 2.2]), 5.0, 1.2)
     """
 
-    def __init__(self, basis: Basis, gamma: float = 1.0, drift: Basis | None = None):
+    def __init__(self, basis: Basis, gamma: float = 1.0, drift: Basis | None = None, constraints=None):
         _require_domain(basis)
         self.basis = basis
         self.drift = drift
@@ -373,6 +391,8 @@ class IntegratedRegression:
         self.time = 0.0  # seconds integrated so far
         self._integrand = None
         self._velocity = None  # A_t(C) of the held command, until the fit or the command changes
+        self.constraints = as_constraints(constraints)
+        self._solution = self.learner.solution if not self.constraints else _Constrained(self, 1).solution
 
     @property
     def n_updates(self) -> int:
@@ -434,7 +454,7 @@ class IntegratedRegression:
         """
         if self._velocity is None:
             k = self.selection.n_active
-            _, a = self.learner.solution(k if self.drift is None else None)
+            _, a = self._solution(k if self.drift is None else None)
             self._velocity = float(self.integrand[:k] @ a[:k])
         return self._velocity
 
@@ -442,24 +462,68 @@ class IntegratedRegression:
         """D_t(W) of the current fit at one state (0 without a drift basis)."""
         if self.drift is None:
             return 0.0
-        _, a = self.learner.solution()
+        _, a = self._solution(None)
         return float(np.dot(_feature_row(self.drift, state), a[self._n_c :]))
 
     def model(self) -> LinearModel:
         """The action model A(c) = a_0 + sum_j a_j phi_j(c) of the current fit, at the selected degree."""
         if self.drift is not None:
-            _, a = self.learner.solve()
+            _, a = self._solution(None)
             return LinearModel(self.basis, a[0], a[1 : self._n_c])
-        _, a = self.learner.solve(self.selection.n_active)
+        _, a = self._solution(self.selection.n_active)
         return LinearModel(self.selection.model_basis, a[0], a[1:])
 
     def drift_model(self) -> LinearModel:
         """D(W) = sum_j d_j psi_j(W) of the current fit (intercept 0: its level is A's a_0)."""
         if self.drift is None:
             raise ValueError("this regression has no drift basis")
-        _, a = self.learner.solve()
+        _, a = self._solution(None)
         return LinearModel(self.drift, 0.0, a[self._n_c :])
 
     def initial_state(self) -> float:
         """The fitted W(0), the intercept of Eq. 3."""
-        return self.learner.solve(self.selection.n_active if self.drift is None else None)[0]
+        return self._solution(self.selection.n_active if self.drift is None else None)[0]
+
+    @property
+    def n_solves(self) -> int:
+        """How many times the constrained problem was solved (0 without ``constraints``)."""
+        return self._solution.__self__.n_solves if self.constraints else 0
+
+
+class _Constrained:
+    """The constrained solution of a regression's learner, cached until the learner's next update.
+
+    ``offset`` is where the model's [constant, coefficients] start in the learner's
+    [alpha, beta]: 0 for the direct regression (the model is alpha + phi . beta),
+    1 for the integrated one (alpha is W(0), the model is beta[:1 + p]).
+    """
+
+    def __init__(self, regression, offset: int):
+        self.regression = regression
+        self.offset = offset
+        self.cache = ProjectionCache()
+        self.rows = {}  # model basis size -> LinearConstraints on the learner's [alpha, beta]
+        self.n_solves = 0
+        self._value = {}  # k -> (the learner's unconstrained solution it was made from, the solution)
+
+    def _rows(self, k: int):
+        rows = self.rows.get(k)
+        if rows is None:
+            reg = self.regression
+            full = k == reg.learner.n_features or reg.drift is not None
+            basis = reg.basis if full else reg.selection.model_basis  # the model's basis at k features
+            model = linear_constraints(reg.constraints, basis)
+            rows = self.rows[k] = model.embed(1 + k, self.offset)
+        return rows
+
+    def solution(self, n_active: int | None = None):
+        learner = self.regression.learner
+        k = learner.n_features if n_active is None else n_active
+        unconstrained = learner.solution(k)
+        entry = self._value.get(k)
+        if entry is None or entry[0] is not unconstrained:  # updated since: the learner made a new tuple
+            alpha, beta, solved = constrained_least_squares(learner, self._rows(k), k, self.cache)
+            self.n_solves += solved
+            beta.flags.writeable = False
+            entry = self._value[k] = (unconstrained, (alpha, beta))
+        return entry[1]
