@@ -269,5 +269,7 @@ def test_a_reading_that_overflows_the_basis_is_named(log):
     import re
 
     pattern = re.escape(f"event {i} at t = {float(log.t[i])!r} s (observation 1e+308): features and target must be finite")
-    with pytest.raises(ValueError, match=pattern):
-        ClassicASAMI(Polynomial(3), Polynomial(4)).fit(Log(t=log.t, command=log.command, observation=readings))
+    with pytest.raises(ValueError, match=pattern):  # the replay's own error: the screening (which skips it) off
+        ClassicASAMI(Polynomial(3), Polynomial(4)).fit(
+            Log(t=log.t, command=log.command, observation=readings), screening=False
+        )

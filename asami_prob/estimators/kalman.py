@@ -320,7 +320,7 @@ class KalmanASAMI(StreamingEstimator):
 
     _fit_range = None
 
-    def fit(self, log, progress=None):
+    def fit(self, log, progress=None, screening=None):
         """Consume a whole log (see :meth:`StreamingEstimator.fit`).
 
         Default references: the 25 % and 75 % points of the robust range of the
@@ -330,7 +330,7 @@ class KalmanASAMI(StreamingEstimator):
         events = as_events(log)
         self._fit_range = robust_reading_range(events.observation)
         try:
-            return super().fit(events, progress)
+            return super().fit(events, progress, screening)
         finally:
             self._fit_range = None
 

@@ -1,0 +1,313 @@
+"""Screening a log's events before a fit: bad events raise, or are skipped and counted in a report.
+
+Every estimator's ``fit`` runs :func:`screen_events` on the log's
+:class:`~asami_prob.Events` before it replays them, attaches the
+:class:`FitReport` as ``fit_report_``, and warns (:class:`FitWarning`) when
+something was skipped or flagged. A clean log passes unchanged and silently.
+The pass is vectorised (a few numpy operations over the whole log).
+
+What each kind of bad event does, and why
+-----------------------------------------
+Raised (``ValueError`` naming the event's index and time): an event that cannot
+be placed in time, which nothing after it could survive either.
+
+* a **non-finite time** (NaN or infinite);
+* a **time before the previous event's** (the log is out of order; skipping
+  the event would hide the cause).
+
+Skipped and counted (the value is treated as absent; the rest of the event,
+and of the log, is used): a value that is wrong on its own.
+
+* an **infinite reading or command** (NaN is an absent value by the log's
+  definition, not a fault);
+* a **reading far outside the log's range**: more than ``reading_margin``
+  spans beyond the robust range of the readings (their ``reading_quantile``
+  and 1 - ``reading_quantile`` quantiles). The range is the whole log's, not
+  the range seen so far: early in a run, before the machine has explored, the
+  range seen so far is narrow and its first excursions would be refused; a
+  fit has the whole log. Quantiles, so that the glitches themselves (up to
+  that fraction) do not widen the range;
+* a **command far outside the log's range**: likewise, with
+  ``command_margin`` and ``command_quantile`` (wider: a log holds few
+  commands). The previous command stays held, the better guess for one
+  corrupt field (what the machine executed is not known);
+* a **reading at a repeated time**: a second reading stamped with the time of
+  an earlier one (two readings of one instant cannot both be right: the
+  clock stalled); the first is kept. Commands at a repeated time are kept
+  (replay holds the last, as the machine would);
+* a **stuck sensor**: a run of ``stuck_readings`` or more identical
+  consecutive readings; all but the first are skipped (a sensor that stopped
+  updating says nothing about the state; the simulated domains' longest clean
+  runs are 12, 5 and 4 readings over 30 seeds, at ``stuck_readings`` = 100).
+
+Flagged (counted and warned, kept):
+
+* a **gap**: an interval between events longer than ``gap`` times the median
+  interval. Nothing in it is wrong, and every estimator handles an interval of
+  any length in a bounded number of steps; but dead reckoning across it is
+  unreliable, and the user should know.
+
+Setting a threshold to None turns its check off.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Mapping
+
+import numpy as np
+
+from .log import Events
+
+__all__ = ["Screening", "FitReport", "FitWarning", "screen_events", "screen_for_fit", "SKIPPED", "FLAGGED"]
+
+#: The kinds of skipped values, in the order they are tested (a value counts under the first that hits it).
+SKIPPED = (
+    "infinite reading",
+    "infinite command",
+    "reading out of range",
+    "command out of range",
+    "reading at a repeated time",
+    "stuck sensor",
+)
+#: The kinds of flagged (kept) events.
+FLAGGED = ("gap",)
+
+
+class FitWarning(UserWarning):
+    """A fit skipped or flagged events of its log; the details are in the estimator's ``fit_report_``."""
+
+
+@dataclass(frozen=True)
+class Screening:
+    """Thresholds of the screening (see the module docstring for what each check does).
+
+    Parameters
+    ----------
+    reading_margin : float or None
+        Spans of the robust reading range beyond it that a reading may lie.
+    reading_quantile : float
+        The robust reading range: this quantile and its complement.
+    command_margin : float or None
+        The same for commands.
+    command_quantile : float
+    stuck_readings : int or None
+        Identical consecutive readings that make a stuck sensor.
+    gap : float or None
+        An interval longer than this many median intervals is a gap.
+    repeated_times : bool
+        Skip readings at a repeated time.
+
+    Examples
+    --------
+    >>> Screening(stuck_readings=None).gap
+    100.0
+    """
+
+    reading_margin: float | None = 0.5
+    reading_quantile: float = 0.01
+    command_margin: float | None = 2.0
+    command_quantile: float = 0.1
+    stuck_readings: int | None = 100
+    gap: float | None = 100.0
+    repeated_times: bool = True
+
+
+@dataclass(frozen=True)
+class FitReport:
+    """What the screening of a fit's log skipped and flagged.
+
+    Attributes
+    ----------
+    n_events : int
+        Events in the log.
+    skipped : Mapping[str, ndarray of int]
+        For each kind in :data:`SKIPPED`, the indices of the events whose value
+        of that kind (reading or command) was skipped, increasing.
+    flagged : Mapping[str, ndarray of int]
+        For each kind in :data:`FLAGGED`, event indices (for a gap: the event
+        that ends it).
+    t : ndarray, shape (n_events,)
+        The log's times (for messages).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from asami_prob import Events
+    >>> events = Events(np.arange(4.0), np.array([1.0, np.nan, np.nan, np.nan]), np.array([3.0, np.inf, 4.0, 5.0]))
+    >>> _, report = screen_events(events)
+    >>> report.counts()
+    {'infinite reading': 1}
+    >>> report.summary()
+    'skipped 1 value: 1 infinite reading (first: event 1 at t = 1 s)'
+    """
+
+    n_events: int
+    skipped: Mapping[str, np.ndarray]
+    flagged: Mapping[str, np.ndarray]
+    t: np.ndarray = field(repr=False)
+
+    @property
+    def n_skipped(self) -> int:
+        return int(sum(v.size for v in self.skipped.values()))
+
+    @property
+    def n_flagged(self) -> int:
+        return int(sum(v.size for v in self.flagged.values()))
+
+    @property
+    def clean(self) -> bool:
+        """Nothing skipped or flagged."""
+        return self.n_skipped == 0 and self.n_flagged == 0
+
+    def counts(self) -> dict[str, int]:
+        """Kind -> number, for the kinds that occurred."""
+        both = {**self.skipped, **self.flagged}
+        return {kind: int(v.size) for kind, v in both.items() if v.size}
+
+    def summary(self) -> str:
+        """One line: what was skipped and flagged, with the first event of each kind."""
+
+        def part(kinds):
+            return ", ".join(
+                f"{v.size} {kind} (first: event {int(v[0])} at t = {float(self.t[v[0]]):.6g} s)"
+                for kind, v in kinds.items()
+                if v.size
+            )
+
+        parts = []
+        if self.n_skipped:
+            parts.append(f"skipped {self.n_skipped} value{'s' if self.n_skipped != 1 else ''}: {part(self.skipped)}")
+        if self.n_flagged:
+            parts.append(f"flagged {self.n_flagged} event{'s' if self.n_flagged != 1 else ''}: {part(self.flagged)}")
+        return "; ".join(parts) if parts else "nothing skipped or flagged"
+
+
+def _check_times(t: np.ndarray) -> None:
+    """Raise for a non-finite time or one before the previous event's, naming the event."""
+    bad = np.flatnonzero(~np.isfinite(t))
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(f"event {i}: time must be finite, got {float(t[i])!r}")
+    back = np.flatnonzero(np.diff(t) < 0)
+    if back.size:
+        i = int(back[0]) + 1
+        raise ValueError(f"event {i} at t = {float(t[i])!r} s: time goes backwards from {float(t[i - 1])!r} s (event {i - 1})")
+
+
+def _out_of_range(values: np.ndarray, quantile: float, margin: float | None) -> np.ndarray:
+    """Mask of finite values more than ``margin`` spans beyond the robust range (none if it is a point)."""
+    finite = np.isfinite(values)
+    if margin is None or not finite.any():
+        return np.zeros(values.shape, dtype=bool)
+    low, high = np.quantile(values[finite], [quantile, 1.0 - quantile])
+    span = high - low
+    if not span > 0:
+        return np.zeros(values.shape, dtype=bool)
+    with np.errstate(invalid="ignore"):
+        return finite & ((values < low - margin * span) | (values > high + margin * span))
+
+
+def _repeated_time_readings(t: np.ndarray, has_reading: np.ndarray) -> np.ndarray:
+    """Readings at the time of an earlier reading (the first at each time kept)."""
+    idx = np.flatnonzero(has_reading)
+    repeat = np.zeros(t.shape, dtype=bool)
+    repeat[idx[1:][t[idx[1:]] == t[idx[:-1]]]] = True
+    return repeat
+
+
+def _stuck_readings(observation: np.ndarray, has_reading: np.ndarray, length: int | None) -> np.ndarray:
+    """All but the first of every run of ``length`` or more identical consecutive readings."""
+    stuck = np.zeros(observation.shape, dtype=bool)
+    idx = np.flatnonzero(has_reading)
+    if length is None or idx.size < length:
+        return stuck
+    values = observation[idx]
+    starts = np.flatnonzero(np.r_[True, values[1:] != values[:-1]])
+    lengths = np.diff(np.r_[starts, values.size])
+    for start, n in zip(starts[lengths >= length], lengths[lengths >= length]):
+        stuck[idx[start + 1 : start + n]] = True
+    return stuck
+
+
+def _gaps(t: np.ndarray, factor: float | None) -> np.ndarray:
+    """Event indices ending an interval longer than ``factor`` median intervals."""
+    if factor is None or t.size < 3:
+        return np.zeros(0, dtype=int)
+    dt = np.diff(t)
+    typical = float(np.median(dt))
+    if not typical > 0:
+        return np.zeros(0, dtype=int)
+    return np.flatnonzero(dt > factor * typical) + 1
+
+
+def screen_events(events: Events, screening: Screening | None = None) -> tuple[Events, FitReport]:
+    """Screen a log's events: raise for the unplaceable, skip and count the bad values, flag gaps.
+
+    Parameters
+    ----------
+    events : Events
+        Times, commands, observations, each of shape (n,).
+    screening : Screening, optional
+        Thresholds; default ``Screening()``.
+
+    Returns
+    -------
+    events : Events
+        The same events with every skipped value replaced by NaN (absent);
+        the rows are kept, so that indices match the input's. The input itself
+        when nothing was skipped.
+    report : FitReport
+
+    Raises
+    ------
+    ValueError
+        For a non-finite time or a time before the previous event's, naming the
+        event's index and time.
+    """
+    s = screening if screening is not None else Screening()
+    t = np.asarray(events.t, dtype=float)
+    command = np.asarray(events.command, dtype=float)
+    observation = np.asarray(events.observation, dtype=float)
+    _check_times(t)
+    masks = {}
+    masks["infinite reading"] = np.isinf(observation)
+    masks["infinite command"] = np.isinf(command)
+    masks["reading out of range"] = _out_of_range(observation, s.reading_quantile, s.reading_margin)
+    masks["command out of range"] = _out_of_range(command, s.command_quantile, s.command_margin)
+    has_reading = ~np.isnan(observation) & ~masks["infinite reading"] & ~masks["reading out of range"]
+    repeated = _repeated_time_readings(t, has_reading) if s.repeated_times else np.zeros(t.size, dtype=bool)
+    masks["reading at a repeated time"] = repeated
+    masks["stuck sensor"] = _stuck_readings(observation, has_reading & ~repeated, s.stuck_readings)
+    skipped = {kind: np.flatnonzero(masks[kind]) for kind in SKIPPED}
+    flagged = {"gap": _gaps(t, s.gap)}
+    report = FitReport(t.size, MappingProxyType(skipped), MappingProxyType(flagged), t)
+    reading_out = masks["infinite reading"] | masks["reading out of range"] | repeated | masks["stuck sensor"]
+    command_out = masks["infinite command"] | masks["command out of range"]
+    if not (reading_out.any() or command_out.any()):
+        return events, report
+    for out, values, what in ((reading_out, observation, "reading"), (command_out, command, "command")):
+        if out.any() and np.isnan(values[~out]).all():
+            raise ValueError(f"the screening skipped every {what} of the log: {report.summary()}")
+    observation, command = observation.copy(), command.copy()
+    observation[reading_out] = np.nan
+    command[command_out] = np.nan
+    return Events(t, command, observation), report
+
+
+def screen_for_fit(events: Events, screening=None, stacklevel: int = 3) -> tuple[Events, FitReport | None]:
+    """:func:`screen_events` as ``fit`` calls it, with a :class:`FitWarning` when anything was skipped or flagged.
+
+    ``screening``: None (the default thresholds), a :class:`Screening`, or False (no screening:
+    the events as given and no report).
+    """
+    if screening is False:
+        return events, None
+    if screening is not None and not isinstance(screening, Screening):
+        raise TypeError(f"screening must be None, False or a Screening, got {screening!r}")
+    events, report = screen_events(events, screening)
+    if not report.clean:
+        warnings.warn(f"fit: {report.summary()} (see fit_report_)", FitWarning, stacklevel=stacklevel)
+    return events, report
