@@ -3,12 +3,14 @@
 Public names: :class:`Estimator` (the protocol), :class:`ClassicASAMI`,
 :class:`KalmanASAMI` (joint state and model estimation),
 :class:`ScalarFusedASAMI` (an ablation: the literal fused estimate),
+:class:`BatchASAMI` (the offline optimum: one convex problem over a whole log),
 :class:`History`, :class:`Snapshot`, and the one-model-from-the-other
 functions of Section 5.2.
 """
 
 from ..models.gaussian import GaussianLinearModel
 from .base import Estimator, History, Snapshot, StreamingEstimator, clone, replay
+from .batch import BatchASAMI
 from .classic import ClassicASAMI, starting_action_model
 from .fused import ScalarFusedASAMI
 from .gauge import default_references, pin_sensor
@@ -33,6 +35,7 @@ __all__ = [
     "ReadingMeasurement",
     "ClassicASAMI",
     "KalmanASAMI",
+    "BatchASAMI",
     "ScalarFusedASAMI",
     "GaussianLinearModel",
     "pin_sensor",
