@@ -169,6 +169,23 @@ class History:
         return self.innovation**2 / self.innovation_variance
 
 
+class ExtendedHistory(History):
+    """A :class:`History` with the columns an option adds (``robust``, ``divergence``).
+
+    The option sets their values for the next record in ``pending`` (a dict, name -> value)
+    beforehand, so that the estimator's own ``record`` call stays as it is.
+    """
+
+    _BOOLEAN = History._BOOLEAN | {"diverged"}
+
+    def __init__(self, extra: tuple[str, ...] = (), keep: bool = True, pending=None):
+        self.pending = dict(pending or {})
+        super().__init__(tuple(extra) + tuple(self.pending), keep)
+
+    def record(self, **values) -> None:
+        super().record(**values, **self.pending)
+
+
 def finite(value, what: str) -> float:
     """``value`` as a float, or a ValueError naming ``what`` if it is not finite."""
     value = float(value)

@@ -25,13 +25,15 @@ the algorithm.
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Callable
 
 import numpy as np
 
 from ..models.bases import Basis
 from ..models.regressions import DirectRegression, IntegratedRegression, LinearModel
-from .base import StreamingEstimator, finite, resolve_bases
+from .base import ExtendedHistory, StreamingEstimator, finite, resolve_bases
+from .divergence import DisagreementGate, DisagreementWatch, DivergenceWarning, check_divergence
 from .kernels import check_engine, raise_status
 from .kernels import classic as _kernel
 from .kernels.linear import pack_basis, supports_basis
@@ -145,6 +147,21 @@ class ClassicASAMI(StreamingEstimator):
         constraint), and Algorithm 1 runs on it: W_s and W_a are built from the
         constrained models (the readable code path: the compiled kernel does not
         take constraints).
+    divergence : {None, "detect", "restart"}
+        None (default): nothing. ``"detect"``: a :class:`~asami_prob.estimators.divergence.DivergenceDetector`
+        watches the normalised squared disagreement z = (W_s - W_a)**2 / v of the two estimates (v a
+        running variance of W_s, weight 1/1000 per observation, from its 1000th value); a divergence is
+        a level (weight 1/400) above 0.2 for 200 observations in a row, after 600 values. The history
+        gains ``divergence`` (the level) and ``diverged`` (True where declared); a
+        :class:`~asami_prob.estimators.divergence.DivergenceWarning` is issued; ``restarts_`` lists the
+        times. ``"restart"``: also restart from the starting model there (regressions emptied, W_a = 0,
+        the ramp-up with A_0 run again from that time; the history and its times go on). Settings
+        chosen on tuning seeds (``benchmarks/divergence_restart.py``). The readable code path.
+    robust : bool
+        Outliers: after 3 t_start, a reading whose disagreement |W_s - W_a| exceeds 4 times a running
+        scale (an exponentially weighted mean of the disagreement, each value clipped at 4 times the
+        scale, so that a lasting change re-enters) is refused: neither regression is updated and W_a
+        is not pulled. ``history.rejected`` marks them. The readable code path.
 
     Attributes
     ----------
@@ -189,6 +206,8 @@ class ClassicASAMI(StreamingEstimator):
         record_history: bool = True,
         sensor_constraints=None,
         action_constraints=None,
+        divergence=None,
+        robust: bool = False,
     ):
         self.sensor = sensor
         self.action = action
@@ -205,6 +224,8 @@ class ClassicASAMI(StreamingEstimator):
         self.record_history = record_history
         self.sensor_constraints = sensor_constraints
         self.action_constraints = action_constraints
+        self.divergence = divergence
+        self.robust = robust
 
     # ---- streaming -------------------------------------------------------
     def reset(self, observation_domain=None, command_domain=None) -> None:
@@ -245,6 +266,8 @@ class ClassicASAMI(StreamingEstimator):
         self._a0_velocity = math.nan  # A_0(C)
         self._w_a = 0.0  # W_a <- 0
         self._start_run()
+        if self.divergence is not None or self.robust:  # the options' history columns and state
+            self._start_options()
         self._kernel = check_engine(self.engine, self._kernel_unsupported(sensor, action))
         if self._kernel:
             self._start_kernel(sensor, action)
@@ -295,10 +318,14 @@ class ClassicASAMI(StreamingEstimator):
         row = sensor.features(observation)
         if rel > self.t_start and sensor.n_updates:
             w_s = sensor.value(observation, row)  # W_s <- S_t(obs)
+            if self.robust and self._gate.refuses(rel, w_s - w_a_before):  # robust: refused, nothing updated
+                return self._refuse(t, rel, w_a_before, w_s)
             action_target, self._w_a = self._combine(self._w_a, w_s, self._pull(rel))
             action.update(action_target, t=rel, gamma=self._discount("action", rel))  # UPDATE A_t with (t, W_s), Eq. 3
         sensor.update(observation, self._w_a, t=rel, row=row, gamma=self._discount("sensor", rel))  # UPDATE S_t
         self._last_update["observation"] = rel
+        if self.divergence is not None:  # may restart; the history's time goes on from the first event
+            rel = self._watch_divergence(t, rel, w_a_before, w_s)
         self.history_.record(t=rel, state_from_action=w_a_before, state_from_sensor=w_s, state=self._w_a)
         self._snapshot(rel)
 
@@ -436,6 +463,69 @@ class ClassicASAMI(StreamingEstimator):
             a = row[1 + n_s1 + 1 :]
             action = None if math.isnan(row[1 + n_s1]) else LinearModel(action_basis, a[0], a[1:])
             self.history_.snapshots.append(Snapshot(float(row[0]), sensor, action))
+
+    # ---- the options: robust gate, divergence ------------------------------
+    divergence = None  # class defaults, for subclasses whose signature has neither
+    robust = False
+
+    def _start_options(self) -> None:
+        """The history with the options' columns; the gate and the detector (at every reset)."""
+        check_divergence(self.divergence)
+        pending = {}
+        if self.robust:
+            pending["rejected"] = False
+            self._gate = DisagreementGate(warmup=3.0 * self.t_start)
+        if self.divergence is not None:
+            pending.update(divergence=math.nan, diverged=False)
+            self._watch = DisagreementWatch()
+        self.history_ = ExtendedHistory(self.history_columns, keep=self.history_.keep, pending=pending)
+
+    def _refuse(self, t: float, rel: float, w_a: float, w_s: float) -> None:
+        """Record a refused reading (nothing learned from it, W_a not pulled)."""
+        history = self.history_
+        if self.divergence is not None:
+            rel = self._watch_divergence(t, rel, w_a, w_s)
+        history.pending["rejected"] = True
+        history.record(t=rel, state_from_action=w_a, state_from_sensor=w_s, state=self._w_a)
+        history.pending["rejected"] = False
+        self._snapshot(rel)
+
+    def _watch_divergence(self, t: float, rel: float, w_a: float, w_s: float) -> float:
+        """Feed the detector; restart if it fires in ``"restart"`` mode. Returns the time since the first event."""
+        watch = self._watch
+        if watch.origin is None:
+            watch.origin = self._t0
+        diverged = watch.update(w_a, w_s)
+        self.history_.pending.update(divergence=watch.detector.level, diverged=diverged)
+        since_start = t - watch.origin
+        if diverged:
+            watch.times.append(since_start)
+            restart = self.divergence == "restart"
+            warnings.warn(
+                f"{type(self).__name__}: divergence at t = {since_start:.6g} s (W_s and W_a disagree persistently)"
+                + ("; restarting from the starting model" if restart else ""),
+                DivergenceWarning, stacklevel=2,
+            )
+            if restart:
+                self._restart(t)
+        return since_start
+
+    def _restart(self, t: float) -> None:
+        """Start again from the starting model at ``t``: the history, the clock and the held command go on."""
+        history, next_snapshot, watch = self.history_, self._next_snapshot, self._watch
+        integrand, a0_velocity = self._action_regression._integrand, self._a0_velocity
+        self.reset(self._sensor_regression.basis.domain, self._action_regression.basis.domain)
+        self.history_, self._next_snapshot = history, next_snapshot
+        watch.restart()
+        self._watch = watch
+        self._t0 = self._t = t  # the ramp-up runs again from here
+        self._action_regression._integrand, self._a0_velocity = integrand, a0_velocity  # the command still held
+
+    @property
+    def restarts_(self) -> list[float]:
+        """Times (since the first event) where a divergence was declared (and, with ``"restart"``, restarted)."""
+        self._require_started()
+        return list(self._watch.times) if self.divergence is not None else []
 
     # ---- models ----------------------------------------------------------
     def _sensor_model_raw(self) -> LinearModel:

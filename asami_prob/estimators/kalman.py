@@ -63,6 +63,7 @@ linear and exact.
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
@@ -73,7 +74,8 @@ from ..models.gaussian import GaussianLinearModel
 from ..models.regressions import DirectRegression, IntegratedRegression, constant_and_features
 from ..models.regressions import _feature_row as _row
 from ..models.selection import SelectsDegree
-from .base import StreamingEstimator, as_events, finite, resolve_bases
+from .base import ExtendedHistory, StreamingEstimator, as_events, finite, resolve_bases
+from .divergence import DivergenceWarning, InnovationWatch, check_divergence
 from .classic import starting_action_model
 from .gauge import default_references, pin_sensor, robust_reading_range, secant_slope
 from .layout import StateLayout, resize_posterior
@@ -198,6 +200,15 @@ class KalmanASAMI(StreamingEstimator):
         projection is NOT fed back into the filter: the filter stays the exact
         recursive solution of its least-squares problem, its innovations and
         bands unbiased by a constraint it was never told about.
+    divergence : {None, "detect", "restart"}
+        None (default): nothing. ``"detect"``: a :class:`~asami_prob.estimators.divergence.DivergenceDetector`
+        watches the normalised innovation squared y**2 / S (chi-square(1), mean 1, for a consistent
+        filter; refused readings included): a divergence is its level (weight 1/200) above 3 for 200
+        observations in a row, after 1000 (:data:`~asami_prob.estimators.divergence.KALMAN_SETTINGS`,
+        set from the chi-square law, not tuned). The history gains ``divergence`` and ``diverged``, a
+        :class:`~asami_prob.estimators.divergence.DivergenceWarning` is issued, ``restarts_`` lists the
+        times. ``"restart"``: also restart the filter from its prior there (noise estimates
+        included); the history, the clock and the held command go on. The readable code path.
 
     Attributes
     ----------
@@ -249,6 +260,7 @@ class KalmanASAMI(StreamingEstimator):
         robust: bool = False,
         sensor_constraints=None,
         action_constraints=None,
+        divergence=None,
     ):
         self.sensor = sensor
         self.action = action
@@ -270,6 +282,7 @@ class KalmanASAMI(StreamingEstimator):
         self.robust = robust
         self.sensor_constraints = sensor_constraints
         self.action_constraints = action_constraints
+        self.divergence = divergence
 
     history_columns = ("state_std", "innovation", "innovation_variance", "reading_update", "rejected")
 
@@ -317,6 +330,8 @@ class KalmanASAMI(StreamingEstimator):
         self._integrand = None  # [1, phi(c)] of the held command, in the filter's action basis
         self._command = math.nan
         self._start_run()
+        if self.divergence is not None:  # the option's history columns and detector
+            self._start_watch()
 
     _fit_range = None
 
@@ -423,6 +438,8 @@ class KalmanASAMI(StreamingEstimator):
         used_reading = self._measurement.update(kf, layout, rel, observation, row, s)
         rejected = self._measurement.rejected
         innovation, variance = rejected if rejected is not None else (float(kf.y[0, 0]), float(kf.S[0, 0]))
+        if self.divergence is not None:  # may restart from the prior (this reading stays recorded as it was)
+            self._watch_divergence(t, innovation**2 / variance)
         self.history_.record(
             t=rel,
             state_from_action=w_pred,
@@ -441,6 +458,46 @@ class KalmanASAMI(StreamingEstimator):
             # the predictions carry the prior, not the data, and would swamp the test
             self._select_degrees(rel, observation, w_pred, s_pred)
         self._snapshot(rel)
+
+    # ---- divergence ------------------------------------------------------
+    def _start_watch(self) -> None:
+        check_divergence(self.divergence)
+        self.history_ = ExtendedHistory(
+            self.history_columns, keep=self.history_.keep, pending={"divergence": math.nan, "diverged": False}
+        )
+        self._watch = InnovationWatch()
+
+    def _watch_divergence(self, t: float, nis: float) -> None:
+        """Feed the detector; restart from the prior if it fires in ``"restart"`` mode."""
+        watch = self._watch
+        if watch.origin is None:
+            watch.origin = self._t0
+        diverged = watch.detector.update(nis)
+        self.history_.pending.update(divergence=watch.detector.level, diverged=diverged)
+        if not diverged:
+            return
+        watch.times.append(t - watch.origin)
+        restart = self.divergence == "restart"
+        warnings.warn(
+            f"KalmanASAMI: divergence at t = {t - watch.origin:.6g} s (innovations persistently outside their band)"
+            + ("; restarting from the prior" if restart else ""),
+            DivergenceWarning, stacklevel=2,
+        )
+        if restart:
+            saved = self.history_, self._next_snapshot, self._t0, self._t, self._command
+            self.reset(self._layout.sensor.domain, self._layout.action.domain)
+            self.history_, self._next_snapshot, self._t0, self._t, command = saved
+            watch.detector.reset()
+            self._watch = watch
+            if not math.isnan(command):
+                self._command = command
+                self._integrand = constant_and_features(self._layout.action, command)
+
+    @property
+    def restarts_(self) -> list[float]:
+        """Times (since the first event) where a divergence was declared (and, with ``"restart"``, restarted)."""
+        self._require_started()
+        return list(self._watch.times) if self.divergence is not None else []
 
     # ---- degree selection ------------------------------------------------
     def _select_degrees(self, rel: float, observation: float, w_pred: float, s_pred: float) -> None:

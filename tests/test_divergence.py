@@ -1,0 +1,116 @@
+"""Divergence detection and restart (both estimators), and the robust classic estimator."""
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from asami_prob.estimators import ClassicASAMI, KalmanASAMI
+from asami_prob.estimators import divergence as dv
+from asami_prob.estimators.divergence import DivergenceDetector, DivergenceWarning, RunningVariance
+from asami_prob.models import Polynomial
+from asami_prob.sims import Aibo
+from asami_prob.sims.faults import gross_outliers
+
+
+@pytest.fixture(scope="module")
+def log():
+    return Aibo().simulate(150.0, seed=3)
+
+
+def test_detector_follows_its_recurrence():
+    rng = np.random.default_rng(0)
+    z = rng.chisquare(1, 500) * np.r_[np.ones(250), 6 * np.ones(250)]
+    c, alpha, p, m = 2.0, 0.05, 20, 30
+    d = DivergenceDetector(c, alpha, p, m)
+    fired = [d.update(v) for v in z]
+    # the recurrence, written out
+    level, over, expected = z[0], 0, []
+    for k, v in enumerate(z, 1):
+        level = v if k == 1 else (1 - alpha) * level + alpha * v
+        over = over + 1 if (k > m and level > c) else 0
+        expected.append(over == p)
+    assert fired == expected and sum(fired) == 1 and np.flatnonzero(fired)[0] > 250
+    assert math.isclose(d.level, level, rel_tol=1e-12)
+    d.reset()
+    assert d.n == 0 and math.isnan(d.level) and not d.update(math.nan) and d.n == 0
+
+
+@pytest.mark.parametrize("kwargs", [{"threshold": 0.0}, {"threshold": 1.0, "smoothing": 0.0}, {"threshold": 1.0, "patience": 0},
+                                    {"threshold": 1.0, "warmup": -1}])
+def test_detector_refuses_bad_settings(kwargs):
+    with pytest.raises(ValueError):
+        DivergenceDetector(**kwargs)
+
+
+def test_running_variance_of_a_stationary_stream():
+    # N(3, 2**2), weight 1/200: the estimate's relative sd is about sqrt(alpha) = 0.07; 4 sd band
+    rng = np.random.default_rng(1)
+    r = RunningVariance(1 / 200)
+    for x in rng.normal(3.0, 2.0, 5000):
+        r.update(x)
+    assert abs(r.mean - 3.0) < 4 * 2.0 * math.sqrt(1 / 400)
+    assert abs(r.variance / 4.0 - 1) < 4 * math.sqrt(1 / 200)
+
+
+@pytest.mark.parametrize("cls", [ClassicASAMI, KalmanASAMI])
+def test_detect_on_a_clean_run_changes_nothing_and_is_silent(cls, log):
+    readable = {"engine": "python"} if "engine" in cls(Polynomial(3), Polynomial(4)).get_params() else {}
+    plain = cls(Polynomial(3), Polynomial(4), **readable).fit(log)  # the divergence option runs the readable code
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        watched = cls(Polynomial(3), Polynomial(4), divergence="detect").fit(log)
+    assert np.array_equal(plain.sensor_model.coefficients, watched.sensor_model.coefficients)
+    assert np.array_equal(plain.action_model.coefficients, watched.action_model.coefficients)
+    assert np.array_equal(plain.history.t, watched.history.t)
+    assert watched.history.diverged.dtype == bool and not watched.history.diverged.any()
+    assert np.isfinite(watched.history.divergence[-1]) and watched.restarts_ == []
+    with pytest.raises(ValueError, match="divergence must be"):
+        cls(Polynomial(3), Polynomial(4), divergence="yes").fit(log)
+
+
+@pytest.mark.parametrize("cls, settings", [(ClassicASAMI, "CLASSIC_SETTINGS"), (KalmanASAMI, "KALMAN_SETTINGS")])
+def test_a_forced_divergence_is_recorded_warned_and_restarts(cls, settings, log, monkeypatch):
+    # a threshold far below the statistic's level: the detector fires after its warm-up and patience
+    monkeypatch.setitem(getattr(dv, settings), "threshold", 1e-9)
+    with pytest.warns(DivergenceWarning, match="divergence at t ="):
+        detected = cls(Polynomial(3), Polynomial(4), divergence="detect").fit(log)
+    assert detected.history.diverged.sum() == 1 and len(detected.restarts_) == 1
+    with pytest.warns(DivergenceWarning, match="restarting"):
+        restarted = cls(Polynomial(3), Polynomial(4), divergence="restart").fit(log)
+    h = restarted.history
+    assert len(h) == log.n_observations and np.all(np.diff(h.t) > 0)  # the history's time goes on
+    assert h.diverged.sum() == len(restarted.restarts_) >= 1  # after each restart the detector starts again
+    assert restarted.restarts_[0] == detected.restarts_[0]
+    assert not np.allclose(restarted.sensor_model.coefficients, detected.sensor_model.coefficients)
+    times = [s.t for s in h.snapshots]
+    assert times == sorted(times) and len(times) == len(detected.history.snapshots)
+
+
+def test_restart_runs_the_ramp_up_again(log, monkeypatch):
+    # after a restart classic ASAMI integrates A_0 again: W_s is not used for t_start seconds
+    monkeypatch.setitem(dv.CLASSIC_SETTINGS, "threshold", 1e-9)
+    with pytest.warns(DivergenceWarning):
+        est = ClassicASAMI(Polynomial(3), Polynomial(4), divergence="restart").fit(log)
+    h, first = est.history, est.restarts_[0]
+    after = (h.t > first) & (h.t <= first + est.t_start)
+    assert after.any() and np.isnan(h.state_from_sensor[after]).all()
+    assert np.isfinite(h.state_from_sensor[(h.t > first + est.t_start + 1)][:10]).all()
+
+
+def test_robust_classic_refuses_mostly_outliers_and_leaves_a_clean_run_alone(log):
+    faulty = gross_outliers(log, 5, fraction=0.05)
+    est = ClassicASAMI(Polynomial(3), Polynomial(4), robust=True).fit(faulty)
+    refused = est.history.rejected
+    observed = np.flatnonzero(~np.isnan(faulty.observation))
+    outlier = (faulty.observation != log.observation)[observed]
+    # measured on this seed: see the assertion's numbers; the gate is on after 3 t_start only
+    late = est.history.t >= 3 * est.t_start
+    assert refused.sum() > 0 and not refused[~late].any()
+    assert (outlier & refused).sum() / refused.sum() > 0.5  # most refused readings are outliers
+    assert (outlier & refused).sum() / (outlier & late).sum() > 0.3  # a good part of the late outliers refused
+    clean = ClassicASAMI(Polynomial(3), Polynomial(4), robust=True).fit(log)
+    plain = ClassicASAMI(Polynomial(3), Polynomial(4)).fit(log)
+    assert clean.history.rejected.mean() < 0.01  # a clean run: almost nothing refused
+    assert np.allclose(clean.sensor_model(np.array([20.0, 50.0])), plain.sensor_model(np.array([20.0, 50.0])), rtol=0.05)
