@@ -1,0 +1,113 @@
+"""The fault suite: every fault of ``asami_prob.sims.faults.FAULTS`` on every domain, plain and robust estimators.
+
+For each domain of ``asami_prob.sims.DOMAINS`` (its own ``trial_duration`` and ground truth), each
+reported seed s (integers 6000, 6001, ...; ``--trials`` of them) simulates one clean log; each
+fault is injected into it with the seed ``SeedSequence([s, k])`` (k the fault's place in the
+registry). Estimators, defaults otherwise (cubic sensor, quartic action): classic ASAMI plain and
+``robust=True``, the Kalman estimator plain and ``robust=True``. Every fit runs the default
+screening (``asami_prob.screening``) before its replay. A fit that raises counts as a failure.
+
+Printed: one markdown table per domain; each cell "successes · median sensor error ratio ·
+median action error ratio", the ratios being the faulty run's error over the clean run's on the
+same seed and estimator (medians over the seeds where both are finite). A "!" marks a cell whose
+successes fall more than one in ten (trials / 10) below the same estimator's clean successes.
+
+Tuning seeds, not reported here: 5000-5019 (the robust classic gate, 150 s Aibo and throttle,
+clean and 5 % outliers) and the Table 1 master seeds 100-102 (the divergence detector).
+Usage: ``python benchmarks/fault_suite.py [--jobs 2] [--trials 20] [--domains aibo,throttle]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+import warnings
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+from asami_prob.estimators import ClassicASAMI, KalmanASAMI
+from asami_prob.evaluation import evaluate
+from asami_prob.models import Polynomial
+from asami_prob.sims import DOMAINS
+from asami_prob.sims.faults import FAULTS
+
+FIRST_SEED = 6000
+FAULT_NAMES = ("clean",) + tuple(FAULTS)
+ESTIMATORS = {
+    "classic": lambda: ClassicASAMI(Polynomial(3), Polynomial(4)),
+    "classic robust": lambda: ClassicASAMI(Polynomial(3), Polynomial(4), robust=True),
+    "kalman": lambda: KalmanASAMI(Polynomial(3), Polynomial(4)),
+    "kalman robust": lambda: KalmanASAMI(Polynomial(3), Polynomial(4), robust=True),
+}
+
+
+def run(job):
+    """One domain and seed: the clean log and every fault, every estimator."""
+    domain_name, seed = job
+    domain = DOMAINS[domain_name]()
+    truth = domain.ground_truth()
+    clean = domain.simulate(domain.trial_duration, seed)
+    rows = []
+    for k, fault in enumerate(FAULT_NAMES):
+        log = clean if fault == "clean" else FAULTS[fault](clean, np.random.SeedSequence([seed, k]))
+        for name, make in ESTIMATORS.items():
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")  # the screening's and estimators' warnings: counted elsewhere
+                    est = make().fit(log)
+                e = evaluate(est.sensor_model, est.action_model, truth)
+                rows.append((domain_name, seed, fault, name, e.success, e.sensor_error, e.action_error))
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+                rows.append((domain_name, seed, fault, name, False, math.inf, math.inf))
+    return rows
+
+
+def ratio(faulty, clean):
+    r = [f / c for f, c in zip(faulty, clean) if math.isfinite(f) and math.isfinite(c) and c > 0]
+    return float(np.median(r)) if r else math.nan
+
+
+def table(results, domain_name, trials) -> str:
+    lines = [f"**{domain_name}** ({trials} seeds)", "", "| fault | " + " | ".join(ESTIMATORS) + " |",
+             "|---|" + "---|" * len(ESTIMATORS)]
+    for fault in FAULT_NAMES:
+        cells = []
+        for name in ESTIMATORS:
+            def pick(f):
+                return sorted((r for r in results if r[0] == domain_name and r[2] == f and r[3] == name),
+                              key=lambda r: r[1])
+            rows, base = pick(fault), pick("clean")
+            ok, ok_clean = sum(r[4] for r in rows), sum(r[4] for r in base)
+            mark = " !" if ok_clean - ok > trials / 10 else ""
+            if fault == "clean":
+                cells.append(f"{ok}/{len(rows)}")
+            else:
+                s = ratio([r[5] for r in rows], [r[5] for r in base])
+                a = ratio([r[6] for r in rows], [r[6] for r in base])
+                cells.append(f"{ok}/{len(rows)}{mark} · {s:.2f} · {a:.2f}")
+        lines.append(f"| {fault} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--trials", type=int, default=20)
+    parser.add_argument("--domains", default=",".join(DOMAINS))
+    args = parser.parse_args()
+    domains = args.domains.split(",")
+    start = time.perf_counter()
+    jobs = [(d, s) for d in domains for s in range(FIRST_SEED, FIRST_SEED + args.trials)]
+    with ProcessPoolExecutor(args.jobs) as pool:
+        results = [row for rows in pool.map(run, jobs) for row in rows]
+    for d in domains:
+        print(table(results, d, args.trials))
+        print()
+    print(f"cells: successes · median sensor error / clean · median action error / clean; "
+          f"! = more than one success in ten below clean; {time.perf_counter() - start:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
