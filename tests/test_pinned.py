@@ -118,8 +118,27 @@ def table1():
     return run_table1(trials=15, seed=0)
 
 
+def _readable(factory):
+    """The factory's estimator on the readable code (``engine="python"``), where it has an engine."""
+
+    def build(**arguments):
+        estimator = factory(**arguments)
+        return estimator.set_params(engine="python") if "engine" in estimator.get_params() else estimator
+
+    return build
+
+
 @pytest.fixture(scope="module")
 def comparison():
+    """The reported compare run on the readable code: pinned trial by trial."""
+    from asami_prob.experiments.compare import default_estimators
+
+    return run_compare(trials=15, seed=0, estimators=[(n, _readable(f)) for n, f in default_estimators()])
+
+
+@pytest.fixture(scope="module")
+def comparison_compiled():
+    """The same run on the default engine (the compiled kernels): what the CLI reports."""
     return run_compare(trials=15, seed=0)
 
 
@@ -129,11 +148,31 @@ def test_table1_is_pinned(table1):
     _assert_same_trials(_jsonish(table1.conditions), pinned["conditions"])
 
 
+def test_compiled_compare_agrees_with_the_pin(comparison_compiled):
+    """The kernels' compare run against the readable pin: the same successes, errors close.
+
+    Classic ASAMI and the scalar-fused ablation agree to 1e-9. The Kalman estimator here has
+    A0 = c, whose broad action prior (standard deviation 3000) makes the covariance badly
+    scaled; both engines then round differently, and the readable one more: measured on trial
+    14, against the same filter in extended precision, 0.76 % of the sensor range (readable)
+    and 1.1e-5 (kernel) (``python benchmarks/kernel_precision.py``). Errors are held to 5 %
+    of the pin (measured: 2.7 % on that trial, below 4e-6 on the others).
+    """
+    pinned = json.loads((DATA / "compare_seed0.json").read_text())
+    for name in pinned["estimators"]:
+        got_conditions = _jsonish(comparison_compiled.estimators[name]["conditions"])
+        for got, want in zip(_per_trial(got_conditions), _per_trial(pinned["estimators"][name]["conditions"]), strict=True):
+            assert [g[3] for g in got] == [p[3] for p in want]
+            rtol = 1e-9 if name != "kalman" else 5e-2
+            _close([g[:2] for g in got], [[np.inf if v is None else v for v in p[:2]] for p in want], rtol)
+
+
 def test_compare_is_pinned(comparison):
     """The reported compare run (seed 0, 15 trials, polynomial backend), trial by trial."""
     pinned = json.loads((DATA / "compare_seed0.json").read_text())
-    assert list(comparison.estimators) == list(pinned["estimators"])
-    for name, entry in comparison.estimators.items():
+    assert list(comparison.estimators)[: len(pinned["estimators"])] == list(pinned["estimators"])
+    for name in pinned["estimators"]:  # rows added since (the offline optimum) are not pinned here
+        entry = comparison.estimators[name]
         _assert_same_trials(_jsonish(entry["conditions"]), pinned["estimators"][name]["conditions"])
 
 
@@ -152,7 +191,8 @@ def test_table1_within_the_papers_bands(table1):
     assert by["sign"]["successes"] >= 13
 
 
-def test_kalman_targets(comparison):
+@pytest.mark.parametrize("run", ["comparison", "comparison_compiled"])
+def test_kalman_targets(run, request):
     """The Kalman estimator's defaults (self-tuned noise) on the reported run.
 
     Met: 15/15 in every condition; sensor error at most 1.15 x floor (the first Kalman issue's
@@ -161,6 +201,7 @@ def test_kalman_targets(comparison):
     issue's 1.5 x floor at 60 s, which the former fixed settings met (1.23) and the self-tuned
     defaults do not (1.59: they learn more slowly while the reading noise is being estimated).
     """
+    comparison = request.getfixturevalue(run)
     kalman = comparison.estimators["kalman"]["conditions"]
     for c in kalman:
         assert c["successes"] == 15

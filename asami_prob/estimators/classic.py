@@ -34,7 +34,7 @@ from ..models.bases import Basis
 from ..models.regressions import DirectRegression, IntegratedRegression, LinearModel
 from .base import ExtendedHistory, StreamingEstimator, finite, resolve_bases
 from .divergence import DisagreementGate, DisagreementWatch, DivergenceWarning, check_divergence
-from .kernels import check_engine, raise_status
+from .kernels import Arrays, check_engine, raise_status, snapshot_rows
 from .kernels import classic as _kernel
 from .kernels.linear import pack_basis, supports_basis
 from .units import check_units
@@ -381,7 +381,7 @@ class ClassicASAMI(StreamingEstimator):
             par[_kernel.HALF_LIFE] = self.half_life
         if self.pull_rate is not None:
             par[_kernel.PULL_RATE] = self.pull_rate
-        self._k = _Arrays(
+        self._k = Arrays(
             par=par, st=_kernel.new_state(), s_basis=pack_basis(sensor), a_basis=pack_basis(action),
             s_mean=sensor_learner._mean, s_com=sensor_learner._comoment, s_sol=np.zeros(sensor.n_features + 1),
             a_mean=action_learner._mean, a_com=action_learner._comoment, a_sol=np.zeros(n_c + 1),
@@ -424,7 +424,7 @@ class ClassicASAMI(StreamingEstimator):
         k, history = self._k, self.history_
         n_obs = int(np.count_nonzero(~np.isnan(events.observation)))
         buffer = history._rows(n_obs) if history.keep else history._buffer
-        snapshots = np.empty((_snapshot_rows(events, self.snapshot_interval, n_obs) if history.keep else 0,
+        snapshots = np.empty((snapshot_rows(events.t, self.snapshot_interval, n_obs) if history.keep else 0,
                               1 + k.s_mean.size + k.integrals.size + 1))
         k.st[_kernel.NEXT_SNAPSHOT] = self._next_snapshot
         t = np.ascontiguousarray(events.t, dtype=float)
@@ -611,21 +611,6 @@ class ClassicASAMI(StreamingEstimator):
         action = self._action_model_raw() if self._action_regression.n_updates else None
         return sensor, action
 
-
-class _Arrays:
-    """The kernel's arrays, as attributes (one object, so that a call passes them quickly)."""
-
-    def __init__(self, **arrays):
-        self.__dict__.update(arrays)
-
-
-def _snapshot_rows(events, interval: float, n_obs: int) -> int:
-    """An upper bound on the snapshots of a replay: one per interval reached, at most one per observation."""
-    t = events.t
-    if t.size == 0:
-        return 0
-    span = float(t[-1] - t[0])
-    return int(min(n_obs, math.floor(span / interval) + 2)) if math.isfinite(span) else n_obs
 
 
 def _domains(estimator):

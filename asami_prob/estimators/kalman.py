@@ -79,6 +79,9 @@ from .divergence import DivergenceWarning, InnovationWatch, check_divergence
 from .classic import starting_action_model
 from .gauge import default_references, pin_sensor, robust_reading_range, secant_slope
 from .layout import StateLayout, resize_posterior
+from .kernels import Arrays, check_engine, raise_status, snapshot_rows
+from .kernels import kalman as _kernel
+from .kernels.linear import pack_basis, supports_basis
 from .measurements import Measurement, PseudoMeasurement, ReadingMeasurement
 from .units import check_units
 from .noise import NoiseSettings
@@ -189,6 +192,15 @@ class KalmanASAMI(StreamingEstimator):
         Outliers: a reading whose innovation exceeds ``gate`` standard deviations is
         not used at all (by default a reading the reading update gates falls back to
         the pseudo-measurement, which has no gate). ``history.rejected`` marks them.
+    engine : {"auto", "compiled", "python"}
+        ``"auto"``: the compiled kernel (:mod:`asami_prob.estimators.kernels.kalman`) where it
+        covers the configuration (plain ``Polynomial`` / ``RBF`` bases, no ``drift``), else the
+        readable filter on filterpy; ``"python"``: always the readable filter; ``"compiled"``: the
+        kernel or an error. Both give the same models to rounding (tested). On the kernel,
+        ``filter_.x`` and ``filter_.P`` are the kernel's own arrays (current after every event);
+        of filterpy's per-step attributes only ``y`` and ``S`` are kept up to date.
+    record_history : bool
+        False: no history and no snapshots are kept (memory independent of the run's length).
     sensor_constraints, action_constraints : Constraint or sequence of them, optional
         Shape constraints on S and A (:mod:`asami_prob.models.constraints`), in the
         filter's units (D; D per second). The reported models (``sensor_model``,
@@ -260,6 +272,8 @@ class KalmanASAMI(StreamingEstimator):
         robust: bool = False,
         sensor_constraints=None,
         action_constraints=None,
+        engine: str = "auto",
+        record_history: bool = True,
         divergence=None,
     ):
         self.sensor = sensor
@@ -282,6 +296,8 @@ class KalmanASAMI(StreamingEstimator):
         self.robust = robust
         self.sensor_constraints = sensor_constraints
         self.action_constraints = action_constraints
+        self.engine = engine
+        self.record_history = record_history
         self.divergence = divergence
 
     history_columns = ("state_std", "innovation", "innovation_variance", "reading_update", "rejected")
@@ -332,6 +348,9 @@ class KalmanASAMI(StreamingEstimator):
         self._start_run()
         if self.divergence is not None:  # the option's history columns and detector
             self._start_watch()
+        self._kernel = check_engine(self.engine, self._kernel_unsupported(sensor, action))
+        if self._kernel:
+            self._start_kernel()
 
     _fit_range = None
 
@@ -412,6 +431,14 @@ class KalmanASAMI(StreamingEstimator):
 
     def on_command(self, t: float, command: float) -> None:
         """A command issued at time ``t``, held until the next."""
+        if not self._started:
+            self.reset()
+        if self._kernel:
+            k = self._k
+            status = _kernel.command(k.par, k.st, k.x, k.p, k.a_basis, k.integrand, k.g, k.v, float(t), float(command))
+            if status:
+                raise_status(status, t, command, "command", k.st[_kernel.T])
+            return
         command = finite(command, "command")
         self._predict(t)
         self.noise_.new_command()
@@ -425,6 +452,23 @@ class KalmanASAMI(StreamingEstimator):
 
     def on_observation(self, t: float, observation: float) -> None:
         """A reading at time ``t``: predict to ``t``, then the measurement update."""
+        if not self._started:
+            self.reset()
+        if self._kernel:
+            k, history = self._k, self.history_
+            previous = k.st[_kernel.T]
+            row = history.reserve()  # before the buffer is passed: it may grow
+            status = _kernel.observation(
+                k.par, k.st, k.x, k.p, k.s_basis, k.offset, k.null, k.integrand, k.g, k.v, k.h, k.row, k.row2,
+                k.s, float(t), float(observation), history._buffer, row,
+            )
+            if status:
+                history._n -= history.keep
+                raise_status(status, t, observation, "observation", previous)
+            rel = t - k.st[_kernel.T0]
+            if rel >= self._next_snapshot:
+                self._snapshot(rel)
+            return
         observation = finite(observation, "observation")
         self._predict(t)
         kf, layout = self.filter_, self._layout
@@ -458,6 +502,133 @@ class KalmanASAMI(StreamingEstimator):
             # the predictions carry the prior, not the data, and would swamp the test
             self._select_degrees(rel, observation, w_pred, s_pred)
         self._snapshot(rel)
+
+    # ---- the compiled kernel -----------------------------------------------
+    def _kernel_unsupported(self, sensor, action) -> str | None:
+        """What of this configuration the kernel does not cover, or None."""
+        if type(self) is not KalmanASAMI:
+            return f"the subclass {type(self).__name__}"
+        if self._adaptive:
+            return "degree selection"
+        if self._drift is not None:
+            return "a drift basis"
+        for basis in (sensor, action):
+            if not supports_basis(basis):
+                return f"the basis {type(basis).__name__}"
+        for name in ("sensor_constraints", "action_constraints", "divergence"):
+            if getattr(self, name, None):
+                return f"{name}={getattr(self, name)!r}"
+        return None
+
+    def _start_kernel(self) -> None:
+        """The kernel's arrays: the filter's own x and P, updated in place, and the settings."""
+        layout, noise, kf = self._layout, self.noise_, self.filter_
+        kf.x = np.ascontiguousarray(kf.x, dtype=float)
+        kf.P = np.ascontiguousarray(kf.P, dtype=float)
+        par = np.full(_kernel.PARAM_SIZE, math.nan)
+        par[_kernel.READING_MODE] = float(isinstance(self._measurement, ReadingMeasurement))
+        if noise.fixed_r:
+            par[_kernel.FIXED_R] = noise.r
+        if noise.fixed_q:
+            par[_kernel.FIXED_Q] = noise.q
+        if self.reading_noise is not None:
+            par[_kernel.READING_NOISE] = self.reading_noise
+        par[_kernel.SECANT] = secant_slope(self.references_, self.span)
+        par[_kernel.SWITCH_RATIO], par[_kernel.GATE] = self.switch_ratio, self.gate
+        par[_kernel.ROBUST] = float(bool(self.robust))
+        low, high = layout.sensor.domain
+        par[_kernel.EPS] = 1e-6 * (high - low)
+        par[_kernel.LOW], par[_kernel.HIGH] = low, high
+        par[_kernel.COEFFICIENT_NOISE] = self.coefficient_noise
+        par[_kernel.MINIMUM_TRIPLES] = noise.readings.minimum
+        if noise.readings.clip is not None:
+            par[_kernel.CLIP] = noise.readings.clip
+        par[_kernel.SNAPSHOT_INTERVAL] = self.snapshot_interval
+        par[_kernel.N_U] = layout.n_u
+        dim, n_s = layout.dim, layout.n_s
+        self._k = Arrays(
+            par=par, st=_kernel.new_state(noise.r, noise.q, noise.tuned), x=kf.x, p=kf.P,
+            s_basis=pack_basis(layout.sensor), a_basis=pack_basis(layout.action),
+            offset=np.ascontiguousarray(layout.offset, dtype=float), null=np.ascontiguousarray(layout.null, dtype=float),
+            integrand=np.zeros(layout.n_a), g=np.zeros(dim), v=np.zeros(dim), h=np.zeros(dim),
+            row=np.zeros(n_s), row2=np.zeros(n_s), s=np.zeros(n_s),
+        )
+
+    def _sync(self) -> None:
+        """Copy the kernel's scalars into the readable objects (``noise_``, ``filter_``, the clock)."""
+        if not (self._started and self._kernel):
+            return
+        k, st, noise = self._k, self._k.st, self.noise_
+        noise.r, noise.q, noise.tuned = float(st[_kernel.R]), float(st[_kernel.Q]), bool(st[_kernel.TUNED])
+        noise._first_t = None if math.isnan(st[_kernel.FIRST_T]) else float(st[_kernel.FIRST_T])
+        noise._last_t = None if math.isnan(st[_kernel.LAST_T]) else float(st[_kernel.LAST_T])
+        noise._n = int(st[_kernel.N_READINGS])
+        readings = noise.readings
+        readings.count, readings._sum = int(st[_kernel.NOISE_COUNT]), float(st[_kernel.NOISE_SUM])
+        triple = st[_kernel.TRIPLE : _kernel.TRIPLE + 6].tolist()
+        readings._last = [(triple[2 * j], triple[2 * j + 1]) for j in range(int(st[_kernel.TRIPLE_LENGTH]))]
+        if isinstance(self._measurement, ReadingMeasurement):
+            switch = st[_kernel.SWITCH_TIME]
+            self._measurement.switch_time = None if math.isnan(switch) else float(switch)
+        self.filter_.y = np.array([[st[_kernel.INNOVATION]]])
+        self.filter_.S = np.array([[st[_kernel.INNOVATION_VARIANCE]]])
+        self._integrand = k.integrand.copy() if st[_kernel.HOLDING] else None
+        self._t0, self._t = (None, None) if math.isnan(st[_kernel.T]) else (float(st[_kernel.T0]), float(st[_kernel.T]))
+
+    def _require_started(self) -> None:
+        super()._require_started()
+        self._sync()
+
+    def _replay(self, events, progress=None) -> None:
+        """``fit``'s replay: the whole log in compiled code where the kernel runs."""
+        if not self._kernel:
+            return super()._replay(events, progress)
+        k, history = self._k, self.history_
+        observed = ~np.isnan(events.observation)
+        n_obs = int(np.count_nonzero(observed))
+        buffer = history._rows(n_obs) if history.keep else history._buffer
+        dim = k.x.shape[0]
+        snapshots = np.empty((snapshot_rows(events.t, self.snapshot_interval, n_obs) if history.keep else 0,
+                              1 + dim + dim * dim))
+        k.st[_kernel.NEXT_SNAPSHOT] = self._next_snapshot
+        t = np.ascontiguousarray(events.t, dtype=float)
+        step = max(1, t.size // 100) if progress is not None else max(1, t.size)
+        for start in range(0, t.size, step):  # in chunks only to report progress
+            stop = min(t.size, start + step)
+            status, _, n_snap = _kernel.replay(
+                k.par, k.st, k.x, k.p, k.s_basis, k.a_basis, k.offset, k.null, k.integrand, k.g, k.v, k.h, k.row,
+                k.row2, k.s, t[start:stop], events.command[start:stop], events.observation[start:stop],
+                buffer[history._n :], snapshots,
+            )
+            if status:  # replay the readable way, which raises the error naming the event
+                self.engine, engine = "python", self.engine
+                try:
+                    self.reset(self._layout.sensor.domain, self._layout.action.domain)
+                    return super()._replay(events, progress)
+                finally:
+                    self.engine = engine
+            if history.keep:
+                history._n += int(np.count_nonzero(observed[start:stop]))
+            self._collect_snapshots(snapshots[:n_snap])
+            snapshots = snapshots[n_snap:]
+            if progress is not None:
+                progress(stop / t.size)
+        self._next_snapshot = float(k.st[_kernel.NEXT_SNAPSHOT])
+
+    def _collect_snapshots(self, rows) -> None:
+        from .base import Snapshot
+
+        layout = self._layout
+        dim = layout.dim
+        for row in rows:
+            x, p = row[1 : 1 + dim], row[1 + dim :].reshape(dim, dim)
+            s = layout.sensor_coefficients(x[layout.iu])
+            sensor = GaussianLinearModel(
+                layout.sensor, s[0], s[1:], covariance=layout.null @ p[layout.iu, layout.iu] @ layout.null.T
+            )
+            a = x[layout.ia]
+            action = GaussianLinearModel(layout.action, a[0], a[1:], covariance=p[layout.ia, layout.ia])
+            self.history_.snapshots.append(Snapshot(float(row[0]), sensor, action))
 
     # ---- divergence ------------------------------------------------------
     def _start_watch(self) -> None:

@@ -14,7 +14,9 @@ time (measured in ``benchmarks/bench_estimators.py``).
 
 from __future__ import annotations
 
-__all__ = ["ENGINES", "check_engine", "raise_status"]
+import math
+
+__all__ = ["ENGINES", "Arrays", "check_engine", "raise_status", "snapshot_rows"]
 
 #: The values of an estimator's ``engine`` parameter.
 ENGINES = ("auto", "compiled", "python")
@@ -47,3 +49,18 @@ def raise_status(status: int, t: float, value: float, what: str, previous: float
         raise FloatingPointError("overflow or invalid value: the fit has diverged numerically")
     if status != 0:
         raise RuntimeError(f"unknown kernel status {status}")
+
+
+class Arrays:
+    """A kernel's arrays as attributes (one object the estimator keeps; each call passes them)."""
+
+    def __init__(self, **arrays):
+        self.__dict__.update(arrays)
+
+
+def snapshot_rows(t, interval: float, n_obs: int) -> int:
+    """An upper bound on the snapshots of a replay: one per interval reached, at most one per observation."""
+    if t.size == 0:
+        return 0
+    span = float(t[-1] - t[0])
+    return int(min(n_obs, math.floor(span / interval) + 2)) if math.isfinite(span) else n_obs
