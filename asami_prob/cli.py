@@ -12,7 +12,7 @@ compare [--trials 15] [--seed 0] [--json PATH] [--jobs 1] [--backend polynomial 
     Classic, Kalman and scalar-fused ASAMI on identical logs, per model backend.
 domains [--trials 15] [--seed 0] [--json PATH] [--jobs 1]
     Every estimator (with and without the drift option) on every domain.
-fit LOG.csv [--columns t=..,command=..,observation=..] [--estimator kalman|classic] [--sensor poly:3]
+fit LOG.csv [--columns t=..,command=..,observation=..] [--estimator kalman|classic|batch] [--sensor poly:3]
     [--action poly:4] [--drift poly:1] [--units R1:S1,R2:S2] [--out models.json] [--plot models.png]
     Fit a log of your own machine: a report with no ground truth in it, the models saved and drawn.
 sweep CONFIG.toml --store results.sqlite [--executor serial|process|dask] [--scheduler ADDRESS] [--jobs N]
@@ -235,7 +235,7 @@ def _fit(args) -> int:
     import numpy as np
 
     from .diagnostics import diagnose
-    from .estimators import ClassicASAMI, KalmanASAMI
+    from .estimators import BatchASAMI, ClassicASAMI, KalmanASAMI
     from .io import save_models
     from .log import read_log
 
@@ -249,8 +249,14 @@ def _fit(args) -> int:
     for warning in caught:
         print(f"asami-prob fit: warning: {warning.message}", file=sys.stderr)
     events = log.events()
-    cls = {"classic": ClassicASAMI, "kalman": KalmanASAMI}[args.estimator]
-    estimator = cls(args.sensor, args.action, drift=args.drift, units=args.units)
+    cls = {"classic": ClassicASAMI, "kalman": KalmanASAMI, "batch": BatchASAMI}[args.estimator]
+    if cls is BatchASAMI:  # the offline optimum has no drift model
+        if args.drift is not None:
+            print("asami-prob fit: --drift is not offered with --estimator batch", file=sys.stderr)
+            return 2
+        estimator = cls(args.sensor, args.action, units=args.units)
+    else:
+        estimator = cls(args.sensor, args.action, drift=args.drift, units=args.units)
     estimator.fit(events, progress=_progress(sys.stderr))
     n_commands = int(np.count_nonzero(~np.isnan(events.command)))
     n_readings = int(np.count_nonzero(~np.isnan(events.observation)))
@@ -343,7 +349,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--columns", type=_columns, default=None, metavar="t=NAME,command=NAME,observation=NAME",
         help="the file's names for the log's columns (other columns are ignored)",
     )
-    p.add_argument("--estimator", choices=["classic", "kalman"], default="kalman", help="default kalman")
+    p.add_argument("--estimator", choices=["classic", "kalman", "batch"], default="kalman",
+                   help="default kalman; batch: the offline optimum (BatchASAMI)")
     p.add_argument("--sensor", type=parse_basis, default="poly:3", help="sensor basis: poly:D, auto[:D], rbf:N (default poly:3)")
     p.add_argument("--action", type=parse_basis, default="poly:4", help="action basis (default poly:4)")
     p.add_argument("--drift", type=parse_basis, default=None, help="a drift basis, e.g. poly:1 (default none)")

@@ -323,3 +323,44 @@ def plot_diagnosis(estimator, log, fig=None, diagnosis=None):
 
 
 __all__ += ["plot_learned_sensor", "plot_learned_action", "plot_state_estimates", "plot_innovations", "plot_diagnosis"]
+
+
+def plot_learning_curves(curves, key: str = "sensor_error", ax=None, unit: str = ""):
+    """Learning curves of several estimators on one axes; an offline estimator as a horizontal line.
+
+    Parameters
+    ----------
+    curves : mapping of name to curve
+        Each curve a mapping with ``"t"`` and ``key`` (the ``"curve"`` of a
+        condition in :func:`~asami_prob.experiments.compare.run_compare`'s
+        results: ``{"t", "sensor_error", "action_error"}``). A curve with a
+        single point is an estimator whose only model is the final one (the
+        offline optimum, :class:`~asami_prob.estimators.BatchASAMI`): it is
+        drawn as a dashed horizontal reference line across the axes.
+    key : str
+        ``"sensor_error"`` or ``"action_error"``.
+    ax : matplotlib.axes.Axes, optional
+    unit : str
+        For the y label.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+    """
+    ax = _ax_or_new(ax)
+    for name, curve in curves.items():
+        if not curve:
+            continue
+        t = np.asarray(curve["t"], dtype=float)
+        error = np.asarray(curve[key], dtype=float)
+        if t.size == 1:
+            ax.axhline(float(error[0]), linestyle="--", color="k", linewidth=1.0, label=f"{name} (whole log)")
+        else:
+            ax.plot(t, error, label=name)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(key.replace("_", " ") + (f" ({unit})" if unit else ""))
+    ax.legend()
+    return ax
+
+
+__all__ += ["plot_learning_curves"]

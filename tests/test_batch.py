@@ -161,3 +161,45 @@ def test_default_noise_follows_the_kalman_estimators_starting_settings():
     assert batch.measurement_noise_ == pytest.approx(R_RATIO * sigma * secant)
     assert r == batch.measurement_noise_ and q == batch.process_noise_
     assert q == pytest.approx(Q_RATIO * sigma * secant / np.sqrt(0.05), rel=0.05)  # 20 Hz readings
+
+
+# ---- integration: protocols, command line, plots ------------------------------------------------------
+def test_batch_is_a_protocol_estimator_and_a_compare_row():
+    from functools import partial
+
+    from asami_prob.experiments.compare import default_estimators
+    from asami_prob.experiments.protocol import Condition, build_estimator, run_protocol
+
+    assert "batch" in dict(default_estimators())
+    est = build_estimator("batch", partial(BatchASAMI, Polynomial(3), Polynomial(4)), a0="identity")
+    runs = run_protocol(Aibo(), [("batch", lambda a0: BatchASAMI(Polynomial(3), Polynomial(4), a0=a0))],
+                        [Condition("identity", "A0(c) = c", 30.0)], trials=1, seed=7107)
+    (condition, results), = runs["batch"]
+    assert isinstance(est, BatchASAMI) and results[0].evaluation.success
+    assert results[0].curve_t.tolist() == [pytest.approx(30.0, abs=0.1)]  # the final model only: a line
+
+
+def test_learning_curve_plot_draws_the_batch_as_a_horizontal_line():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from asami_prob.plotting import plot_learning_curves
+
+    ax = plot_learning_curves({"kalman": {"t": [10.0, 20.0, 30.0], "sensor_error": [90.0, 70.0, 60.0]},
+                               "batch": {"t": [30.0], "sensor_error": [55.0]}})
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    assert set(lines) == {"kalman", "batch (whole log)"}
+    assert list(lines["batch (whole log)"].get_ydata()) == [55.0, 55.0]
+    import matplotlib.pyplot as plt
+
+    plt.close(ax.figure)
+
+
+def test_cli_fit_offers_the_batch_estimator(tmp_path, capsys):
+    from asami_prob.cli import main
+
+    path = tmp_path / "log.csv"
+    Aibo().simulate(20.0, seed=7108).to_csv(path)
+    assert main(["fit", str(path), "--estimator", "batch", "--out", str(tmp_path / "m.json")]) == 0
+    assert "BatchASAMI(" in capsys.readouterr().out
+    assert main(["fit", str(path), "--estimator", "batch", "--drift", "poly:1"]) == 2

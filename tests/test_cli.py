@@ -60,7 +60,7 @@ def test_compare_runs_every_estimator_on_identical_logs(tmp_path, capsys):
     path = tmp_path / "compare.json"
     assert main(["compare", "--trials", "1", "--seed", "4", "--json", str(path)]) == 0
     data = json.loads(path.read_text())
-    assert set(data["estimators"]) == {"classic", "kalman", "scalar-fused"}
+    assert set(data["estimators"]) == {"classic", "kalman", "scalar-fused", "batch"}
     for entry in data["estimators"].values():
         assert [c["duration"] for c in entry["conditions"]] == [150.0, 150.0, 150.0, 300.0]
         assert entry["conditions"][0]["per_trial"][0]["n_observations"] > 2900

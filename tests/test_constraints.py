@@ -258,8 +258,10 @@ def test_the_estimators_models_meet_their_constraints(cls, short_log):
 
 
 def test_kalman_projection_is_not_fed_back(short_log):
-    plain = KalmanASAMI(Polynomial(3), Polynomial(4)).fit(short_log)
-    constrained = KalmanASAMI(Polynomial(3), Polynomial(4), action_constraints=FixedValue(0.0, 0.0)).fit(short_log)
+    # the readable engine for both: a constrained Kalman estimator runs on it (the kernel takes no constraints)
+    plain = KalmanASAMI(Polynomial(3), Polynomial(4), engine="python").fit(short_log)
+    constrained = KalmanASAMI(Polynomial(3), Polynomial(4), action_constraints=FixedValue(0.0, 0.0),
+                              engine="python").fit(short_log)
     assert constrained.filter_.x.tobytes() == plain.filter_.x.tobytes()  # the filter ran as without
     assert constrained.n_projections_ >= 1
     assert not np.array_equal(constrained.action_model.coefficients, plain.action_model.coefficients)

@@ -126,7 +126,7 @@ def test_domains_table_runs_and_has_every_row(tmp_path):
     short = tuple((label, domain) for label, domain in DOMAIN_SETTINGS if label.startswith("temperature"))
     short = tuple((label, replace(domain)) for label, domain in short)
     table = run_domains(trials=1, seed=4, settings=short)
-    assert [r["domain"] for r in table.rows].count("temperature, state-dependent") == 4
+    assert [r["domain"] for r in table.rows].count("temperature, state-dependent") == 5
     text = format_domains(table)
     assert "kalman+drift" in text and "253" in text  # the true time constant of the state-dependent block
     write_domains_json(table, tmp_path / "d.json")

@@ -2,7 +2,9 @@
 
 Estimators: classic ASAMI (Algorithm 1), the joint Kalman filter
 (:class:`~asami_prob.estimators.KalmanASAMI`) and the scalar-fused ablation
-(:class:`~asami_prob.estimators.ScalarFusedASAMI`). Conditions: A0 = c and
+(:class:`~asami_prob.estimators.ScalarFusedASAMI`), and as the reference the offline optimum
+(:class:`~asami_prob.estimators.BatchASAMI`, one convex problem over the whole log; its learning
+curve is its final error alone). Conditions: A0 = c and
 sgn(c) for 150 s, A0 = 1 for 150 s and for 300 s. For the Kalman filter A0
 only seeds its broad action prior.
 
@@ -27,7 +29,7 @@ from functools import partial
 
 import numpy as np
 
-from ..estimators import ClassicASAMI, KalmanASAMI, ScalarFusedASAMI
+from ..estimators import BatchASAMI, ClassicASAMI, KalmanASAMI, ScalarFusedASAMI
 from ..evaluation import floors
 from ..models.bases import RBF, Polynomial
 from ..models.selection import AutoPolynomial
@@ -64,13 +66,14 @@ BACKENDS = {
 
 
 def default_estimators(sensor=None, action=None) -> list[tuple[str, object]]:
-    """(name, factory) for the three estimators, with the paper's settings for classic ASAMI."""
+    """(name, factory) for the three estimators and the batch reference, with the paper's settings for classic ASAMI."""
     sensor = sensor if sensor is not None else Polynomial(3)
     action = action if action is not None else Polynomial(4)
     return [
         ("classic", partial(ClassicASAMI, sensor, action, gamma=0.999, lam=1 / 30, t_start=20.0)),
         ("kalman", partial(KalmanASAMI, sensor, action)),
         ("scalar-fused", partial(ScalarFusedASAMI, sensor, action, gamma=0.999, t_start=20.0)),
+        ("batch", partial(BatchASAMI, sensor, action)),  # the offline optimum: its only model is the final one
     ]
 
 

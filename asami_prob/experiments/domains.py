@@ -12,7 +12,7 @@ the same log (seed ``SeedSequence(seed).spawn(trials)[i]``), of the domain's
 Figures per (domain, estimator): successes, final sensor and action errors
 as ratios to the floors of the cubic sensor and quartic action bases (means
 over the successful trials), the sensor error at 40 % of the trial as a
-ratio to the floor (learning speed), and with a drift model the learned time
+ratio to the floor (learning speed; NaN for the batch estimator, which has no early model), and with a drift model the learned time
 constant -1/D' beside the truth's.
 
 JSON form (``write_domains_json``)::
@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..estimators import ClassicASAMI, KalmanASAMI
+from ..estimators import BatchASAMI, ClassicASAMI, KalmanASAMI
 from ..evaluation import drift_time_constant, floors
 from ..models.bases import Polynomial
 from ..sims import Aibo, Temperature, Throttle
@@ -63,6 +63,7 @@ def default_domain_estimators() -> list[tuple[str, object]]:
         ("classic+drift", lambda: ClassicASAMI(s, a, drift=Polynomial(1))),
         ("kalman", lambda: KalmanASAMI(s, a)),
         ("kalman+drift", lambda: KalmanASAMI(s, a, drift=Polynomial(1))),
+        ("batch", lambda: BatchASAMI(s, a)),  # the offline optimum (no drift model, no learning curve)
     ]
 
 
@@ -96,6 +97,8 @@ class DomainsTable:
 
 def _curve_ratio(result, t: float, floor: float) -> float:
     i = int(np.argmin(np.abs(result.curve_t - t)))
+    if abs(result.curve_t[i] - t) > 0.1 * t:  # no model near t (the batch estimator has its final one only)
+        return math.nan
     return float(result.curve_sensor[i]) / floor
 
 
