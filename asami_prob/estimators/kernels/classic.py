@@ -54,7 +54,7 @@ def new_state() -> np.ndarray:
     return st
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _velocity(st, a_mean, a_com, a_sol, integrand):
     """A_t(C) of the held command (solved once per change), A_0(C) while nothing is learned."""
     if st[A_COUNT] == 0.0:
@@ -71,7 +71,7 @@ def _velocity(st, a_mean, a_com, a_sol, integrand):
     return st[VELOCITY]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def advance(par, st, a_mean, a_com, a_sol, integrals, integrand, t):
     """Let time run from the previous event to ``t``: integrate W_a and the action features."""
     if not math.isfinite(t):
@@ -101,7 +101,7 @@ def advance(par, st, a_mean, a_com, a_sol, integrals, integrand, t):
     return OK
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def command(par, st, a_basis, a_mean, a_com, a_sol, integrals, integrand, t, c, a0_velocity):
     """The command ``c`` issued at ``t`` (``a0_velocity`` = A_0(c)), held until the next."""
     if not math.isfinite(c):
@@ -110,14 +110,14 @@ def command(par, st, a_basis, a_mean, a_com, a_sol, integrals, integrand, t, c, 
     if status != OK:
         return status
     integrand[0] = 1.0
-    features(a_basis, c, integrand[1:])  # [1, phi(C)]
+    features(a_basis, c, integrand, 1)  # [1, phi(C)]
     st[HOLDING] = 1.0
     st[VELOCITY_VALID] = 0.0
     st[A0_VELOCITY] = a0_velocity
     return OK
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _discount(par, st, which, rel):
     """gamma of this update: the per-observation gamma, or 2**(-dt / half_life)."""
     if math.isnan(par[HALF_LIFE]):
@@ -129,7 +129,7 @@ def _discount(par, st, which, rel):
     return 2.0 ** (-(rel - previous) / par[HALF_LIFE])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def observation(
     par, st, s_basis, s_mean, s_com, s_sol, a_mean, a_com, a_sol, integrals, integrand, scratch, t, obs,
     history, row,
@@ -185,7 +185,7 @@ def observation(
     return OK
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def replay(
     par, st, s_basis, s_mean, s_com, s_sol, a_basis, a_mean, a_com, a_sol, integrals, integrand, scratch,
     times, commands, observations, a0_velocities, history, snapshots,

@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from ..noise import ADAPT_RATE, NIS_CLIP, Q_RATIO, R_RATIO
-from .linear import features
+from .linear import features, series
 
 # ---- the state vector ------------------------------------------------------------------------
 T0, T, HOLDING, R, Q, TUNED, FIRST_T, LAST_T, N_READINGS = 0, 1, 2, 3, 4, 5, 6, 7, 8
@@ -62,7 +62,7 @@ def new_state(r: float, q: float, tuned: bool) -> np.ndarray:
     return st
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _predict(par, st, x, p, integrand, g, v, t):
     """Propagate from the previous event to ``t`` under the held command (the clock included)."""
     if not math.isfinite(t):
@@ -109,7 +109,7 @@ def _predict(par, st, x, p, integrand, g, v, t):
     return OK
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _kalman_update(st, x, p, h, z, r, u):
     """filterpy's ``update(z, R=r, H=h)`` for one scalar measurement (Joseph form), O(dim^2)."""
     dim = x.shape[0]
@@ -138,35 +138,31 @@ def _kalman_update(st, x, p, h, z, r, u):
     st[INNOVATION_VARIANCE] = s_var
 
 
-@njit(cache=True)
-def _sensor_value(s_basis, s, o, row):
-    """S(o) = [1, psi(o)] . s."""
+@njit(cache=True, error_model="numpy", inline="always")
+def _sensor_row(s_basis, o, row):
+    """row = [1, psi(o)]."""
     row[0] = 1.0
-    features(s_basis, o, row[1:])
-    total = 0.0
-    for j in range(s.size):
-        total += row[j] * s[j]
-    return total
+    features(s_basis, o, row, 1)
 
 
-@njit(cache=True)
-def _sensor_slope(s_basis, s, o, eps, row):
+@njit(cache=True, error_model="numpy", inline="always")
+def _sensor_slope(s_basis, s, o, eps):
     """S'(o) by a central difference (``measurements.sensor_slope``)."""
-    return (_sensor_value(s_basis, s, o + eps, row) - _sensor_value(s_basis, s, o - eps, row)) / (2.0 * eps)
+    return (series(s_basis, s, o + eps) - series(s_basis, s, o - eps)) / (2.0 * eps)
 
 
-@njit(cache=True)
-def _invert(par, s_basis, s, w, start, row):
+@njit(cache=True, error_model="numpy", inline="always")
+def _invert(par, s_basis, s, w, start):
     """o with S(o) = w by Newton's method from ``start`` (``measurements.invert_sensor``); NaN if none."""
     low, high = par[LOW], par[HIGH]
     width = high - low
     eps = par[EPS]
     o = start
     for _ in range(12):
-        slope = _sensor_slope(s_basis, s, o, eps, row)
+        slope = _sensor_slope(s_basis, s, o, eps)
         if slope == 0.0:
             return math.nan
-        step = (_sensor_value(s_basis, s, o, row) - w) / slope
+        step = (series(s_basis, s, o) - w) / slope
         o -= step
         if not (low - 0.5 * width < o < high + 0.5 * width):
             return math.nan
@@ -175,7 +171,7 @@ def _invert(par, s_basis, s, w, start, row):
     return math.nan
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _reading_std(par, st):
     """sigma_o: given, or the running estimate from reading triples (NaN before it exists)."""
     if not math.isnan(par[READING_NOISE]):
@@ -185,7 +181,7 @@ def _reading_std(par, st):
     return math.nan
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _observe_noise(par, st, t, o):
     """``NoiseSettings.observe``: a reading into the triples, then r and q_W once sigma_o is known."""
     n = int(st[TRIPLE_LENGTH])
@@ -225,7 +221,7 @@ def _observe_noise(par, st, t, o):
     st[TUNED] = 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _pseudo(par, st, x, p, offset, null, row, h, u):
     """0 = S(obs) - W + e (``PseudoMeasurement.update``); returns True when the robust gate refused it."""
     dim = x.shape[0]
@@ -259,20 +255,20 @@ def _pseudo(par, st, x, p, offset, null, row, h, u):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _reading(par, st, x, p, s_basis, s, null, t, obs, h, u, row2):
     """The reading update (``ReadingMeasurement._reading_update``): 1 made, 0 not applicable, 2 gated."""
     sigma = _reading_std(par, st)
     if not sigma > 0:
         return 0
     dim = x.shape[0]
-    o_hat = _invert(par, s_basis, s, x[0, 0], obs, row2)  # o_hat = S^{-1}(W_hat)
+    o_hat = _invert(par, s_basis, s, x[0, 0], obs)  # o_hat = S^{-1}(W_hat)
     if math.isnan(o_hat):
         return 0
-    slope = _sensor_slope(s_basis, s, o_hat, par[EPS], row2)
+    slope = _sensor_slope(s_basis, s, o_hat, par[EPS])
     if slope * par[SECANT] <= 0:  # not monotonic like the pinned secant
         return 0
-    _sensor_value(s_basis, s, o_hat, row2)  # row2 = [1, psi(o_hat)]
+    _sensor_row(s_basis, o_hat, row2)  # row2 = [1, psi(o_hat)]
     n_u = null.shape[1]
     h[:] = 0.0
     h[0] = 1.0 / slope  # d o_hat / dW
@@ -303,7 +299,7 @@ def _reading(par, st, x, p, s_basis, s, null, t, obs, h, u, row2):
     return 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def command(par, st, x, p, a_basis, integrand, g, v, t, c):
     """A command ``c`` at ``t``: predict to ``t``, then hold [1, phi(c)]."""
     if not math.isfinite(c):
@@ -313,12 +309,12 @@ def command(par, st, x, p, a_basis, integrand, g, v, t, c):
         return status
     st[TRIPLE_LENGTH] = 0.0  # no reading triple across a command change
     integrand[0] = 1.0
-    features(a_basis, c, integrand[1:])
+    features(a_basis, c, integrand, 1)
     st[HOLDING] = 1.0
     return OK
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def observation(par, st, x, p, s_basis, offset, null, integrand, g, v, h, row, row2, s, t, obs, history, hrow):
     """A reading at ``t``: predict, the measurement update, the noise tuning; the history row."""
     if not math.isfinite(obs):
@@ -334,7 +330,10 @@ def observation(par, st, x, p, s_basis, offset, null, integrand, g, v, h, row, r
         for k in range(n_u):
             acc += null[j, k] * x[1 + k, 0]
         s[j] = acc
-    s_pred = _sensor_value(s_basis, s, obs, row)  # S(obs) before the update; row = [1, psi(obs)]
+    _sensor_row(s_basis, obs, row)  # row = [1, psi(obs)]
+    s_pred = 0.0
+    for j in range(s.size):
+        s_pred += row[j] * s[j]  # S(obs) before the update
     _observe_noise(par, st, rel, obs)
     used = False
     rejected = False
@@ -368,7 +367,7 @@ def observation(par, st, x, p, s_basis, offset, null, integrand, g, v, h, row, r
     return OK
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def replay(
     par, st, x, p, s_basis, a_basis, offset, null, integrand, g, v, h, row, row2, s,
     times, commands, observations, history, snapshots,

@@ -23,7 +23,7 @@ from numba import njit
 
 from ...models.bases import RBF, Polynomial
 
-__all__ = ["pack_basis", "supports_basis", "features", "wls_update", "wls_solve", "RCOND"]
+__all__ = ["pack_basis", "supports_basis", "features", "series", "wls_update", "wls_solve", "RCOND"]
 
 #: As in :mod:`asami_prob.models.least_squares`: a squared Cholesky pivot below RCOND times the
 #: largest diagonal entry of the normal matrix counts as singular.
@@ -47,26 +47,47 @@ def pack_basis(basis) -> np.ndarray:
     raise TypeError(f"no kernel for the basis {type(basis).__name__}")
 
 
-@njit(cache=True)
-def features(basis, x, out):
-    """phi_1(x) .. phi_n(x) into ``out[:n]`` (``Polynomial.features_one`` / ``RBF.features_one``)."""
+@njit(cache=True, error_model="numpy", inline="always")
+def features(basis, x, out, start=0):
+    """phi_1(x) .. phi_n(x) into ``out[start : start + n]`` (``Polynomial.features_one`` / ``RBF.features_one``)."""
     n = int(basis[1])
     if basis[0] == POLYNOMIAL:
         low, high = basis[2], basis[3]
         z = (2.0 * x - (low + high)) / (high - low)  # the domain onto [-1, 1]
-        out[0] = z
+        out[start] = z
         p_prev, p = 1.0, z
         for k in range(1, n):  # (k+1) P_{k+1} = (2k+1) z P_k - k P_{k-1}
             p_prev, p = p, ((2 * k + 1) * z * p - k * p_prev) / (k + 1)
-            out[k] = p
+            out[start + k] = p
     else:
         width = basis[4]
         for j in range(n):
             u = (x - basis[5 + j]) / width
-            out[j] = math.exp(-0.5 * u * u)  # exp(-(x - c_j)**2 / (2 width**2))
+            out[start + j] = math.exp(-0.5 * u * u)  # exp(-(x - c_j)**2 / (2 width**2))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
+def series(basis, coefficients, x):
+    """c_0 + sum_j c_j phi_j(x): a model's value at one input, the features never stored."""
+    n = int(basis[1])
+    total = coefficients[0]
+    if basis[0] == POLYNOMIAL:
+        low, high = basis[2], basis[3]
+        z = (2.0 * x - (low + high)) / (high - low)
+        total += coefficients[1] * z
+        p_prev, p = 1.0, z
+        for k in range(1, n):
+            p_prev, p = p, ((2 * k + 1) * z * p - k * p_prev) / (k + 1)
+            total += coefficients[1 + k] * p
+    else:
+        width = basis[4]
+        for j in range(n):
+            u = (x - basis[5 + j]) / width
+            total += coefficients[1 + j] * math.exp(-0.5 * u * u)
+    return total
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def wls_update(mean, comoment, scalars, features_and_target, weight, gamma):
     """One point into the running sums (``WeightedLeastSquares.update``), in place.
 
@@ -98,7 +119,7 @@ def wls_update(mean, comoment, scalars, features_and_target, weight, gamma):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def wls_solve(mean, comoment, k, solution):
     """Eq. 4 on the first ``k`` features into ``solution`` = [alpha, beta_1 .. beta_k].
 
