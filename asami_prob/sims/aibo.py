@@ -257,7 +257,7 @@ class Aibo:
         e_top, e_bottom = rng.standard_normal(2)
         return float(math.floor(top + noise * e_top + 0.5) - math.floor(bottom + noise * e_bottom + 0.5))
 
-    def simulate(self, duration: float, seed) -> Log:
+    def simulate(self, duration: float, seed, *, engine: str = "auto") -> Log:
         """Simulate ``duration`` seconds of exploration.
 
         Parameters
@@ -266,6 +266,12 @@ class Aibo:
             Seconds, positive.
         seed : int, SeedSequence or Generator
             The same seed gives a bit-identical log.
+        engine : {"auto", "compiled", "python"}
+            ``"python"``: the readable loop, :func:`~asami_prob.sims.base.explore` with this
+            object's methods. ``"compiled"``: the compiled loop of
+            :mod:`~asami_prob.sims.compiled`, the same log bit for bit, for an ``Aibo`` itself
+            (not a subclass) with a ``BackAndForth`` or ``Constant`` policy (an error
+            otherwise). ``"auto"`` (the default): the compiled loop where it applies.
 
         Returns
         -------
@@ -274,6 +280,17 @@ class Aibo:
             change that falls between frames (command only). ``state`` is the
             true distance at each event.
         """
+        from . import compiled  # numba is imported with the first simulation, not with the package
+
+        if not compiled.use_compiled(engine, compiled.unsupported(self, Aibo, self.policy)):
+            return self._explore(duration, seed)
+        return compiled.run(
+            compiled.AIBO, compiled.aibo_parameters(self), self.policy, duration, seed, self.initial_distance,
+            self.frame_interval, self.frame_jitter, self.velocity_noise, self.velocity_noise_time, self._explore,
+        )
+
+    def _explore(self, duration: float, seed) -> Log:
+        """The readable reference loop: :func:`~asami_prob.sims.base.explore` with this object's methods."""
         return explore(
             duration, seed, self.policy, self.initial_distance, self.state_velocity, self._step,
             lambda d, rng: self.read(d, rng, self.walking_noise),

@@ -1,0 +1,658 @@
+"""The compiled event loop (numba): every domain's ``simulate``, the same logs bit for bit as :func:`.base.explore`.
+
+:func:`.base.explore` is the readable reference: a Python loop calling the domain's ``step``,
+``read`` and ``velocity`` and the policy's ``draw`` and ``turn`` at every event. Here the same
+loop, :func:`explore_kernel`, runs compiled with the physics of the three domains (:class:`Aibo`,
+:class:`Temperature`, :class:`Throttle`) and the two policies (:class:`BackAndForth`,
+:class:`Constant`) as small compiled functions, each the same arithmetic in the same order as
+the Python method it mirrors (its name is given in each docstring), drawing from the same
+``numpy.random.Generator`` in the same order. numba's Generator support calls numpy's own bit
+generator and distribution code, so the draws are numpy's and the caller's Generator advances
+exactly as it would in the Python loop; ``math`` functions here are the C library's, as in
+Python.
+
+Two numpy functions are not the C library's: on a CPU with AVX-512 numpy evaluates ``np.exp``
+and ``np.tanh`` with its own SIMD code, which differs from ``math.exp`` and ``math.tanh`` (and so
+from numba's) in the last bit for a few per cent of arguments. The Temperature's sensor uses
+``np.exp`` (the thermistor, at every reading) and the Throttle's action curve ``np.tanh`` (the
+motor's torque, at every command). For those the kernel keeps a *ledger*: each call's argument
+and the value used, the C library's as a first guess. :func:`run` then evaluates numpy's
+function on the recorded arguments (one vectorised call) and, if any value differs, runs the
+kernel again from the same seed with numpy's values given for those arguments; the log is
+returned only once every value used is numpy's, which is the Python loop's arithmetic exactly
+(two runs in practice; after a few the Python loop is used). This assumes what numpy's loops
+do, that a ufunc gives an element the same value in a long array as alone (checked in
+``tests/test_sims_compiled.py``). The power ``x ** y`` of numpy *scalars*, which is what the
+Python loop evaluates, is the C library's ``pow`` and needs no ledger.
+
+The kernel is compiled on first use and cached on disk (numba's ``cache=True``, in
+``__pycache__`` next to this file); ``benchmarks/bench_simulators.py`` measures both.
+
+Public names: :data:`ENGINES`, :func:`use_compiled`, :func:`run`, :func:`explore_kernel`, the
+domain and policy codes, and the parameter packers :func:`aibo_parameters`,
+:func:`temperature_parameters`, :func:`throttle_parameters`, :func:`policy_parameters`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..log import Log
+from .base import as_generator
+from .policy import BackAndForth, Constant
+
+__all__ = [
+    "ENGINES",
+    "AIBO",
+    "TEMPERATURE",
+    "THROTTLE",
+    "CONSTANT",
+    "BACK_AND_FORTH",
+    "use_compiled",
+    "unsupported",
+    "policy_unsupported",
+    "run",
+    "explore_kernel",
+    "aibo_parameters",
+    "temperature_parameters",
+    "throttle_parameters",
+    "policy_parameters",
+]
+
+#: The values of ``simulate``'s ``engine``.
+ENGINES = ("auto", "compiled", "python")
+
+#: Domain codes (the kernel's ``kind``).
+AIBO, TEMPERATURE, THROTTLE = 0, 1, 2
+#: Policy codes.
+CONSTANT, BACK_AND_FORTH = 0, 1
+
+#: Kernel status codes.
+OK, FULL, NOT_FINITE = 0, 1, 2
+
+#: Runs of the kernel before the ledger gives up and the Python loop is used.
+MAX_LEDGER_RUNS = 6
+#: The largest log (events) the kernel preallocates; longer runs use the Python loop.
+MAX_CAPACITY = 50_000_000
+
+# ---- parameter slots (one float64 array per domain) ------------------------------------
+# Aibo
+(A_FULL_COMMAND, A_FORWARD, A_BACKWARD, A_CREEP, A_DEAD_ZONE, A_SATURATION, A_EXPONENT,
+ A_CREEP_SLOPE, A_CREEP_KNEE, A_CREEP_EXPONENT, A_LAG, A_TOP, A_BOTTOM, A_FOCAL, A_ROW_OFFSET,
+ A_NOISE) = range(16)
+# Temperature
+(T_FULL_COMMAND, T_FULL_CURRENT, T_DEAD_BAND, T_ALPHA, T_RESISTANCE, T_REFERENCE, T_CAPACITY,
+ T_AMBIENT, T_LAG, T_COOLING, T_R25, T_BETA, T_DIVIDER, T_NOISE) = range(14)
+# Throttle
+(V_DEAD_BAND, V_SHAPE, V_TANH_SHAPE, V_DRIVE, V_BRAKE, V_BRAKE_EXPONENT, V_LAG, V_DRAG_ON,
+ V_ROLLING, V_DRAG, V_MAX_STEP, V_PITCH, V_FREQUENCY, V_OVERFLOW, V_NOISE) = range(15)
+# Policies
+(P_COMMAND, P_HOLD, P_LOW, P_HIGH, P_MAX_COMMAND, P_RAISE) = range(6)
+
+#: Constants of the domains' modules, repeated here so that the kernel needs no import of them.
+ZERO_CELSIUS_K = 273.15
+ADC_FULL_SCALE = 4096
+ADC_MAX = 4095.0
+TIMER_MAX_TICKS = 65535.0
+
+
+# ---- choosing the engine --------------------------------------------------------------
+def use_compiled(engine: str, unsupported: str | None) -> bool:
+    """Whether ``simulate`` runs on the kernel; ``unsupported`` names what it does not cover (or None).
+
+    Parameters
+    ----------
+    engine : {"auto", "compiled", "python"}
+        ``"auto"``: the kernel when it covers the domain, else the Python loop;
+        ``"python"``: always :func:`.base.explore`; ``"compiled"``: the kernel or an error.
+    unsupported : str or None
+
+    Raises
+    ------
+    ValueError
+        For an unknown engine, or ``"compiled"`` with a domain the kernel does not cover.
+
+    Examples
+    --------
+    >>> use_compiled("auto", None), use_compiled("auto", "a subclass"), use_compiled("python", None)
+    (True, False, False)
+    """
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    if engine == "compiled" and unsupported is not None:
+        raise ValueError(f"engine='compiled' does not cover {unsupported}: use engine='auto' or 'python'")
+    return engine != "python" and unsupported is None
+
+
+def unsupported(domain, cls, policy) -> str | None:
+    """What about ``domain`` the kernel does not cover, or None.
+
+    The kernel covers the class ``cls`` itself (a subclass may override ``_step``, ``read`` or
+    ``state_velocity``, which the kernel would not see) with a policy :func:`policy_unsupported`
+    accepts.
+    """
+    if type(domain) is not cls:
+        return f"{type(domain).__name__}, a subclass of {cls.__name__} (its methods may differ)"
+    return policy_unsupported(policy)
+
+
+def policy_unsupported(policy) -> str | None:
+    """What about ``policy`` the kernel does not cover, or None: it covers exactly the two policy classes.
+
+    A subclass may override ``draw`` or ``turn``, so only the classes themselves are covered.
+    """
+    if type(policy) is BackAndForth:
+        return None
+    if type(policy) is Constant:
+        return None if policy.hold > 0 else "a Constant policy with hold <= 0"
+    return f"the policy {type(policy).__name__} (only BackAndForth and Constant are compiled)"
+
+
+def policy_parameters(policy) -> tuple[int, np.ndarray]:
+    """The kernel's policy code and parameter array for a :class:`BackAndForth` or :class:`Constant`."""
+    q = np.zeros(6)
+    q[P_HOLD] = policy.hold
+    if type(policy) is Constant:
+        q[P_COMMAND] = float(policy.command)
+        return CONSTANT, q
+    q[P_LOW], q[P_HIGH], q[P_MAX_COMMAND] = policy.low_reading, policy.high_reading, policy.max_command
+    q[P_RAISE] = 1.0 if policy.positive_raises_reading else -1.0
+    return BACK_AND_FORTH, q
+
+
+def aibo_parameters(aibo) -> np.ndarray:
+    """The kernel's parameter array for an :class:`~asami_prob.sims.Aibo` (slots ``A_*``)."""
+    p = np.empty(16)
+    p[A_FULL_COMMAND], p[A_FORWARD], p[A_BACKWARD] = aibo.full_command, aibo.forward_speed, aibo.backward_speed
+    p[A_CREEP] = 1.0 if aibo.slow_commands == "creep" else 0.0
+    p[A_DEAD_ZONE], p[A_SATURATION], p[A_EXPONENT] = aibo.dead_zone, aibo.saturation, aibo.exponent
+    p[A_CREEP_SLOPE], p[A_CREEP_KNEE], p[A_CREEP_EXPONENT] = aibo.creep_slope, aibo.creep_knee, aibo.creep_exponent
+    p[A_LAG], p[A_TOP], p[A_BOTTOM] = aibo.lag, aibo.beacon_top, aibo.beacon_bottom
+    p[A_FOCAL], p[A_ROW_OFFSET], p[A_NOISE] = aibo.focal_length, aibo.row_offset, aibo.walking_noise
+    return p
+
+
+def temperature_parameters(block) -> np.ndarray:
+    """The kernel's parameter array for a :class:`~asami_prob.sims.Temperature` (slots ``T_*``).
+
+    ``T_COOLING`` is Newton cooling's time constant, or inf for the command-only block, as in
+    ``Temperature._step``.
+    """
+    p = np.empty(14)
+    p[T_FULL_COMMAND], p[T_FULL_CURRENT], p[T_DEAD_BAND] = block.full_command, block.full_current, block.dead_band
+    p[T_ALPHA], p[T_RESISTANCE] = block.peltier_alpha, block.peltier_resistance
+    p[T_REFERENCE], p[T_CAPACITY], p[T_AMBIENT] = block.reference_temperature, block.heat_capacity, block.ambient
+    p[T_LAG] = block.lag
+    p[T_COOLING] = block.time_constant if block.state_dependent else math.inf
+    p[T_R25], p[T_BETA], p[T_DIVIDER], p[T_NOISE] = block.ntc_r25, block.ntc_beta, block.divider, block.adc_noise
+    return p
+
+
+def throttle_parameters(cart) -> np.ndarray:
+    """The kernel's parameter array for a :class:`~asami_prob.sims.Throttle` (slots ``V_*``).
+
+    Products of fields are formed here exactly as the Python methods form them (the drive's
+    T G / (r m), c_r g, rho CdA / (2 m)), so the kernel sees the same numbers.
+    """
+    p = np.empty(15)
+    p[V_DEAD_BAND], p[V_SHAPE] = cart.dead_band, cart.torque_shape
+    p[V_TANH_SHAPE] = math.tanh(cart.torque_shape)
+    p[V_DRIVE] = cart.peak_torque * cart.gear_ratio / (cart.wheel_radius * cart.mass)  # motor_acceleration
+    p[V_BRAKE], p[V_BRAKE_EXPONENT] = cart.brake_deceleration, cart.brake_exponent
+    p[V_LAG] = cart.lag
+    p[V_DRAG_ON] = 1.0 if cart.state_dependent else 0.0
+    p[V_ROLLING] = cart.rolling_resistance * cart.gravity
+    p[V_DRAG] = 0.5 * cart.air_density * cart.drag_area / cart.mass
+    p[V_MAX_STEP] = cart.max_step
+    p[V_PITCH], p[V_FREQUENCY], p[V_OVERFLOW] = cart.tooth_pitch, cart.timer_frequency, cart.overflow_speed
+    p[V_NOISE] = cart.period_noise
+    return p
+
+
+# ---- the driver -------------------------------------------------------------------------
+def run(
+    kind: int,
+    p: np.ndarray,
+    policy,
+    duration: float,
+    seed,
+    initial: tuple[float, float],
+    sample_interval: float,
+    sample_jitter: float,
+    noise_std: float,
+    noise_time: float,
+    python,
+) -> Log:
+    """One log from the kernel, or from ``python()`` (the reference loop) where the kernel cannot give it.
+
+    Parameters
+    ----------
+    kind : int
+        :data:`AIBO`, :data:`TEMPERATURE` or :data:`THROTTLE`.
+    p : ndarray
+        The domain's parameters (``aibo_parameters`` and so on).
+    policy : BackAndForth or Constant
+    duration, seed, initial, sample_interval, sample_jitter, noise_std, noise_time
+        As :func:`.base.explore`.
+    python : callable
+        ``python(duration, seed) -> Log``: the domain's Python loop, used (from the same seed
+        and Generator state) for an invalid duration or seed (it raises the reference's error),
+        a sampling that cannot be bounded, a reading that is not finite, or a ledger that does
+        not settle.
+
+    Returns
+    -------
+    Log
+        Bit-identical to ``python(duration, seed)``.
+    """
+    try:
+        duration = float(duration)
+        rng = as_generator(seed)
+    except (TypeError, ValueError):
+        return python(duration, seed)
+    capacity = _capacity(duration, sample_interval, sample_jitter, policy.hold)
+    if capacity is None:
+        return python(duration, rng)
+    low, high = initial
+    policy_kind, q = policy_parameters(policy)
+    exact = _LEDGER_FUNCTIONS.get(kind)
+    start = rng.bit_generator.state  # for a second run, or the reference's, from the same state
+    known_x = known_f = np.empty(0)
+    for _ in range(MAX_LEDGER_RUNS):
+        t, command, observation, state, status, seen_x, used_f = explore_kernel(
+            kind, p, policy_kind, q, duration, float(low), float(high), float(sample_interval), float(sample_jitter),
+            float(noise_std), float(noise_time), rng, capacity, known_x, known_f,
+        )
+        if status != OK:
+            break
+        # numpy's own values of the ledger's function at the arguments the run met
+        numpy_f = exact(seen_x) if exact is not None else used_f
+        if np.array_equal(numpy_f, used_f):
+            return Log(t=t, command=command, observation=observation, state=state)
+        known_x, known_f = seen_x, numpy_f
+        rng.bit_generator.state = start
+    rng.bit_generator.state = start
+    return python(duration, rng)
+
+
+#: The numpy function each domain's ledger stands for (see the module docstring).
+_LEDGER_FUNCTIONS = {TEMPERATURE: np.exp, THROTTLE: np.tanh}
+
+
+def _capacity(duration: float, sample_interval: float, sample_jitter: float, hold: float) -> int | None:
+    """A bound on the events of a log: readings, command draws on the hold timer and turns.
+
+    Readings are at least ``sample_interval (1 - sample_jitter)`` apart; each turn is at a
+    reading; the hold timer fires at most once per ``hold`` after each draw. None when there is
+    no bound (a jitter of 1 or more, a non-positive interval) or it is too large to preallocate.
+    """
+    if not (math.isfinite(duration) and duration > 0):
+        return None
+    shortest = sample_interval * (1.0 - sample_jitter)
+    if not (shortest > 0 and hold > 0):
+        return None
+    readings = math.floor(duration / shortest) + 2
+    timer = 0 if math.isinf(hold) else math.ceil(duration / hold) + 1
+    capacity = 2 * readings + timer + 4
+    return capacity if capacity <= MAX_CAPACITY else None
+
+
+# ---- the event loop ---------------------------------------------------------------------
+@njit(cache=True)
+def explore_kernel(kind, p, policy_kind, q, duration, low, high, sample_interval, sample_jitter, noise_std,
+                   noise_time, rng, capacity, known_x, known_f):
+    """:func:`.base.explore`, compiled: the same events, the same draws in the same order.
+
+    Parameters
+    ----------
+    kind : int
+        The domain code; ``p`` its parameter array.
+    policy_kind : int
+        The policy code; ``q`` its parameter array.
+    duration, sample_interval, sample_jitter, noise_std, noise_time : float
+        As :func:`.base.explore`; ``low, high`` the interval of the initial state.
+    rng : numpy.random.Generator
+        Advanced in place.
+    capacity : int
+        Room for this many events (:func:`_capacity`).
+    known_x, known_f : ndarray, shape (k,)
+        The ledger's known values: the i-th call of the domain's numpy function with argument
+        ``known_x[i]`` uses ``known_f[i]``; empty for a first run.
+
+    Returns
+    -------
+    t, command, observation, state : ndarray, shape (n,)
+        The log's columns.
+    status : int
+        :data:`OK`; :data:`FULL` if the capacity ran out, :data:`NOT_FINITE` for a reading
+        the Python loop would fail on (the columns are then cut there).
+    seen_x, used_f : ndarray, shape (m,)
+        The ledger: each call's argument and the value used.
+    """
+    t_log = np.empty(capacity)
+    command_log = np.empty(capacity)
+    reading_log = np.empty(capacity)
+    state_log = np.empty(capacity)
+    ledger = (known_x, known_f, np.empty(capacity + 1), np.empty(capacity + 1), np.zeros(1, np.int64))
+    hold = q[P_HOLD]
+    status = OK
+
+    state = rng.uniform(low, high)
+    direction = 1 if rng.uniform() < 0.5 else -1
+    lagged = 0.0  # the lagged rate
+    wobble = 0.0  # OU rate noise
+    command = _draw(policy_kind, q, direction, rng)
+    target = _velocity(kind, p, command, ledger)
+
+    t = 0.0
+    next_sample = 0.0
+    next_command = hold
+    n = 0
+    pending_command = command  # issued at t = 0, logged with the first event
+    while True:
+        t_next = next_command if next_command < next_sample else next_sample  # Python's min(next_sample, next_command)
+        if t_next > duration:
+            break
+        if n == capacity:
+            status = FULL
+            break
+        dt = t_next - t
+        if dt > 0:
+            state, lagged = _step(kind, p, state, lagged, target, wobble, dt)
+            rho = math.exp(-dt / noise_time) if noise_time > 0 else 0.0
+            wobble = wobble * rho + noise_std * math.sqrt(1.0 - rho * rho) * rng.standard_normal()
+        t = t_next
+        reading = math.nan
+        drew = False
+        if t == next_command:
+            pending_command = command = _draw(policy_kind, q, direction, rng)
+            next_command = t + hold
+            drew = True
+        if t == next_sample:
+            reading = _read(kind, p, state, rng, ledger)
+            if not math.isfinite(reading):
+                status = NOT_FINITE
+                break
+            turned = _turn(policy_kind, q, direction, reading)
+            if turned != direction:
+                direction = turned
+                pending_command = command = _draw(policy_kind, q, direction, rng)
+                next_command = t + hold
+                drew = True
+            jitter = sample_jitter * (2.0 * rng.uniform() - 1.0)
+            next_sample = t + sample_interval * (1.0 + jitter)
+        if drew:  # the Python loop evaluates velocity(command) at every event: the same value until a draw
+            target = _velocity(kind, p, command, ledger)
+        t_log[n] = t
+        command_log[n] = pending_command
+        reading_log[n] = reading
+        state_log[n] = state
+        n += 1
+        pending_command = math.nan
+    calls = ledger[4][0]
+    return (t_log[:n], command_log[:n], reading_log[:n], state_log[:n], status,
+            ledger[2][:calls].copy(), ledger[3][:calls].copy())
+
+
+@njit(cache=True)
+def _ledger_value(x, guess, ledger):
+    """The value of the domain's numpy function at ``x`` for this call: the known one, else ``guess``; recorded."""
+    known_x, known_f, seen_x, used_f, calls = ledger
+    i = calls[0]
+    value = known_f[i] if i < known_x.size and known_x[i] == x else guess
+    seen_x[i] = x
+    used_f[i] = value
+    calls[0] = i + 1
+    return value
+
+
+# ---- dispatch on the domain and the policy ------------------------------------------------
+@njit(cache=True)
+def _velocity(kind, p, command, ledger):
+    """The domain's ``state_velocity(command)``: the rate the actuator is driven towards."""
+    if kind == AIBO:
+        return aibo_velocity(command, p[A_FULL_COMMAND], p[A_FORWARD], p[A_BACKWARD], p[A_CREEP] != 0.0,
+                             p[A_DEAD_ZONE], p[A_SATURATION], p[A_EXPONENT], p[A_CREEP_SLOPE], p[A_CREEP_KNEE],
+                             p[A_CREEP_EXPONENT])
+    if kind == TEMPERATURE:
+        return temperature_velocity(command, p[T_FULL_COMMAND], p[T_FULL_CURRENT], p[T_DEAD_BAND], p[T_ALPHA],
+                                    p[T_RESISTANCE], p[T_REFERENCE], p[T_CAPACITY])
+    # THROTTLE: the torque curve's np.tanh(k u) from the ledger
+    u = _clip01((abs(command) - p[V_DEAD_BAND]) / (1.0 - p[V_DEAD_BAND]))
+    x = p[V_SHAPE] * u
+    tanh_ku = _ledger_value(x, math.tanh(x), ledger)
+    return throttle_velocity(command, u, tanh_ku, p[V_TANH_SHAPE], p[V_DRIVE], p[V_BRAKE], p[V_BRAKE_EXPONENT])
+
+
+@njit(cache=True)
+def _step(kind, p, state, lagged, target, wobble, dt):
+    """The domain's ``_step``: the exact (or RK4) motion over ``dt``."""
+    if kind == AIBO:
+        return aibo_step(state, lagged, target, wobble, dt, p[A_LAG])
+    if kind == TEMPERATURE:
+        x, rate = newton_step(state - p[T_AMBIENT], lagged, target, wobble, dt, p[T_LAG], p[T_COOLING])
+        return x + p[T_AMBIENT], rate
+    return throttle_step(state, lagged, target, wobble, dt, p[V_LAG], p[V_DRAG_ON] != 0.0, p[V_ROLLING], p[V_DRAG],
+                         p[V_MAX_STEP])
+
+
+@njit(cache=True)
+def _read(kind, p, state, rng, ledger):
+    """The domain's ``read``: one raw reading at ``state``."""
+    if kind == AIBO:
+        return aibo_read(state, rng, p[A_TOP], p[A_BOTTOM], p[A_FOCAL], p[A_ROW_OFFSET], p[A_NOISE])
+    if kind == TEMPERATURE:
+        # ntc_resistance's np.exp(beta (1/T - 1/T25)) from the ledger
+        t = state + ZERO_CELSIUS_K
+        x = p[T_BETA] * (1.0 / t - 1.0 / (25.0 + ZERO_CELSIUS_K))
+        e_x = _ledger_value(x, math.exp(x), ledger)
+        return temperature_read(e_x, rng, p[T_R25], p[T_DIVIDER], p[T_NOISE])
+    return throttle_read(state, rng, p[V_PITCH], p[V_FREQUENCY], p[V_OVERFLOW], p[V_NOISE])
+
+
+@njit(cache=True)
+def _draw(policy_kind, q, direction, rng):
+    """The policy's ``draw``: :meth:`BackAndForth.draw` or :meth:`Constant.draw`."""
+    if policy_kind == CONSTANT:
+        return q[P_COMMAND]
+    return direction * q[P_MAX_COMMAND] * rng.uniform()
+
+
+@njit(cache=True)
+def _turn(policy_kind, q, direction, reading):
+    """The policy's ``turn``: :meth:`BackAndForth.turn` or :meth:`Constant.turn`."""
+    if policy_kind == CONSTANT or math.isnan(reading):
+        return direction
+    raise_dir = 1 if q[P_RAISE] > 0 else -1
+    if direction == raise_dir and reading >= q[P_HIGH]:
+        return -raise_dir
+    if direction == -raise_dir and reading <= q[P_LOW]:
+        return raise_dir
+    return direction
+
+
+# ---- numpy's scalar semantics -------------------------------------------------------------
+@njit(cache=True)
+def _clip01(x):
+    """``np.clip(x, 0.0, 1.0)`` of a scalar: NaN stays NaN, -0.0 stays -0.0."""
+    if x < 0.0:
+        return 0.0
+    if x > 1.0:
+        return 1.0
+    return x
+
+
+@njit(cache=True)
+def _sign(x):
+    """``np.sign(x)`` of a scalar: -1, +1, or +0.0 for either zero (NaN stays NaN)."""
+    if x > 0.0:
+        return 1.0
+    if x < 0.0:
+        return -1.0
+    if x == 0.0:
+        return 0.0
+    return x
+
+
+@njit(cache=True)
+def _round_clip(x, top):
+    """``float(min(max(math.floor(x), 0), top))`` for a finite x: a whole number in [0, top], never -0.0.
+
+    ``np.floor`` keeps the value a float (Python's ``math.floor`` gives an int of any size).
+    """
+    k = np.floor(x)
+    if not k > 0.0:
+        return 0.0
+    return top if k > top else k
+
+
+# ---- Aibo -------------------------------------------------------------------------------------
+@njit(cache=True)
+def aibo_velocity(command, full_command, forward, backward, creep, dead_zone, saturation, exponent, creep_slope,
+                  creep_knee, creep_exponent):
+    """``Aibo.state_velocity``: dW/dt = -v(c), mm/s, for one command."""
+    u = abs(command) / full_command
+    if creep:
+        # Aibo._creep_shape: a straight creep up to the knee, then the fast part
+        knee = creep_slope * creep_knee  # v / speed at the knee
+        fast = _clip01((u - creep_knee) / (saturation - creep_knee))
+        fast = knee + (1.0 - knee) * fast**creep_exponent
+        shape = creep_slope * u if u <= creep_knee else fast
+    else:
+        # v = speed clip((u - dead_zone) / (saturation - dead_zone), 0, 1) ** exponent
+        shape = _clip01((u - dead_zone) / (saturation - dead_zone)) ** exponent
+    speed = forward if command >= 0 else backward
+    return -(speed * shape)
+
+
+@njit(cache=True)
+def aibo_step(distance, speed, target, wobble, dt, lag):
+    """``Aibo._step``: the exact first-order lag of the speed towards the target over ``dt``, the noise held."""
+    decay = math.exp(-dt / lag) if lag > 0 else 0.0
+    distance += target * dt + (speed - target) * lag * (1.0 - decay) + wobble * dt
+    return distance, target + (speed - target) * decay
+
+
+@njit(cache=True)
+def aibo_read(distance, rng, beacon_top, beacon_bottom, focal_length, row_offset, noise):
+    """``Aibo.read``: each edge noisy and rounded to the pixel grid, then differenced (NaN if not finite)."""
+    # Aibo.edge_rows: pinhole projection of the two edges
+    top = row_offset + focal_length * beacon_top / distance
+    bottom = row_offset + focal_length * beacon_bottom / distance
+    e_top = rng.standard_normal()  # rng.standard_normal(2): two draws in order
+    e_bottom = rng.standard_normal()
+    y_top = top + noise * e_top + 0.5
+    y_bottom = bottom + noise * e_bottom + 0.5
+    if not (math.isfinite(y_top) and math.isfinite(y_bottom)):
+        return math.nan
+    # floats here, ints in Python: both the exact difference correctly rounded; + 0.0 makes -0.0 the int's 0
+    return (np.floor(y_top) - np.floor(y_bottom)) + 0.0
+
+
+# ---- Temperature ------------------------------------------------------------------------------
+@njit(cache=True)
+def temperature_velocity(command, full_command, full_current, dead_band, alpha, resistance, reference, capacity):
+    """``Temperature.state_velocity``: A(c) = Q(I(c)) / C, °C/s, for one command."""
+    # Temperature.current: I = I_full sgn(c) clip((|c|/100 - d) / (1 - d), 0, 1)
+    u = _clip01((abs(command) / full_command - dead_band) / (1.0 - dead_band))
+    i = _sign(command) * full_current * u
+    # Temperature.heat_flow: Q = alpha T_ref I + R I^2 / 2
+    t_ref = reference + ZERO_CELSIUS_K
+    q = alpha * t_ref * i + 0.5 * resistance * i * i
+    return q / capacity
+
+
+@njit(cache=True)
+def temperature_read(exp_x, rng, r25, divider, noise):
+    """``Temperature.read``, given ``np.exp(beta (1/T - 1/T25))``: counts plus noise, rounded, clipped (NaN if not finite)."""
+    r = r25 * exp_x  # ntc_resistance
+    counts = ADC_FULL_SCALE * divider / (divider + r) + noise * rng.standard_normal()  # adc_value + noise
+    if not math.isfinite(counts + 0.5):
+        return math.nan
+    return _round_clip(counts + 0.5, ADC_MAX)
+
+
+@njit(cache=True)
+def newton_step(x, rate, target, wobble, dt, lag, cooling):
+    """``temperature._newton_step``: exact solution over ``dt`` of x' = q + wobble - x / cooling, q' = (target - q) / lag."""
+    decay = math.exp(-dt / lag) if lag > 0 else 0.0
+    gap = rate - target  # q(s) = target + gap exp(-s / lag)
+    if math.isinf(cooling):
+        return x + (target + wobble) * dt + gap * lag * (1.0 - decay), target + gap * decay
+    loss = math.exp(-dt / cooling)
+    kappa = (1.0 / cooling - 1.0 / lag) if lag > 0 else -math.inf
+    if lag == 0:
+        lagged = 0.0
+    elif kappa == 0.0:
+        lagged = dt * loss  # lag == cooling: the resonant case
+    else:
+        # int_0^dt exp(-(dt - s) / cooling) exp(-s / lag) ds
+        lagged = (decay - loss) / kappa
+    x_new = x * loss + (target + wobble) * cooling * (1.0 - loss) + gap * lagged
+    return x_new, target + gap * decay
+
+
+# ---- Throttle ---------------------------------------------------------------------------------
+@njit(cache=True)
+def throttle_velocity(command, u, tanh_ku, tanh_k, drive, brake, brake_exponent):
+    """``Throttle.state_velocity``: A(c), m/s^2, given the pedal u and numpy's tanh(k u)."""
+    if command >= 0:
+        return drive * tanh_ku / tanh_k  # motor: T G / (r m) tanh(k u) / tanh(k)
+    return -brake * u**brake_exponent  # brake: progressive, u ** 1.5
+
+
+@njit(cache=True)
+def throttle_step(speed, accel, target, wobble, dt, lag, drag_on, rolling, drag, max_step):
+    """``Throttle._step``: speed and lagged acceleration after ``dt`` s with the noise held at ``wobble``."""
+    decay = math.exp(-dt / lag) if lag > 0 else 0.0
+    gap = accel - target  # a(s) = target + gap exp(-s / lag)
+    if drag_on:
+        speed = drag_step(speed, target + wobble, gap, lag, dt, rolling, drag, max_step)
+    else:
+        speed += (target + wobble) * dt + gap * lag * (1.0 - decay)
+    return _max0(speed), target + gap * decay
+
+
+@njit(cache=True)
+def _max0(v):
+    """Python's ``max(v, 0.0)``: v unless 0.0 is larger (so -0.0 and NaN stay)."""
+    return 0.0 if 0.0 > v else v
+
+
+@njit(cache=True)
+def _drag_rate(s, w, push, gap, lag, rolling, drag):
+    """v' at time ``s`` into the interval and speed ``w``: push, the lagged part, minus resistance when moving."""
+    lagged = gap * math.exp(-s / lag) if lag > 0 else 0.0
+    resist = rolling + drag * w * w if w > 0 else 0.0
+    return push + lagged - resist
+
+
+@njit(cache=True)
+def drag_step(v, push, gap, lag, dt, rolling, drag, max_step):
+    """``throttle._drag_step``: RK4 over ``dt`` of v' = push + gap exp(-s / lag) - (rolling + drag v^2) [v > 0]."""
+    n = max(1, math.ceil(dt / max_step))
+    h = dt / n
+    s = 0.0
+    for _ in range(n):
+        k1 = _drag_rate(s, v, push, gap, lag, rolling, drag)
+        k2 = _drag_rate(s + 0.5 * h, v + 0.5 * h * k1, push, gap, lag, rolling, drag)
+        k3 = _drag_rate(s + 0.5 * h, v + 0.5 * h * k2, push, gap, lag, rolling, drag)
+        k4 = _drag_rate(s + h, v + h * k3, push, gap, lag, rolling, drag)
+        v = _max0(v + h * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0)
+        s += h
+    return v
+
+
+@njit(cache=True)
+def throttle_read(speed, rng, pitch, frequency, overflow_speed, noise):
+    """``Throttle.read``: the period with its jitter, rounded to a tick, 65535 on overflow (NaN if not finite)."""
+    e = rng.standard_normal()
+    if not speed > overflow_speed:
+        return TIMER_MAX_TICKS
+    period = pitch * frequency / speed * (1.0 + noise * e)  # period_ticks (1 + noise e)
+    if not math.isfinite(period + 0.5):
+        return math.nan
+    return _round_clip(period + 0.5, TIMER_MAX_TICKS)
