@@ -23,7 +23,7 @@ from asami_prob.estimators import ClassicASAMI, KalmanASAMI, ScalarFusedASAMI
 from asami_prob.experiments import ResultStore, Sweep, learning_curves, load_sweep, summarise_sweep, wilson_interval
 from asami_prob.experiments.sweep import FRAME_COLUMNS, convergence_time, load_config
 from asami_prob.models import Polynomial
-from asami_prob.sims import Temperature
+from asami_prob.sims import Aibo, Temperature
 
 ROOT = Path(__file__).resolve().parents[1]
 S, A = Polynomial(3), Polynomial(4)
@@ -199,12 +199,15 @@ def test_executors_give_the_same_numbers(tmp_path):
     serial = _numbers(small_sweep().run())
     with ProcessPoolExecutor(2) as pool:
         pd.testing.assert_frame_equal(serial, _numbers(small_sweep().run(executor=pool)))
-    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as cluster:
+    # a real cluster of worker processes (tasks and results pickled across), then a scheduler address
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         with Client(cluster) as client:
             pd.testing.assert_frame_equal(serial, _numbers(small_sweep().run(executor=client)))
-        # a scheduler address, and a store
         by_address = small_sweep().run(executor=cluster.scheduler_address, store=tmp_path / "d.sqlite")
         pd.testing.assert_frame_equal(serial, _numbers(by_address))
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as cluster:
+        with Client(cluster) as client:  # and threads in this process
+            pd.testing.assert_frame_equal(serial, _numbers(small_sweep().run(executor=client)))
 
 
 def test_wilson_interval_against_its_formula():
@@ -342,3 +345,29 @@ def test_a_trial_that_raises_is_a_recorded_failure_and_the_sweep_goes_on(tmp_pat
     assert len(classic) == 2 and not classic.trial_success.any()
     assert classic.reason.str.contains("no action model yet").all()
     assert (frame.configuration == "kalman").any()
+
+
+def test_batched_trials_give_the_numbers_of_single_trials():
+    """A task is a batch of seeds fitted by fit_many; one trial per task gives the same numbers."""
+    batched = small_sweep()
+    assert batched.batch_size > 1
+    single = small_sweep()
+    single.batch_size = 1
+    pd.testing.assert_frame_equal(_numbers(batched.run()), _numbers(single.run()))
+    with pytest.raises(ValueError, match="batch_size must be a positive integer"):
+        Sweep([("c", CubicClassic)], ["aibo"], seeds=1, batch_size=0)
+
+
+def test_run_batch_is_run_trial_per_spec():
+    from asami_prob.experiments import run_batch, run_trial
+    from asami_prob.experiments.protocol import Fresh
+    from asami_prob.experiments.trials import TrialSpec
+
+    make = Fresh(ClassicASAMI(S, A))
+    specs = [TrialSpec(Aibo(), make, 40.0, seed) for seed in (1, 2, 3)]
+    for batched, spec in zip(run_batch(specs), specs):
+        single = run_trial(spec)
+        assert batched.evaluation == single.evaluation
+        assert np.array_equal(batched.curve_sensor, single.curve_sensor, equal_nan=True)
+    with pytest.raises(ValueError, match="must share"):
+        run_batch([specs[0], TrialSpec(Aibo(), make, 30.0, 4)])

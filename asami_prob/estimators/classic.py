@@ -74,6 +74,10 @@ def starting_action_model(a0) -> Callable[[float], float]:
         raise ValueError(f"a0 must be one of {sorted(_A0)} or a callable, got {a0!r}") from None
 
 
+#: The steps the kernel replaces: a subclass that overrides one runs on the readable code.
+_KERNEL_STEPS = ("on_command", "on_observation", "_combine", "_pull", "_discount", "_grow", "_velocity", "_advance")
+
+
 class ClassicASAMI(StreamingEstimator):
     """The paper's ASAMI (Algorithm 1).
 
@@ -358,8 +362,9 @@ class ClassicASAMI(StreamingEstimator):
     # ---- the compiled kernel -----------------------------------------------
     def _kernel_unsupported(self, sensor, action) -> str | None:
         """What of this configuration the kernel does not cover, or None."""
-        if type(self) is not ClassicASAMI:
-            return f"the subclass {type(self).__name__}"
+        overridden = [name for name in _KERNEL_STEPS if getattr(type(self), name) is not getattr(ClassicASAMI, name)]
+        if overridden:  # a subclass that changes a step of the algorithm (the scalar-fused ablation)
+            return f"{type(self).__name__}'s own {', '.join(overridden)}"
         if self.drift is not None:
             return "a drift basis"
         for basis in (sensor, action):

@@ -506,8 +506,10 @@ class KalmanASAMI(StreamingEstimator):
     # ---- the compiled kernel -----------------------------------------------
     def _kernel_unsupported(self, sensor, action) -> str | None:
         """What of this configuration the kernel does not cover, or None."""
-        if type(self) is not KalmanASAMI:
-            return f"the subclass {type(self).__name__}"
+        steps = ("on_command", "on_observation", "_predict", "_make_measurement", "_make_layout")
+        overridden = [name for name in steps if getattr(type(self), name) is not getattr(KalmanASAMI, name)]
+        if overridden:  # a subclass that changes a step of the filter
+            return f"{type(self).__name__}'s own {', '.join(overridden)}"
         if self._adaptive:
             return "degree selection"
         if self._drift is not None:

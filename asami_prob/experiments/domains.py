@@ -38,7 +38,7 @@ from ..evaluation import drift_time_constant, floors
 from ..models.bases import Polynomial
 from ..sims import Aibo, Temperature, Throttle
 from .protocol import Fresh, build_estimator, write_json
-from .trials import TrialSpec, run_trial, summarise, trial_seeds
+from .trials import TrialSpec, batches, run_batch, summarise, trial_seeds
 
 __all__ = ["DOMAIN_SETTINGS", "default_domain_estimators", "run_domains", "format_domains", "write_domains_json"]
 
@@ -102,13 +102,20 @@ def _curve_ratio(result, t: float, floor: float) -> float:
     return float(result.curve_sensor[i]) / floor
 
 
-def run_domains(trials: int = 15, seed: int = 0, estimators=None, settings=DOMAIN_SETTINGS, map_fn=map) -> DomainsTable:
-    """Run every estimator on every domain setting; see the module docstring."""
+def run_domains(
+    trials: int = 15, seed: int = 0, estimators=None, settings=DOMAIN_SETTINGS, map_fn=map, batch_size: int = 16
+) -> DomainsTable:
+    """Run every estimator on every domain setting; see the module docstring.
+
+    ``map_fn`` is mapped over batches of at most ``batch_size`` trials of one estimator on one
+    domain setting (:func:`~asami_prob.experiments.trials.run_batch`: the same results as one
+    task per trial).
+    """
     if trials < 1:
         raise ValueError(f"trials must be at least 1, got {trials}")
     estimators = estimators if estimators is not None else default_domain_estimators()
     seeds = trial_seeds(seed, trials)
-    specs, keys = [], []
+    tasks, keys = [], []
     prototypes = {}
     for label, domain in settings:
         duration = domain.trial_duration
@@ -116,13 +123,14 @@ def run_domains(trials: int = 15, seed: int = 0, estimators=None, settings=DOMAI
             prototype = build_estimator(name, factory)
             prototype.set_params(snapshot_interval=duration / 15.0)
             prototypes[name] = prototype
-            for s in seeds:
-                specs.append(TrialSpec(domain, Fresh(prototype), duration, s, label=name, measure=fit_figures))
+            make = Fresh(prototype)
+            specs = [TrialSpec(domain, make, duration, s, label=name, measure=fit_figures) for s in seeds]
+            for batch in batches(specs, batch_size):  # one task a batch, fitted by fit_many
+                tasks.append(batch)
                 keys.append((label, name))
-    results = list(map_fn(run_trial, specs))
     grouped: dict = {}
-    for key, result in zip(keys, results):
-        grouped.setdefault(key, []).append(result)
+    for key, results in zip(keys, map_fn(run_batch, tasks)):
+        grouped.setdefault(key, []).extend(results)
     sensor, action = Polynomial(3), Polynomial(4)
     rows = []
     for label, domain in settings:

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..estimators.base import clone
 from ..evaluation import Floors
-from .trials import TrialResult, TrialSpec, run_trial, summarise, trial_seeds
+from .trials import TrialResult, TrialSpec, batches, run_batch, summarise, trial_seeds
 
 __all__ = ["Condition", "Fresh", "build_estimator", "run_protocol", "condition_summary", "mean_curve", "write_json", "jsonable"]
 
@@ -79,6 +79,7 @@ def run_protocol(
     trials: int,
     seed: int,
     map_fn=map,
+    batch_size: int = 16,
 ) -> dict[str, list[tuple[Condition, list[TrialResult]]]]:
     """Run every (estimator, condition, trial).
 
@@ -95,7 +96,10 @@ def run_protocol(
     trials : int
     seed : int
     map_fn : callable
-        ``map``-like.
+        ``map``-like; it is mapped over batches of trials (:func:`~asami_prob.experiments.trials.run_batch`).
+    batch_size : int
+        Trials of one estimator and condition run as one task, fitted by ``fit_many``
+        (results identical to one task per trial).
 
     Returns
     -------
@@ -105,17 +109,17 @@ def run_protocol(
     if trials < 1:
         raise ValueError(f"trials must be at least 1, got {trials}")
     seeds = trial_seeds(seed, trials)
-    specs, keys = [], []
+    tasks, keys = [], []
     for name, factory in estimators:
         for ci, condition in enumerate(conditions):
             make = Fresh(build_estimator(name, factory, a0=condition.a0))  # fails here, before any trial
-            for s in seeds:
-                specs.append(TrialSpec(domain, make, condition.duration, s, label=name))
+            specs = [TrialSpec(domain, make, condition.duration, s, label=name) for s in seeds]
+            for batch in batches(specs, batch_size):
+                tasks.append(batch)
                 keys.append((name, ci))
-    results = list(map_fn(run_trial, specs))
     out: dict[str, list] = {name: [(c, []) for c in conditions] for name, _ in estimators}
-    for (name, ci), result in zip(keys, results):
-        out[name][ci][1].append(result)
+    for (name, ci), results in zip(keys, map_fn(run_batch, tasks)):
+        out[name][ci][1].extend(results)
     return out
 
 

@@ -42,7 +42,7 @@ from ..evaluation import SuccessCriteria, evaluate, floors
 from ..sims import DOMAINS, get_domain
 from .protocol import Fresh, build_estimator
 from .store import KEY_COLUMNS, ResultStore
-from .trials import TrialSpec, run_trial, trial_seeds
+from .trials import TrialSpec, batches, run_batch, run_trial, trial_seeds
 
 __all__ = [
     "Sweep", "summarise_sweep", "learning_curves", "load_sweep", "wilson_interval", "seed_key", "FRAME_COLUMNS",
@@ -140,13 +140,16 @@ def _finite(x) -> float:
     return x if math.isfinite(x) else math.nan
 
 
+def _spec(task: _Task) -> TrialSpec:
+    return TrialSpec(task.domain, task.make, task.duration, task.seed, label=task.key[0],
+                     criteria=task.criteria, measure=_snapshot_models)
+
+
 def run_task(task: _Task) -> tuple[dict, list[dict]]:
     """Run one trial: (trial columns, snapshot rows). Module level, so it pickles."""
     start = time.perf_counter()
-    spec = TrialSpec(task.domain, task.make, task.duration, task.seed, label=task.key[0],
-                     criteria=task.criteria, measure=_snapshot_models)
     try:
-        result = run_trial(spec)
+        result = run_trial(_spec(task))
     except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
         # a trial whose fit or models raise is a failed trial, recorded with its reason (the sweep
         # goes on): for example a run too short for classic ASAMI to have an action model
@@ -156,6 +159,27 @@ def run_task(task: _Task) -> tuple[dict, list[dict]]:
         trial = dict(task.trial, fit_seconds=nan, trial_seconds=time.perf_counter() - start, n_observations=0,
                      success=False, reason=f"the trial raised {type(exc).__name__}: {exc}")
         return trial, [final]
+    return _rows(task, result, time.perf_counter() - start)
+
+
+def run_tasks(tasks: list) -> list[tuple[dict, list[dict]]]:
+    """Run a batch of trials of one configuration on one domain, fitted by ``fit_many``.
+
+    The same rows as :func:`run_task` on each (``trial_seconds`` is each trial's share of the
+    batch's time). Where any trial of the batch raises, the batch is run again trial by trial,
+    so that only the trials that raise are recorded as failures.
+    """
+    start = time.perf_counter()
+    try:
+        results = run_batch([_spec(task) for task in tasks])
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+        return [run_task(task) for task in tasks]
+    share = (time.perf_counter() - start) / len(tasks)
+    return [_rows(task, result, share) for task, result in zip(tasks, results)]
+
+
+def _rows(task: _Task, result, trial_seconds: float) -> tuple[dict, list[dict]]:
+    """A finished trial's columns and its snapshot rows."""
     truth = task.domain.ground_truth()
     snapshots = []
     models = result.extra.get("snapshot_models", [])
@@ -173,9 +197,24 @@ def run_task(task: _Task) -> tuple[dict, list[dict]]:
              action_error=_finite(e.action_error), scale_consistency=_finite(e.scale_consistency),
              success=bool(e.success))
     )
-    trial = dict(task.trial, fit_seconds=result.fit_seconds, trial_seconds=time.perf_counter() - start,
+    trial = dict(task.trial, fit_seconds=result.fit_seconds, trial_seconds=trial_seconds,
                  n_observations=int(result.n_observations), success=bool(e.success), reason=e.reason)
     return trial, snapshots
+
+
+def _task_batches(tasks, size: int) -> list[list]:
+    """Consecutive tasks of one configuration, domain and duration, in batches of at most ``size``."""
+    out = []
+    group: list = []
+    for task in tasks:
+        if group and (task.make is not group[0].make or task.domain is not group[0].domain
+                      or task.duration != group[0].duration):
+            out.extend(batches(group, size))
+            group = []
+        group.append(task)
+    if group:
+        out.extend(batches(group, size))
+    return out
 
 
 def _is_dask_client(executor) -> bool:
@@ -208,6 +247,10 @@ class Sweep:
     seed : int
         The master seed when ``seeds`` is a count.
     criteria : SuccessCriteria
+    batch_size : int
+        Trials of one configuration on one domain run as one task (on one worker), fitted by
+        ``fit_many``: the same numbers as one task per trial. Results reach the store as each
+        batch finishes.
 
     Examples
     --------
@@ -229,7 +272,11 @@ class Sweep:
         snapshots: int | float | None = 15,
         seed: int = 0,
         criteria: SuccessCriteria = SuccessCriteria(),
+        batch_size: int = 8,
     ):
+        if not (isinstance(batch_size, (int, np.integer)) and not isinstance(batch_size, bool) and batch_size >= 1):
+            raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
+        self.batch_size = int(batch_size)
         if hasattr(configurations, "items"):
             configurations = list(configurations.items())
         configurations = list(configurations)
@@ -340,7 +387,7 @@ class Sweep:
             records: dict = {}
             report, close_bar = _progress(progress, len(todo))
             try:
-                for trial, snapshots in _execute(todo, executor):
+                for trial, snapshots in _execute(_task_batches(todo, self.batch_size), executor):
                     if store is not None:
                         store.write_trial(trial, snapshots)
                     else:
@@ -368,13 +415,13 @@ class Sweep:
         return _frame([grouped[t.key] for t in self._tasks if t.key in grouped])
 
 
-def _execute(tasks, executor):
-    """Results of ``run_task`` over ``tasks``, each as soon as it is finished."""
-    if not tasks:
+def _execute(task_batches, executor):
+    """Results of ``run_tasks`` over batches of tasks, each trial's as soon as its batch is finished."""
+    if not task_batches:
         return
     if executor is None:
-        for task in tasks:
-            yield run_task(task)
+        for batch in task_batches:
+            yield from run_tasks(batch)
         return
     if isinstance(executor, str) or _is_dask_client(executor):
         from distributed import Client
@@ -382,10 +429,10 @@ def _execute(tasks, executor):
 
         client = Client(executor) if isinstance(executor, str) else executor
         try:
-            futures = [client.submit(run_task, task, pure=False) for task in tasks]
+            futures = [client.submit(run_tasks, batch, pure=False) for batch in task_batches]
             try:
                 for future in dask_completed(futures):
-                    yield future.result()
+                    yield from future.result()
             finally:
                 for future in futures:
                     future.cancel()
@@ -394,10 +441,10 @@ def _execute(tasks, executor):
                 client.close()
         return
     if isinstance(executor, Executor):
-        futures = [executor.submit(run_task, task) for task in tasks]
+        futures = [executor.submit(run_tasks, batch) for batch in task_batches]
         try:
             for future in as_completed(futures):
-                yield future.result()
+                yield from future.result()
         finally:
             for future in futures:
                 future.cancel()

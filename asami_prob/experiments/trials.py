@@ -12,7 +12,7 @@ import numpy as np
 from ..evaluation import Evaluation, SuccessCriteria, evaluate
 from ..sims.base import Domain
 
-__all__ = ["TrialSpec", "TrialResult", "run_trial", "trial_seeds", "summarise", "Summary"]
+__all__ = ["TrialSpec", "TrialResult", "run_trial", "run_batch", "batches", "trial_seeds", "summarise", "Summary"]
 
 
 def trial_seeds(seed: int, n: int) -> list[np.random.SeedSequence]:
@@ -80,12 +80,54 @@ class TrialResult:
 
 def run_trial(spec: TrialSpec) -> TrialResult:
     """Simulate, fit and evaluate one trial."""
-    log = spec.domain.simulate(spec.duration, spec.seed)
-    truth = spec.domain.ground_truth()
-    estimator = spec.make_estimator()
+    return run_batch([spec])[0]
+
+
+def run_batch(specs) -> list[TrialResult]:
+    """Trials that share a domain, an estimator factory and a duration, fitted together.
+
+    The logs are simulated, then fitted by one estimator's ``fit_many`` (one compiled replay
+    per log where the estimator has a kernel), then evaluated one by one. The results are those
+    of :func:`run_trial` on each spec, to the bit (``fit_many`` is ``fit`` per log); each trial's
+    ``fit_seconds`` is its share of the batch's fit time.
+
+    Raises
+    ------
+    ValueError
+        For an empty batch, or specs that differ in domain, factory, duration or criteria.
+    """
+    specs = list(specs)
+    if not specs:
+        raise ValueError("a batch needs at least one trial")
+    first = specs[0]
+    for spec in specs[1:]:
+        if (spec.domain, spec.make_estimator, spec.duration, spec.criteria, spec.measure) != (
+            first.domain, first.make_estimator, first.duration, first.criteria, first.measure
+        ):
+            raise ValueError("the trials of a batch must share domain, estimator factory, duration and criteria")
+    logs = [spec.domain.simulate(spec.duration, spec.seed) for spec in specs]
+    prototype = first.make_estimator()
     start = time.perf_counter()
-    estimator.fit(log)
-    fit_seconds = time.perf_counter() - start
+    fit_many = getattr(prototype, "fit_many", None)
+    if fit_many is not None:
+        estimators = fit_many(logs)
+    else:  # an estimator of the protocol's minimum (fit only): a fresh one per log
+        estimators = [prototype.fit(logs[0])] + [first.make_estimator().fit(log) for log in logs[1:]]
+    fit_seconds = (time.perf_counter() - start) / len(specs)
+    truth = first.domain.ground_truth()
+    return [_result(spec, log, estimator, truth, fit_seconds) for spec, log, estimator in zip(specs, logs, estimators)]
+
+
+def batches(items, size: int) -> list[list]:
+    """``items`` cut into consecutive batches of at most ``size`` (at least 1)."""
+    if not (isinstance(size, (int, np.integer)) and size >= 1):
+        raise ValueError(f"a batch size must be a positive integer, got {size!r}")
+    items = list(items)
+    return [items[i : i + size] for i in range(0, len(items), size)]
+
+
+def _result(spec: TrialSpec, log, estimator, truth, fit_seconds: float) -> TrialResult:
+    """Evaluate one fitted estimator: the final models and each snapshot's."""
     evaluation = evaluate(estimator.sensor_model, estimator.action_model, truth, spec.criteria)
     times, sensor, action = [], [], []
     history = getattr(estimator, "history", None)
