@@ -320,7 +320,7 @@ class Temperature:
         counts = float(self.adc_value(temperature)) + self.adc_noise * rng.standard_normal()
         return float(min(max(math.floor(counts + 0.5), 0), ADC_MAX))
 
-    def simulate(self, duration: float, seed) -> Log:
+    def simulate(self, duration: float, seed, *, engine: str = "auto") -> Log:
         """Simulate ``duration`` seconds of exploration.
 
         Parameters
@@ -329,6 +329,12 @@ class Temperature:
             Seconds, positive.
         seed : int, SeedSequence or Generator
             The same seed gives a bit-identical log.
+        engine : {"auto", "compiled", "python"}
+            ``"python"``: the readable loop, :func:`~asami_prob.sims.base.explore` with this
+            object's methods. ``"compiled"``: the compiled loop of
+            :mod:`~asami_prob.sims.compiled`, the same log bit for bit, for a ``Temperature`` itself
+            (not a subclass) with a ``BackAndForth`` or ``Constant`` policy (an error
+            otherwise). ``"auto"`` (the default): the compiled loop where it applies.
 
         Returns
         -------
@@ -337,6 +343,18 @@ class Temperature:
             that falls between readings (command only). ``state`` is the true
             temperature at each event, °C.
         """
+        from . import compiled  # numba is imported with the first simulation, not with the package
+
+        policy = self.exploration_policy
+        if not compiled.use_compiled(engine, compiled.unsupported(self, Temperature, policy)):
+            return self._explore(duration, seed)
+        return compiled.run(
+            compiled.TEMPERATURE, compiled.temperature_parameters(self), policy, duration, seed, self.initial_temperature,
+            self.sample_interval, self.sample_jitter, self.rate_noise, self.rate_noise_time, self._explore,
+        )
+
+    def _explore(self, duration: float, seed) -> Log:
+        """The readable reference loop: :func:`~asami_prob.sims.base.explore` with this object's methods."""
         return explore(
             duration, seed, self.exploration_policy, self.initial_temperature, self.state_velocity, self._step, self.read,
             self.sample_interval, self.sample_jitter, self.rate_noise, self.rate_noise_time,

@@ -303,7 +303,7 @@ class Throttle:
         period = float(self.period_ticks(speed)) * (1.0 + self.period_noise * e)
         return float(min(max(math.floor(period + 0.5), 0), TIMER_MAX_TICKS))
 
-    def simulate(self, duration: float, seed) -> Log:
+    def simulate(self, duration: float, seed, *, engine: str = "auto") -> Log:
         """Simulate ``duration`` seconds of exploration.
 
         Parameters
@@ -312,6 +312,12 @@ class Throttle:
             Seconds, positive.
         seed : int, SeedSequence or Generator
             The same seed gives a bit-identical log.
+        engine : {"auto", "compiled", "python"}
+            ``"python"``: the readable loop, :func:`~asami_prob.sims.base.explore` with this
+            object's methods. ``"compiled"``: the compiled loop of
+            :mod:`~asami_prob.sims.compiled`, the same log bit for bit, for a ``Throttle`` itself
+            (not a subclass) with a ``BackAndForth`` or ``Constant`` policy (an error
+            otherwise). ``"auto"`` (the default): the compiled loop where it applies.
 
         Returns
         -------
@@ -320,6 +326,18 @@ class Throttle:
             that falls between readings (command only). ``state`` is the true
             speed at each event, m/s.
         """
+        from . import compiled  # numba is imported with the first simulation, not with the package
+
+        policy = self.exploration_policy
+        if not compiled.use_compiled(engine, compiled.unsupported(self, Throttle, policy)):
+            return self._explore(duration, seed)
+        return compiled.run(
+            compiled.THROTTLE, compiled.throttle_parameters(self), policy, duration, seed, self.initial_speed,
+            self.sample_interval, self.sample_jitter, self.accel_noise, self.accel_noise_time, self._explore,
+        )
+
+    def _explore(self, duration: float, seed) -> Log:
+        """The readable reference loop: :func:`~asami_prob.sims.base.explore` with this object's methods."""
         return explore(
             duration, seed, self.exploration_policy, self.initial_speed, self.state_velocity, self._step, self.read,
             self.sample_interval, self.sample_jitter, self.accel_noise, self.accel_noise_time,
