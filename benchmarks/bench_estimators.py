@@ -12,6 +12,8 @@ All in one run, so that ratios compare like with like on this noisy 2-core machi
 * **a thousand trials**: ``--trials`` Aibo trials of 150 s, simulation, ``fit_many`` and the
   evaluation against the truth included, wall seconds, per estimator (compiled only; the
   readable code's figure is the streaming cost times the observations);
+* **scaling**: compiled ``fit`` per observation on logs of 150, 600 and 2400 s (seed 0), and
+  ``fit_many`` seconds per trial over 100, 200 and 400 trials: linear growth is a constant there;
 * **memory**: bytes the history holds per observation, and what ``record_history=False``
   keeps (nothing that grows);
 * **compile**: the first fit of each estimator in a fresh process with an empty numba cache
@@ -138,6 +140,21 @@ def main(argv=None):
         total = simulation + fit + evaluation
         print(f"  {name:<8} total {total:6.2f} s (simulation {simulation:5.2f}, fit {fit:5.2f}, evaluation "
               f"{evaluation:5.2f}); {successes}/{args.trials} successes")
+    print("\nscaling (compiled): fit us per observation by log length; fit_many ms per trial by trials")
+    long_logs = {d: Aibo().simulate(d, 0) for d in (150.0, 600.0, 2400.0)}
+    for name, cls in ESTIMATORS.items():
+        by_length = []
+        for d, log in long_logs.items():
+            start = time.perf_counter()
+            cls(Polynomial(3), Polynomial(4)).fit(log)
+            by_length.append(f"{d:g} s: {(time.perf_counter() - start) / log.n_observations * 1e6:.2f}")
+        by_trials = []
+        for n in (100, 200, 400):
+            logs_n = [Aibo().simulate(150.0, s) for s in np.random.SeedSequence(1).spawn(n)]
+            start = time.perf_counter()
+            cls(Polynomial(3), Polynomial(4)).fit_many(logs_n)
+            by_trials.append(f"{n}: {(time.perf_counter() - start) / n * 1e3:.2f}")
+        print(f"  {name:<8} {', '.join(by_length)} | {', '.join(by_trials)}")
     print("\nmemory: history bytes per observation (record_history=True) / buffer after the run (False)")
     for name, cls in ESTIMATORS.items():
         kept = cls(Polynomial(3), Polynomial(4)).fit(logs[0]).history_
