@@ -19,6 +19,7 @@ import numpy as np
 from ..log import Events, Log
 from ..screening import screen_for_fit
 from ..models.bases import Basis, check_domain
+from .kernels import snapshot_rows
 from .units import action_in_units, check_units, drift_in_units, sensor_in_units, unit_map
 
 __all__ = ["Estimator", "StreamingEstimator", "History", "Snapshot", "data_domains", "clone", "replay", "as_events"]
@@ -436,6 +437,42 @@ class StreamingEstimator:
     def _replay(self, events: Events, progress=None) -> None:
         """Feed the events of ``fit`` (estimators with a compiled kernel replace this)."""
         replay(self, events, progress)
+
+    def _compiled_replay(self, events: Events, progress, chunk, snapshot_width: int) -> bool:
+        """The driver of a kernel's whole-log replay, shared by the estimators that have one.
+
+        ``chunk(part, rows, snapshots) -> (status, n_snapshots)`` replays the events ``part`` (a
+        slice) into the history rows and snapshot rows given. The log goes in about a hundred
+        chunks when ``progress`` is given, in one otherwise. On a kernel status other than 0 the
+        run starts again on the readable code (``engine="python"``), which raises the error naming
+        the event; returns False then (it does not return when it raises).
+        """
+        history = self.history_
+        observed = ~np.isnan(events.observation)
+        n_obs = int(np.count_nonzero(observed))
+        buffer = history._rows(n_obs) if history.keep else history._buffer
+        snapshots = np.empty((snapshot_rows(events.t, self.snapshot_interval, n_obs) if history.keep else 0,
+                              snapshot_width))
+        n = events.t.size
+        step = max(1, n // 100) if progress is not None else max(1, n)
+        for start in range(0, n, step):
+            part = slice(start, min(n, start + step))
+            status, n_snap = chunk(part, buffer[history._n :], snapshots)
+            if status:  # replay the readable way, which raises the error naming the event
+                self.engine, engine = "python", self.engine
+                try:
+                    self.reset(*self._kernel_domains())
+                    replay(self, events, progress)
+                finally:
+                    self.engine = engine
+                return False
+            if history.keep:
+                history._n += int(np.count_nonzero(observed[part]))
+            self._collect_snapshots(snapshots[:n_snap])
+            snapshots = snapshots[n_snap:]
+            if progress is not None:
+                progress(part.stop / n)
+        return True
 
     def fit_many(self, logs, progress=None) -> list:
         """One fitted clone of this estimator per log, each the same as ``clone(self).fit(log)``.

@@ -34,7 +34,7 @@ from ..models.bases import Basis
 from ..models.regressions import DirectRegression, IntegratedRegression, LinearModel
 from .base import ExtendedHistory, StreamingEstimator, finite, resolve_bases
 from .divergence import DisagreementGate, DisagreementWatch, DivergenceWarning, check_divergence
-from .kernels import Arrays, check_engine, raise_status, snapshot_rows
+from .kernels import Arrays, check_engine, raise_status
 from .kernels import classic as _kernel
 from .kernels.linear import pack_basis, supports_basis
 from .units import check_units
@@ -426,36 +426,23 @@ class ClassicASAMI(StreamingEstimator):
         a0 = np.zeros(commands.size)
         given = np.flatnonzero(np.isfinite(commands))
         a0[given] = [self._a0(c) for c in commands[given].tolist()]  # A_0(C) of each command
-        k, history = self._k, self.history_
-        n_obs = int(np.count_nonzero(~np.isnan(events.observation)))
-        buffer = history._rows(n_obs) if history.keep else history._buffer
-        snapshots = np.empty((snapshot_rows(events.t, self.snapshot_interval, n_obs) if history.keep else 0,
-                              1 + k.s_mean.size + k.integrals.size + 1))
-        k.st[_kernel.NEXT_SNAPSHOT] = self._next_snapshot
+        k = self._k
         t = np.ascontiguousarray(events.t, dtype=float)
-        observed = ~np.isnan(events.observation)
-        step = max(1, t.size // 100) if progress is not None else max(1, t.size)
-        for start in range(0, t.size, step):  # in chunks only to report progress
-            stop = min(t.size, start + step)
+
+        def chunk(part, rows, snapshots):
             status, _, n_snap = _kernel.replay(
                 k.par, k.st, k.s_basis, k.s_mean, k.s_com, k.s_sol, k.a_basis, k.a_mean, k.a_com, k.a_sol,
-                k.integrals, k.integrand, k.scratch, t[start:stop], commands[start:stop],
-                events.observation[start:stop], a0[start:stop], buffer[history._n :], snapshots,
+                k.integrals, k.integrand, k.scratch, t[part], commands[part], events.observation[part], a0[part],
+                rows, snapshots,
             )
-            if status:  # replay the readable way, which raises the error naming the event
-                self.engine, engine = "python", self.engine
-                try:
-                    self.reset(*_domains(self))
-                    return super()._replay(events, progress)
-                finally:
-                    self.engine = engine
-            if history.keep:
-                history._n += int(np.count_nonzero(observed[start:stop]))
-            self._collect_snapshots(snapshots[:n_snap])
-            snapshots = snapshots[n_snap:]
-            if progress is not None:
-                progress(stop / t.size)
-        self._next_snapshot = float(k.st[_kernel.NEXT_SNAPSHOT])
+            return status, n_snap
+
+        k.st[_kernel.NEXT_SNAPSHOT] = self._next_snapshot
+        if self._compiled_replay(events, progress, chunk, 1 + k.s_mean.size + k.integrals.size + 1):
+            self._next_snapshot = float(k.st[_kernel.NEXT_SNAPSHOT])
+
+    def _kernel_domains(self):
+        return self._sensor_regression.basis.domain, self._action_regression.basis.domain
 
     def _collect_snapshots(self, rows) -> None:
         from .base import Snapshot
@@ -615,9 +602,3 @@ class ClassicASAMI(StreamingEstimator):
         sensor = self._sensor_model_raw() if self._sensor_regression.n_updates else None
         action = self._action_model_raw() if self._action_regression.n_updates else None
         return sensor, action
-
-
-
-def _domains(estimator):
-    """The domains the estimator's bases were resolved to (for a readable re-run of a fit)."""
-    return estimator._sensor_regression.basis.domain, estimator._action_regression.basis.domain

@@ -79,7 +79,7 @@ from .divergence import DivergenceWarning, InnovationWatch, check_divergence
 from .classic import starting_action_model
 from .gauge import default_references, pin_sensor, robust_reading_range, secant_slope
 from .layout import StateLayout, resize_posterior
-from .kernels import Arrays, check_engine, raise_status, snapshot_rows
+from .kernels import Arrays, check_engine, raise_status
 from .kernels import kalman as _kernel
 from .kernels.linear import pack_basis, supports_basis
 from .measurements import Measurement, PseudoMeasurement, ReadingMeasurement
@@ -585,37 +585,23 @@ class KalmanASAMI(StreamingEstimator):
         """``fit``'s replay: the whole log in compiled code where the kernel runs."""
         if not self._kernel:
             return super()._replay(events, progress)
-        k, history = self._k, self.history_
-        observed = ~np.isnan(events.observation)
-        n_obs = int(np.count_nonzero(observed))
-        buffer = history._rows(n_obs) if history.keep else history._buffer
+        k = self._k
         dim = k.x.shape[0]
-        snapshots = np.empty((snapshot_rows(events.t, self.snapshot_interval, n_obs) if history.keep else 0,
-                              1 + dim + dim * dim))
-        k.st[_kernel.NEXT_SNAPSHOT] = self._next_snapshot
         t = np.ascontiguousarray(events.t, dtype=float)
-        step = max(1, t.size // 100) if progress is not None else max(1, t.size)
-        for start in range(0, t.size, step):  # in chunks only to report progress
-            stop = min(t.size, start + step)
+
+        def chunk(part, rows, snapshots):
             status, _, n_snap = _kernel.replay(
                 k.par, k.st, k.x, k.p, k.s_basis, k.a_basis, k.offset, k.null, k.integrand, k.g, k.v, k.h, k.row,
-                k.row2, k.s, t[start:stop], events.command[start:stop], events.observation[start:stop],
-                buffer[history._n :], snapshots,
+                k.row2, k.s, t[part], events.command[part], events.observation[part], rows, snapshots,
             )
-            if status:  # replay the readable way, which raises the error naming the event
-                self.engine, engine = "python", self.engine
-                try:
-                    self.reset(self._layout.sensor.domain, self._layout.action.domain)
-                    return super()._replay(events, progress)
-                finally:
-                    self.engine = engine
-            if history.keep:
-                history._n += int(np.count_nonzero(observed[start:stop]))
-            self._collect_snapshots(snapshots[:n_snap])
-            snapshots = snapshots[n_snap:]
-            if progress is not None:
-                progress(stop / t.size)
-        self._next_snapshot = float(k.st[_kernel.NEXT_SNAPSHOT])
+            return status, n_snap
+
+        k.st[_kernel.NEXT_SNAPSHOT] = self._next_snapshot
+        if self._compiled_replay(events, progress, chunk, 1 + dim + dim * dim):
+            self._next_snapshot = float(k.st[_kernel.NEXT_SNAPSHOT])
+
+    def _kernel_domains(self):
+        return self._layout.sensor.domain, self._layout.action.domain
 
     def _collect_snapshots(self, rows) -> None:
         from .base import Snapshot

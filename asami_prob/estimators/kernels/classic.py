@@ -25,10 +25,10 @@ import math
 import numpy as np
 from numba import njit
 
-from .linear import features, wls_solve, wls_update
+from .linear import CLOCK_T, CLOCK_T0, clock, features, wls_solve, wls_update
 
 # ---- the state vector ------------------------------------------------------------------------
-T0, T, W_A, A0_VELOCITY, HOLDING = 0, 1, 2, 3, 4
+T0, T, W_A, A0_VELOCITY, HOLDING = CLOCK_T0, CLOCK_T, 2, 3, 4
 S_N, S_COUNT, S_VALID = 5, 6, 7  # sensor learner: total weight, updates, solution cached
 A_N, A_COUNT, A_VALID = 8, 9, 10  # action learner
 VELOCITY, VELOCITY_VALID, ACTION_TIME = 11, 12, 13
@@ -74,15 +74,9 @@ def _velocity(st, a_mean, a_com, a_sol, integrand):
 @njit(cache=True, error_model="numpy", inline="always")
 def advance(par, st, a_mean, a_com, a_sol, integrals, integrand, t):
     """Let time run from the previous event to ``t``: integrate W_a and the action features."""
-    if not math.isfinite(t):
-        return ERR_TIME
-    if math.isnan(st[T]):  # the first event fixes the time origin
-        st[T0] = st[T] = t
-        return OK
-    previous = st[T]
-    if t < previous:
-        return ERR_BACKWARDS
-    st[T] = t
+    status, previous = clock(st, t)
+    if status != OK:
+        return status
     dt = t - previous
     if dt == 0.0 or st[HOLDING] == 0.0:
         return OK  # before the first command nothing is known to move the state

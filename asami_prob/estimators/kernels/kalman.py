@@ -33,10 +33,10 @@ import numpy as np
 from numba import njit
 
 from ..noise import ADAPT_RATE, NIS_CLIP, Q_RATIO, R_RATIO
-from .linear import features, series
+from .linear import CLOCK_T, CLOCK_T0, clock, features, series
 
 # ---- the state vector ------------------------------------------------------------------------
-T0, T, HOLDING, R, Q, TUNED, FIRST_T, LAST_T, N_READINGS = 0, 1, 2, 3, 4, 5, 6, 7, 8
+T0, T, HOLDING, R, Q, TUNED, FIRST_T, LAST_T, N_READINGS = CLOCK_T0, CLOCK_T, 2, 3, 4, 5, 6, 7, 8
 NOISE_COUNT, NOISE_SUM, TRIPLE_LENGTH = 9, 10, 11
 TRIPLE = 12  # t_0, o_0, t_1, o_1, t_2, o_2 of the last readings under one command: 12..17
 SWITCH_TIME, INNOVATION, INNOVATION_VARIANCE, NEXT_SNAPSHOT = 18, 19, 20, 21
@@ -65,15 +65,9 @@ def new_state(r: float, q: float, tuned: bool) -> np.ndarray:
 @njit(cache=True, error_model="numpy", inline="always")
 def _predict(par, st, x, p, integrand, g, v, t):
     """Propagate from the previous event to ``t`` under the held command (the clock included)."""
-    if not math.isfinite(t):
-        return ERR_TIME
-    if math.isnan(st[T]):
-        st[T0] = st[T] = t
-        return OK
-    previous = st[T]
-    if t < previous:
-        return ERR_BACKWARDS
-    st[T] = t
+    status, previous = clock(st, t)
+    if status != OK:
+        return status
     dt = t - previous
     if dt == 0.0:
         return OK

@@ -23,13 +23,16 @@ from numba import njit
 
 from ...models.bases import RBF, Polynomial
 
-__all__ = ["pack_basis", "supports_basis", "features", "series", "wls_update", "wls_solve", "RCOND"]
+__all__ = ["pack_basis", "supports_basis", "clock", "features", "series", "wls_update", "wls_solve", "RCOND"]
 
 #: As in :mod:`asami_prob.models.least_squares`: a squared Cholesky pivot below RCOND times the
 #: largest diagonal entry of the normal matrix counts as singular.
 RCOND = 1e-12
 
 POLYNOMIAL, RADIAL = 0.0, 1.0
+
+#: The event clock's slots, first in every kernel's state vector: the run's first and latest event times.
+CLOCK_T0, CLOCK_T = 0, 1
 
 
 def supports_basis(basis) -> bool:
@@ -45,6 +48,25 @@ def pack_basis(basis) -> np.ndarray:
     if type(basis) is RBF:
         return np.concatenate(([RADIAL, basis.n_centers, low, high, basis.resolved_width], basis.centers))
     raise TypeError(f"no kernel for the basis {type(basis).__name__}")
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def clock(st, t):
+    """Move the event clock to ``t`` (``StreamingEstimator._clock``): (status, previous event time).
+
+    Status 0, 1 for a non-finite time, 2 for a time before the previous event (the clock then
+    stays). The first event fixes the time origin and returns itself as the previous time.
+    """
+    if not math.isfinite(t):
+        return 1, 0.0
+    if math.isnan(st[CLOCK_T]):
+        st[CLOCK_T0] = st[CLOCK_T] = t
+        return 0, t
+    previous = st[CLOCK_T]
+    if t < previous:
+        return 2, 0.0
+    st[CLOCK_T] = t
+    return 0, previous
 
 
 @njit(cache=True, error_model="numpy", inline="always")
