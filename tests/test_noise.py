@@ -160,3 +160,25 @@ def test_robust_reading_noise_resists_outliers():
     feed(robust, t, o)
     assert plain.reading_std() > 7 * 0.5
     assert robust.reading_std() < 0.7 * plain.reading_std()
+
+
+@pytest.mark.parametrize("engine", ["python", "compiled"])
+def test_the_robust_gate_never_locks_the_filter_out(engine):
+    """A filter whose prediction drifts away from the readings would have its gate refuse every
+    reading from then on: on the temperature block (tuning seed 5001) it refused 570 of 1800 in one
+    run and the fit failed. The gate refuses at most MAX_REJECTIONS readings in a row; the run
+    then takes the next whatever its innovation, and the fit succeeds."""
+    from asami_prob.estimators.noise import MAX_REJECTIONS
+    from asami_prob.evaluation import evaluate
+    from asami_prob.sims import Temperature
+
+    domain = Temperature()
+    log = domain.simulate(domain.trial_duration, 5001)
+    est = KalmanASAMI(Polynomial(3), Polynomial(4), robust=True, engine=engine).fit(log)
+    rejected = est.history.rejected
+    longest = run = 0
+    for r in rejected:
+        run = run + 1 if r else 0
+        longest = max(longest, run)
+    assert 0 < longest <= MAX_REJECTIONS
+    assert evaluate(est.sensor_model, est.action_model, domain.ground_truth()).success

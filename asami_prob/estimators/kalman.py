@@ -481,6 +481,7 @@ class KalmanASAMI(StreamingEstimator):
         self.noise_.observe(rel, observation)
         used_reading = self._measurement.update(kf, layout, rel, observation, row, s)
         rejected = self._measurement.rejected
+        self.noise_.after_reading(rejected is not None)
         innovation, variance = rejected if rejected is not None else (float(kf.y[0, 0]), float(kf.S[0, 0]))
         if self.divergence is not None:  # may restart from the prior (this reading stays recorded as it was)
             self._watch_divergence(t, innovation**2 / variance)
@@ -565,6 +566,8 @@ class KalmanASAMI(StreamingEstimator):
         noise._first_t = None if math.isnan(st[_kernel.FIRST_T]) else float(st[_kernel.FIRST_T])
         noise._last_t = None if math.isnan(st[_kernel.LAST_T]) else float(st[_kernel.LAST_T])
         noise._n = int(st[_kernel.N_READINGS])
+        noise.rejection_run = int(st[_kernel.REJECTION_RUN])
+        noise.matched = bool(st[_kernel.MATCHED])
         readings = noise.readings
         readings.count, readings._sum = int(st[_kernel.NOISE_COUNT]), float(st[_kernel.NOISE_SUM])
         triple = st[_kernel.TRIPLE : _kernel.TRIPLE + 6].tolist()

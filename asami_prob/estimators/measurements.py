@@ -75,7 +75,7 @@ class PseudoMeasurement:
         z = np.array([[-(row @ layout.offset)]])  # = -psi . s_p
         r = self.noise.r
         self.rejected = None
-        if self.gate is not None:  # robust: a pseudo-measurement beyond `gate` sigmas is not used
+        if self.gate is not None and self.noise.gate_open():  # robust: beyond `gate` sigmas, not used
             y = float(z[0, 0] - h[0] @ kf.x[:, 0])
             variance = float(h[0] @ kf.P @ h[0]) + r * r
             if y * y > self.gate**2 * variance:
@@ -230,7 +230,8 @@ class ReadingMeasurement:
 
     def update(self, kf, layout: StateLayout, t: float, observation: float, row, s) -> bool:
         self.rejected = None
-        done = self._reading_update(kf, layout, t, observation, s)
+        enforce = not self.reject_gated or self.fallback.noise.gate_open()  # robust: the gate may be lifted
+        done = self._reading_update(kf, layout, t, observation, s, enforce)
         if done is True:
             return True
         if done is not False and self.reject_gated:  # robust: a gated reading is not used at all
@@ -240,9 +241,9 @@ class ReadingMeasurement:
         self.rejected = self.fallback.rejected
         return used
 
-    def _reading_update(self, kf, layout: StateLayout, t: float, observation: float, s):
+    def _reading_update(self, kf, layout: StateLayout, t: float, observation: float, s, enforce: bool = True):
         """True when the reading was the measurement; False where it does not apply; (innovation,
-        variance) when the gate refused it."""
+        variance) when the gate refused it (only where ``enforce``)."""
         sigma = self.fallback.noise.reading_std()
         if not sigma > 0:
             return False
@@ -263,7 +264,7 @@ class ReadingMeasurement:
                 return False  # the linearisation point is not yet better known than a reading tells
             self.switch_time = t
         innovation = observation - o_hat
-        if innovation * innovation > self.gate**2 * (predicted_var + sigma * sigma):
+        if enforce and innovation * innovation > self.gate**2 * (predicted_var + sigma * sigma):
             return (innovation, predicted_var + sigma * sigma)  # gated: (innovation, its variance)
         # filterpy computes y = z - H x: pass z = y + H x so that y is the nonlinear innovation
         z = np.array([[innovation + float(h[0] @ kf.x[:, 0])]])

@@ -20,6 +20,12 @@ log's time unit). Each may be given, or left to the data:
   (``benchmarks/tune_noise.py``): matching on the pseudo-measurement updates
   too (worse action models), a dead band 0.8-1.25 around NIS = 1 (no change).
 
+With ``robust=True`` (the Kalman estimator's option) sigma_o is the clipped estimate, and r and q_W
+follow it at every reading until the matching starts, instead of being set once from its first
+value: gross outliers inflate the first estimate, and q_W set from it kept the predicted reading
+too uncertain for the reading measurement ever to start (measured on tuning seeds 5000-5019, 5 %
+outliers: the throttle 12 -> 18 of 20 successes, ``benchmarks/robust_gate.py``).
+
 Before sigma_o can be estimated (``ReadingNoise.minimum`` triples), r and q_W
 are ``FALLBACK_R`` and ``FALLBACK_Q``: the prior dominates those first readings.
 Every tuned quantity is equivariant under a change of the time unit (sigma_o and r
@@ -44,6 +50,10 @@ Q_RATIO = 0.1
 ADAPT_RATE = 0.01
 #: Largest NIS counted by the matching (a gross outlier must not blow q_W up).
 NIS_CLIP = 9.0
+#: The robust gate refuses at most this many readings in a row; the next is used whatever its
+#: innovation (chosen on tuning seeds, ``benchmarks/robust_gate.py``): a filter whose prediction has
+#: drifted away from the readings would otherwise refuse every reading from then on.
+MAX_REJECTIONS = 2
 #: Before sigma_o is known: the defaults chosen on the Aibo at 20 Hz (units of D, D per sqrt(s)).
 FALLBACK_R, FALLBACK_Q = 0.2, 0.01
 
@@ -74,9 +84,20 @@ class NoiseSettings:
         self.secant = abs(secant)
         self.readings = ReadingNoise(clip=3.0 if robust else None)
         self.tuned = self.fixed_r and self.fixed_q
+        self.rejection_run = 0  # readings the robust gate refused in a row
+        self.retune = robust  # robust: r and q_W follow the (clipped) sigma_o until the matching starts
+        self.matched = False
         self._first_t = None
         self._last_t = None
         self._n = 0
+
+    def gate_open(self) -> bool:
+        """Whether the robust gate may refuse this reading (fewer than ``MAX_REJECTIONS`` refused in a row)."""
+        return self.rejection_run < MAX_REJECTIONS
+
+    def after_reading(self, rejected: bool) -> None:
+        """Count the robust gate's refusals in a row."""
+        self.rejection_run = self.rejection_run + 1 if rejected else 0
 
     def new_command(self) -> None:
         self.readings.break_run()  # a new command may change the velocity: no triple across it
@@ -92,7 +113,7 @@ class NoiseSettings:
             self._first_t = t
         self._last_t = t
         self._n += 1
-        if self.tuned:
+        if self.tuned and not (self.retune and not self.matched):
             return
         sigma = self.reading_std()
         if not sigma > 0 or self._n < 2 or self._last_t <= self._first_t:
@@ -109,4 +130,5 @@ class NoiseSettings:
         """After a reading update: move q_W towards an NIS of 1 (tuned q_W only)."""
         if self.fixed_q or not reading_update or not self.tuned or not math.isfinite(nis):
             return
+        self.matched = True
         self.q *= math.exp(ADAPT_RATE * (min(nis, NIS_CLIP) - 1.0))

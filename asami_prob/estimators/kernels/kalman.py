@@ -32,15 +32,15 @@ import math
 import numpy as np
 from numba import njit
 
-from ..noise import ADAPT_RATE, NIS_CLIP, Q_RATIO, R_RATIO
+from ..noise import ADAPT_RATE, MAX_REJECTIONS, NIS_CLIP, Q_RATIO, R_RATIO
 from .linear import CLOCK_T, CLOCK_T0, clock, features, series
 
 # ---- the state vector ------------------------------------------------------------------------
 T0, T, HOLDING, R, Q, TUNED, FIRST_T, LAST_T, N_READINGS = CLOCK_T0, CLOCK_T, 2, 3, 4, 5, 6, 7, 8
 NOISE_COUNT, NOISE_SUM, TRIPLE_LENGTH = 9, 10, 11
 TRIPLE = 12  # t_0, o_0, t_1, o_1, t_2, o_2 of the last readings under one command: 12..17
-SWITCH_TIME, INNOVATION, INNOVATION_VARIANCE, NEXT_SNAPSHOT = 18, 19, 20, 21
-STATE_SIZE = 22
+SWITCH_TIME, INNOVATION, INNOVATION_VARIANCE, NEXT_SNAPSHOT, REJECTION_RUN, MATCHED = 18, 19, 20, 21, 22, 23
+STATE_SIZE = 24
 
 # ---- the parameter vector --------------------------------------------------------------------
 READING_MODE, FIXED_R, FIXED_Q, READING_NOISE, SECANT, SWITCH_RATIO, GATE, ROBUST = 0, 1, 2, 3, 4, 5, 6, 7
@@ -201,7 +201,7 @@ def _observe_noise(par, st, t, o):
         st[FIRST_T] = t
     st[LAST_T] = t
     st[N_READINGS] += 1.0
-    if st[TUNED] != 0.0:
+    if st[TUNED] != 0.0 and not (par[ROBUST] != 0.0 and st[MATCHED] == 0.0):  # robust: retuned until matching
         return
     sigma = _reading_std(par, st)
     if not sigma > 0 or st[N_READINGS] < 2 or st[LAST_T] <= st[FIRST_T]:
@@ -231,7 +231,7 @@ def _pseudo(par, st, x, p, offset, null, row, h, u):
     for j in range(row.size):
         z -= row[j] * offset[j]  # = -psi . s_p
     r = st[R]
-    if par[ROBUST] != 0.0:
+    if par[ROBUST] != 0.0 and st[REJECTION_RUN] < MAX_REJECTIONS:  # the gate, unless lifted
         y = z
         for j in range(dim):
             y -= h[j] * x[j, 0]
@@ -250,7 +250,7 @@ def _pseudo(par, st, x, p, offset, null, row, h, u):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _reading(par, st, x, p, s_basis, s, null, t, obs, h, u, row2):
+def _reading(par, st, x, p, s_basis, s, null, t, obs, h, u, row2, enforce):
     """The reading update (``ReadingMeasurement._reading_update``): 1 made, 0 not applicable, 2 gated."""
     sigma = _reading_std(par, st)
     if not sigma > 0:
@@ -282,7 +282,7 @@ def _reading(par, st, x, p, s_basis, s, null, t, obs, h, u, row2):
             return 0  # the linearisation point is not yet better known than a reading tells
         st[SWITCH_TIME] = t
     innovation = obs - o_hat
-    if innovation * innovation > par[GATE] ** 2 * (predicted_var + sigma * sigma):
+    if enforce and innovation * innovation > par[GATE] ** 2 * (predicted_var + sigma * sigma):
         st[INNOVATION] = innovation
         st[INNOVATION_VARIANCE] = predicted_var + sigma * sigma
         return 2
@@ -333,7 +333,8 @@ def observation(par, st, x, p, s_basis, offset, null, integrand, g, v, h, row, r
     rejected = False
     done = 0
     if par[READING_MODE] != 0.0:
-        done = _reading(par, st, x, p, s_basis, s, null, rel, obs, h, v, row2)
+        enforce = par[ROBUST] == 0.0 or st[REJECTION_RUN] < MAX_REJECTIONS
+        done = _reading(par, st, x, p, s_basis, s, null, rel, obs, h, v, row2, enforce)
     if done == 1:
         used = True
     elif done == 2 and par[ROBUST] != 0.0:
@@ -341,6 +342,7 @@ def observation(par, st, x, p, s_basis, offset, null, integrand, g, v, h, row, r
     else:
         rejected = _pseudo(par, st, x, p, offset, null, row, h, v)
     innovation, variance = st[INNOVATION], st[INNOVATION_VARIANCE]
+    st[REJECTION_RUN] = st[REJECTION_RUN] + 1.0 if rejected else 0.0
     if hrow >= 0:
         out = history[hrow]
         out[0] = rel
@@ -355,6 +357,7 @@ def observation(par, st, x, p, s_basis, offset, null, integrand, g, v, h, row, r
     if not rejected and math.isnan(par[FIXED_Q]) and used and st[TUNED] != 0.0:
         nis = innovation * innovation / variance
         if math.isfinite(nis):  # q_W towards NIS = 1
+            st[MATCHED] = 1.0
             st[Q] *= math.exp(ADAPT_RATE * (min(nis, NIS_CLIP) - 1.0))
     if not (math.isfinite(x[0, 0]) and math.isfinite(p[0, 0]) and math.isfinite(st[Q])):
         return ERR_ARITHMETIC
