@@ -1,16 +1,18 @@
-"""How the Kalman estimator's robust option was chosen: the gate's lock-out limit and the retuning.
+"""How the robust options were chosen: the gates' lock-out limit, and the Kalman estimator's retuning.
 
     python benchmarks/robust_gate.py [--jobs 2] [--trials 20]
 
 On the tuning seeds 5000-5019 (each domain's own trial, its clean log and the registry's 1 % and
 5 % gross outliers injected with ``SeedSequence([seed, 99])``; the fault suite reports on seeds
-6000-6019 and other fault seeds), successes of ``KalmanASAMI(Polynomial(3), Polynomial(4))``:
+6000-6019 and other fault seeds), successes of ``KalmanASAMI(Polynomial(3), Polynomial(4))`` and
+``ClassicASAMI(Polynomial(3), Polynomial(4))``:
 
 * ``plain``: ``robust=False``;
-* ``robust, as first built``: the gate refusing any number of readings in a row, r and q_W set once
-  from the first (clipped) sigma_o estimate;
-* ``limit L``: at most L refusals in a row (``noise.MAX_REJECTIONS``), without and with the
-  retuning of r and q_W from the current sigma_o until the matching starts.
+* ``robust, as first built``: the gate refusing any number of readings in a row (and for the
+  Kalman estimator r and q_W set once from the first clipped sigma_o estimate);
+* ``limit L``: at most L refusals in a row (``noise.MAX_REJECTIONS``, ``divergence.MAX_RUN``;
+  the default is 1), for the Kalman estimator without and with the retuning of r and q_W from the
+  current sigma_o until the matching starts.
 
 It runs the readable engine (the limit is a module constant there; the kernel takes it at compile
 time), so it is slower than the fault suite.
@@ -25,22 +27,27 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+import asami_prob.estimators.divergence as divergence
 import asami_prob.estimators.noise as noise
-from asami_prob.estimators import KalmanASAMI
+from asami_prob.estimators import ClassicASAMI, KalmanASAMI
 from asami_prob.evaluation import evaluate
 from asami_prob.models import Polynomial
 from asami_prob.sims import DOMAINS
 from asami_prob.sims.faults import FAULTS
 
 FAULT_NAMES = ("clean", "1 % outliers", "5 % outliers")
-#: (label, robust, lock-out limit, retune)
+#: (label, estimator, robust, lock-out limit, retune)
 VARIANTS = (
-    ("plain", False, 2, True),
-    ("robust, as first built", True, 10**9, False),
-    ("limit 1", True, 1, True),
-    ("limit 2, no retuning", True, 2, False),
-    ("limit 2 (the default)", True, 2, True),
-    ("limit 4", True, 4, True),
+    ("kalman plain", "kalman", False, 1, True),
+    ("kalman robust, as first built", "kalman", True, None, False),
+    ("kalman limit 1 (the default)", "kalman", True, 1, True),
+    ("kalman limit 2, no retuning", "kalman", True, 2, False),
+    ("kalman limit 2", "kalman", True, 2, True),
+    ("kalman limit 4", "kalman", True, 4, True),
+    ("classic plain", "classic", False, 1, True),
+    ("classic robust, as first built", "classic", True, None, True),
+    ("classic limit 1 (the default)", "classic", True, 1, True),
+    ("classic limit 2", "classic", True, 2, True),
 )
 
 
@@ -56,14 +63,18 @@ class _Variant(KalmanASAMI):
 
 def run(job):
     domain_name, fault, seed, variant = job
-    label, robust, limit, retune = variant
-    noise.MAX_REJECTIONS = limit
+    label, kind, robust, limit, retune = variant
+    noise.MAX_REJECTIONS = 10**9 if limit is None else limit
+    divergence.DisagreementGate.__init__.__defaults__ = (4.0, 0.01, limit)  # k, smoothing, max_run
     domain = DOMAINS[domain_name]()
     log = domain.simulate(domain.trial_duration, seed)
     if fault != "clean":
         log = FAULTS[fault](log, np.random.SeedSequence([seed, 99]))
-    est = _Variant(Polynomial(3), Polynomial(4), robust=robust, engine="python")
-    est.retune = retune
+    if kind == "kalman":
+        est = _Variant(Polynomial(3), Polynomial(4), robust=robust, engine="python")
+        est.retune = retune
+    else:
+        est = ClassicASAMI(Polynomial(3), Polynomial(4), robust=robust, engine="python")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         est.fit(log)

@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import inspect
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
 from ..log import Events, Log
-from ..screening import screen_for_fit
+from ..screening import FitWarning, screen_for_fit
 from ..models.bases import Basis, check_domain
 from .kernels import snapshot_rows
 from .units import action_in_units, check_units, drift_in_units, sensor_in_units, unit_map
@@ -425,14 +426,22 @@ class StreamingEstimator:
         (:mod:`asami_prob.screening`): None for its defaults, a
         :class:`~asami_prob.screening.Screening`, or False for none. Its
         report is ``fit_report_``; a :class:`~asami_prob.screening.FitWarning`
-        says when it skipped or flagged anything.
+        says when it skipped or flagged anything, and when the data do not determine a
+        model's coefficients (``undetermined_``: what was found; empty when all is well).
         """
         events = as_events(log)
         events, self.fit_report_ = screen_for_fit(events, screening)  # bad events: raise, or skip and count
         observation_domain, command_domain = data_domains(events)
         self.reset(observation_domain=observation_domain, command_domain=command_domain)
         self._replay(events, progress)
+        self.undetermined_ = self._undetermined(events)
+        if self.undetermined_:
+            warnings.warn(FitWarning("fit: " + "; ".join(self.undetermined_)), stacklevel=2)
         return self
+
+    def _undetermined(self, events: Events) -> list[str]:
+        """Messages for the models whose coefficients the data do not determine (none here)."""
+        return []
 
     def _replay(self, events: Events, progress=None) -> None:
         """Feed the events of ``fit`` (estimators with a compiled kernel replace this)."""

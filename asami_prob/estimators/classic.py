@@ -36,6 +36,7 @@ from .base import ExtendedHistory, StreamingEstimator, finite, resolve_bases
 from .divergence import DisagreementGate, DisagreementWatch, DivergenceWarning, check_divergence
 from .kernels import Arrays, check_engine, raise_status
 from .kernels import classic as _kernel
+from .kernels.linear import RCOND as _RCOND
 from .kernels.linear import pack_basis, supports_basis
 from .units import check_units
 
@@ -440,6 +441,34 @@ class ClassicASAMI(StreamingEstimator):
         k.st[_kernel.NEXT_SNAPSHOT] = self._next_snapshot
         if self._compiled_replay(events, progress, chunk, 1 + k.s_mean.size + k.integrals.size + 1):
             self._next_snapshot = float(k.st[_kernel.NEXT_SNAPSHOT])
+
+    def _undetermined(self, events) -> list[str]:
+        """A regression whose normal matrix is singular: its model is one of many that fit the data.
+
+        The test is the learner's own (smallest over largest eigenvalue of M^T D M below 1e-12,
+        where the solve falls back to the minimum-norm solution). Measured on the simulated
+        domains' trials: 1.4e-5 and more for cubic, degree-7 and 9-centre RBF sensor bases,
+        3.9e-4 and more for the quartic action; -7e-17 for ``Polynomial(50)`` on the Aibo's
+        integer readings (45 distinct values for 51 coefficients).
+        """
+        self._sync()
+        messages = []
+        readings = events.observation[~np.isnan(events.observation)]
+        for what, regression, distinct in (("sensor", self._sensor_regression, np.unique(readings).size),
+                                           ("action", self._action_regression, None)):
+            learner = regression.learner
+            if not learner.n_updates:
+                continue
+            normal = learner.normal_matrix()
+            eigenvalues = np.linalg.eigvalsh(normal)
+            if not (eigenvalues[0] > _RCOND * eigenvalues[-1]):
+                extra = f" ({distinct} distinct readings for {learner.n_features + 1} coefficients)" if distinct else ""
+                messages.append(
+                    f"the {what} model's {learner.n_features + 1} coefficients are not determined by the data"
+                    f"{extra}: smallest / largest eigenvalue of its normal matrix {eigenvalues[0] / eigenvalues[-1]:.1e};"
+                    f" use a basis with fewer functions"
+                )
+        return messages
 
     def _kernel_domains(self):
         return self._sensor_regression.basis.domain, self._action_regression.basis.domain

@@ -180,6 +180,11 @@ class DisagreementWatch:
         return self.detector.update((w_s - w_a) ** 2 / v.variance)
 
 
+#: Most readings robust classic ASAMI's gate refuses in a row (as the Kalman estimator's robust gate;
+#: chosen on tuning seeds among 1, 2 and no limit, ``benchmarks/robust_gate.py``).
+MAX_RUN = 1
+
+
 class DisagreementGate:
     """Robust classic ASAMI's gate: refuse a reading whose |W_s - W_a| exceeds k times a running scale.
 
@@ -188,8 +193,12 @@ class DisagreementGate:
     that outliers hardly move it and a lasting change re-enters (the scale then grows by a
     factor 1 + smoothing (k - 1) per refused reading)::
 
-        refuse_k = rel_k >= warmup and a_k > k s_{k-1}
+        refuse_k = rel_k >= warmup and a_k > k s_{k-1} and fewer than max_run refused just before
         s_k = (1 - smoothing) s_{k-1} + smoothing min(a_k, k s_{k-1})     (unclipped before the warm-up)
+
+    At most ``max_run`` readings are refused in a row; the next is taken whatever its
+    disagreement, so that a run whose W_a has moved away from W_s (a transient the models do not
+    yet follow) is not locked out of its readings (``benchmarks/robust_gate.py``).
 
     Examples
     --------
@@ -198,9 +207,11 @@ class DisagreementGate:
     [False, False, True, False]
     """
 
-    def __init__(self, warmup: float, k: float = 4.0, smoothing: float = 0.01):
+    def __init__(self, warmup: float, k: float = 4.0, smoothing: float = 0.01, max_run: int | None = MAX_RUN):
         self.warmup, self.k, self.smoothing = float(warmup), float(k), float(smoothing)
+        self.max_run = max_run
         self.scale = math.nan
+        self.run = 0
 
     def refuses(self, rel: float, disagreement: float) -> bool:
         a = abs(float(disagreement))
@@ -209,7 +220,8 @@ class DisagreementGate:
             return False
         on = rel >= self.warmup
         limit = self.k * self.scale
-        refuse = on and a > limit
+        refuse = on and a > limit and (self.max_run is None or self.run < self.max_run)
+        self.run = self.run + 1 if refuse else 0
         self.scale += self.smoothing * ((min(a, limit) if on else a) - self.scale)
         return refuse
 

@@ -84,6 +84,7 @@ from .kernels import kalman as _kernel
 from .kernels.linear import pack_basis, supports_basis
 from .measurements import Measurement, PseudoMeasurement, ReadingMeasurement
 from .units import check_units
+from . import noise as _noise
 from .noise import NoiseSettings
 
 #: Most substeps of the drift prediction over one interval between events.
@@ -548,6 +549,8 @@ class KalmanASAMI(StreamingEstimator):
             par[_kernel.CLIP] = noise.readings.clip
         par[_kernel.SNAPSHOT_INTERVAL] = self.snapshot_interval
         par[_kernel.N_U] = layout.n_u
+        for name in ("R_RATIO", "Q_RATIO", "ADAPT_RATE", "NIS_CLIP", "MAX_REJECTIONS"):
+            par[getattr(_kernel, name)] = getattr(_noise, name)  # read now: a change reaches the cached kernel
         dim, n_s = layout.dim, layout.n_s
         self._k = Arrays(
             par=par, st=_kernel.new_state(noise.r, noise.q, noise.tuned), x=kf.x, p=kf.P,
@@ -602,6 +605,28 @@ class KalmanASAMI(StreamingEstimator):
         k.st[_kernel.NEXT_SNAPSHOT] = self._next_snapshot
         if self._compiled_replay(events, progress, chunk, 1 + dim + dim * dim):
             self._next_snapshot = float(k.st[_kernel.NEXT_SNAPSHOT])
+
+    def _undetermined(self, events) -> list[str]:
+        """Coefficients the readings left where the prior put them: posterior std above 0.1 of the prior's.
+
+        Measured on the simulated domains' trials: at most 0.021 (a 9-centre RBF sensor basis),
+        0.0024 for the cubic sensor and quartic action; 0.57 for ``Polynomial(50)`` on the Aibo's
+        45 distinct readings, and about 1 on a run of a few events.
+        """
+        self._sync()
+        messages = []
+        layout, p = self._layout, self.filter_.P
+        prior = np.full(layout.dim, self.prior_std)  # W(0), u (and d): prior_std; a: as the prior set it
+        prior[layout.ia] = action_prior(self.a0, layout.action, self.prior_std)[1]
+        for what, index in (("sensor", layout.iu), ("action", layout.ia)):
+            ratio = np.sqrt(np.maximum(np.diag(p)[index], 0.0)) / prior[index]
+            if ratio.size and not ratio.max() <= 0.1:
+                messages.append(
+                    f"the {what} model is not determined by the data: a coefficient's posterior standard "
+                    f"deviation is {ratio.max():.2f} of its prior's; use a basis with fewer functions or a "
+                    f"longer run"
+                )
+        return messages
 
     def _kernel_domains(self):
         return self._layout.sensor.domain, self._layout.action.domain

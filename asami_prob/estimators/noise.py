@@ -53,7 +53,7 @@ NIS_CLIP = 9.0
 #: The robust gate refuses at most this many readings in a row; the next is used whatever its
 #: innovation (chosen on tuning seeds, ``benchmarks/robust_gate.py``): a filter whose prediction has
 #: drifted away from the readings would otherwise refuse every reading from then on.
-MAX_REJECTIONS = 2
+MAX_REJECTIONS = 1
 #: Before sigma_o is known: the defaults chosen on the Aibo at 20 Hz (units of D, D per sqrt(s)).
 FALLBACK_R, FALLBACK_Q = 0.2, 0.01
 

@@ -10,6 +10,13 @@ polynomial or RBF bases, no drift basis, ...); ``engine="python"`` runs the read
 The kernels are compiled on first use and cached on disk (numba's ``cache=True``, in
 ``__pycache__`` next to these files), so only the first run after an install pays the compile
 time (measured in ``benchmarks/bench_estimators.py``).
+
+numba's cache is keyed on each kernel module's own source file, so the settings a kernel needs
+from elsewhere (the noise constants of :mod:`asami_prob.estimators.noise`) reach it in its
+parameter vector, read at every ``reset``, never as globals frozen into the cached code. The
+shared pieces of :mod:`.linear` are compiled into both kernels: after editing ``linear.py``,
+touch ``classic.py`` and ``kalman.py`` here (or delete ``__pycache__/*.nbi``, ``*.nbc``) so that
+they are compiled again. A fresh install has no cache.
 """
 
 from __future__ import annotations

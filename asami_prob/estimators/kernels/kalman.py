@@ -32,7 +32,6 @@ import math
 import numpy as np
 from numba import njit
 
-from ..noise import ADAPT_RATE, MAX_REJECTIONS, NIS_CLIP, Q_RATIO, R_RATIO
 from .linear import CLOCK_T, CLOCK_T0, clock, features, series
 
 # ---- the state vector ------------------------------------------------------------------------
@@ -46,7 +45,9 @@ STATE_SIZE = 24
 READING_MODE, FIXED_R, FIXED_Q, READING_NOISE, SECANT, SWITCH_RATIO, GATE, ROBUST = 0, 1, 2, 3, 4, 5, 6, 7
 EPS, COEFFICIENT_NOISE, LOW, HIGH, MINIMUM_TRIPLES, CLIP, SNAPSHOT_INTERVAL = 8, 9, 10, 11, 12, 13, 14
 N_U = 15
-PARAM_SIZE = 16
+# the noise constants of :mod:`asami_prob.estimators.noise`, passed in (not frozen into the cached code)
+R_RATIO, Q_RATIO, ADAPT_RATE, NIS_CLIP, MAX_REJECTIONS = 16, 17, 18, 19, 20
+PARAM_SIZE = 21
 
 OK, ERR_TIME, ERR_BACKWARDS, ERR_VALUE, ERR_ARITHMETIC = 0, 1, 2, 3, 4
 
@@ -208,10 +209,10 @@ def _observe_noise(par, st, t, o):
         return
     sigma_w = sigma * abs(par[SECANT])  # sigma_o in state units
     if math.isnan(par[FIXED_R]):
-        st[R] = R_RATIO * sigma_w
+        st[R] = par[R_RATIO] * sigma_w
     if math.isnan(par[FIXED_Q]):
         interval = (st[LAST_T] - st[FIRST_T]) / (st[N_READINGS] - 1.0)
-        st[Q] = Q_RATIO * sigma_w / math.sqrt(interval)
+        st[Q] = par[Q_RATIO] * sigma_w / math.sqrt(interval)
     st[TUNED] = 1.0
 
 
@@ -231,7 +232,7 @@ def _pseudo(par, st, x, p, offset, null, row, h, u):
     for j in range(row.size):
         z -= row[j] * offset[j]  # = -psi . s_p
     r = st[R]
-    if par[ROBUST] != 0.0 and st[REJECTION_RUN] < MAX_REJECTIONS:  # the gate, unless lifted
+    if par[ROBUST] != 0.0 and st[REJECTION_RUN] < par[MAX_REJECTIONS]:  # the gate, unless lifted
         y = z
         for j in range(dim):
             y -= h[j] * x[j, 0]
@@ -333,7 +334,7 @@ def observation(par, st, x, p, s_basis, offset, null, integrand, g, v, h, row, r
     rejected = False
     done = 0
     if par[READING_MODE] != 0.0:
-        enforce = par[ROBUST] == 0.0 or st[REJECTION_RUN] < MAX_REJECTIONS
+        enforce = par[ROBUST] == 0.0 or st[REJECTION_RUN] < par[MAX_REJECTIONS]
         done = _reading(par, st, x, p, s_basis, s, null, rel, obs, h, v, row2, enforce)
     if done == 1:
         used = True
@@ -358,7 +359,7 @@ def observation(par, st, x, p, s_basis, offset, null, integrand, g, v, h, row, r
         nis = innovation * innovation / variance
         if math.isfinite(nis):  # q_W towards NIS = 1
             st[MATCHED] = 1.0
-            st[Q] *= math.exp(ADAPT_RATE * (min(nis, NIS_CLIP) - 1.0))
+            st[Q] *= math.exp(par[ADAPT_RATE] * (min(nis, par[NIS_CLIP]) - 1.0))
     if not (math.isfinite(x[0, 0]) and math.isfinite(p[0, 0]) and math.isfinite(st[Q])):
         return ERR_ARITHMETIC
     return OK
