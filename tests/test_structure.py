@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pickle
+import warnings
 from functools import partial
 
 import numpy as np
@@ -19,6 +20,7 @@ from asami_prob.estimators.layout import StateLayout, resize_posterior
 from asami_prob.experiments.compare import run_compare
 from asami_prob.experiments.protocol import Condition, run_protocol
 from asami_prob.models import RBF, AutoPolynomial, Polynomial, SelectsDegree
+from asami_prob import Log
 from asami_prob.sims import Aibo
 
 ESTIMATORS = [ClassicASAMI, KalmanASAMI, ScalarFusedASAMI]
@@ -273,3 +275,34 @@ def test_a_reading_that_overflows_the_basis_is_named(log):
         ClassicASAMI(Polynomial(3), Polynomial(4)).fit(
             Log(t=log.t, command=log.command, observation=readings), screening=False
         )
+
+
+# ---- models the data do not determine --------------------------------------------------------
+
+
+@pytest.mark.parametrize("estimator", ["classic", "kalman"])
+def test_a_model_the_data_cannot_determine_is_said(estimator):
+    """Polynomial(50) on the Aibo's integer readings (39 distinct values here): the fit warns and
+    names the sensor model in ``undetermined_``; the default bases on the same log do not."""
+    from asami_prob.estimators import ClassicASAMI, KalmanASAMI
+    from asami_prob.screening import FitWarning
+
+    make = {"classic": ClassicASAMI, "kalman": KalmanASAMI}[estimator]
+    log = Aibo().simulate(150.0, 1)
+    with pytest.warns(FitWarning, match="the sensor model.* not determined by the data"):
+        est = make(Polynomial(50), Polynomial(4)).fit(log)
+    assert len(est.undetermined_) == 1 and "sensor" in est.undetermined_[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", FitWarning)
+        assert make(Polynomial(3), Polynomial(4)).fit(log).undetermined_ == []
+
+
+def test_a_kalman_fit_on_a_few_events_is_said_to_be_undetermined():
+    from asami_prob.estimators import KalmanASAMI
+    from asami_prob.screening import FitWarning
+
+    log = Aibo().simulate(150.0, 1)
+    short = Log(t=log.t[:6], command=log.command[:6], observation=log.observation[:6])
+    with pytest.warns(FitWarning, match="not determined"):
+        est = KalmanASAMI(Polynomial(3, (10.0, 60.0)), Polynomial(4, (-300.0, 300.0))).fit(short)
+    assert {m.split(" model")[0] for m in est.undetermined_} == {"the sensor", "the action"}
