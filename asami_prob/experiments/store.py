@@ -30,6 +30,7 @@ from __future__ import annotations
 import datetime
 import math
 import sqlite3
+import time
 from pathlib import Path
 
 __all__ = ["ResultStore", "SCHEMA", "KEY_COLUMNS"]
@@ -98,6 +99,20 @@ def _sql(value):
     return value
 
 
+def _retry_locked(statement, timeout: float):
+    """Run ``statement()`` again while SQLite says the database is locked, for up to ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    delay = 0.01
+    while True:
+        try:
+            return statement()
+        except sqlite3.OperationalError as exc:
+            if "locked" not in str(exc) or time.monotonic() + delay > deadline:
+                raise
+            time.sleep(delay)
+            delay = min(2 * delay, 0.5)
+
+
 class ResultStore:
     """One SQLite file of trial results.
 
@@ -132,7 +147,10 @@ class ResultStore:
         # isolation_level=None: autocommit; transactions are explicit (BEGIN IMMEDIATE ... COMMIT)
         self._db = sqlite3.connect(str(self.path), timeout=timeout, isolation_level=None)
         self._db.execute(f"PRAGMA busy_timeout = {int(timeout * 1000)}")
-        self._db.execute("PRAGMA journal_mode = WAL")
+        # switching a new file to WAL needs it to itself, and SQLite reports "database is locked" at
+        # once, without waiting, while another process is creating it (seen: two sweeps started
+        # together on one new store): try again until the timeout
+        _retry_locked(lambda: self._db.execute("PRAGMA journal_mode = WAL"), timeout)
         self._db.execute("PRAGMA synchronous = NORMAL")
         self._db.execute("PRAGMA foreign_keys = ON")
         with self._transaction():

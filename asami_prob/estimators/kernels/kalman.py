@@ -83,11 +83,7 @@ def _predict(par, st, x, p, integrand, g, v, t):
     for j in range(dim):
         w += g[j] * x[j, 0]
     x[0, 0] = w
-    for i in range(dim):  # v = P g
-        s = 0.0
-        for j in range(dim):
-            s += p[i, j] * g[j]
-        v[i] = s
+    _times(p, g, v)  # v = P g
     p00 = 0.0
     for j in range(dim):
         p00 += g[j] * v[j]
@@ -105,6 +101,28 @@ def _predict(par, st, x, p, integrand, g, v, t):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _times(p, h, out):
+    """out = P h."""
+    for i in range(h.size):
+        acc = 0.0
+        for j in range(h.size):
+            acc += p[i, j] * h[j]
+        out[i] = acc
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _quadratic(p, h):
+    """h^T P h."""
+    total = 0.0
+    for i in range(h.size):
+        acc = 0.0
+        for j in range(h.size):
+            acc += p[i, j] * h[j]
+        total += h[i] * acc
+    return total
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _kalman_update(st, x, p, h, z, r, u):
     """filterpy's ``update(z, R=r, H=h)`` for one scalar measurement (Joseph form), O(dim^2)."""
     dim = x.shape[0]
@@ -112,11 +130,7 @@ def _kalman_update(st, x, p, h, z, r, u):
     for j in range(dim):
         hx += h[j] * x[j, 0]
     y = z - hx  # y = z - H x
-    for i in range(dim):  # u = P H^T
-        s = 0.0
-        for j in range(dim):
-            s += p[i, j] * h[j]
-        u[i] = s
+    _times(p, h, u)  # u = P H^T
     hu = 0.0
     for j in range(dim):
         hu += h[j] * u[j]
@@ -236,12 +250,7 @@ def _pseudo(par, st, x, p, offset, null, row, h, u):
         y = z
         for j in range(dim):
             y -= h[j] * x[j, 0]
-        variance = r * r
-        for i in range(dim):
-            s = 0.0
-            for j in range(dim):
-                s += p[i, j] * h[j]
-            variance += h[i] * s
+        variance = _quadratic(p, h) + r * r
         if y * y > par[GATE] ** 2 * variance:
             st[INNOVATION] = y
             st[INNOVATION_VARIANCE] = variance
@@ -272,12 +281,7 @@ def _reading(par, st, x, p, s_basis, s, null, t, obs, h, u, row2, enforce):
         for j in range(row2.size):
             acc += row2[j] * null[j, k]
         h[1 + k] = -acc / slope  # d o_hat / du
-    predicted_var = 0.0
-    for i in range(dim):
-        acc = 0.0
-        for j in range(dim):
-            acc += p[i, j] * h[j]
-        predicted_var += h[i] * acc
+    predicted_var = _quadratic(p, h)  # h P h^T
     if math.isnan(st[SWITCH_TIME]):
         if math.sqrt(predicted_var) >= par[SWITCH_RATIO] * sigma:
             return 0  # the linearisation point is not yet better known than a reading tells
