@@ -105,12 +105,31 @@ def test_robust_classic_refuses_mostly_outliers_and_leaves_a_clean_run_alone(log
     refused = est.history.rejected
     observed = np.flatnonzero(~np.isnan(faulty.observation))
     outlier = (faulty.observation != log.observation)[observed]
-    # measured on this seed: see the assertion's numbers; the gate is on after 3 t_start only
-    late = est.history.t >= 3 * est.t_start
-    assert refused.sum() > 0 and not refused[~late].any()
+    # the reading gate works from the start, the disagreement gate after 3 t_start
+    assert refused.sum() > 0
     assert (outlier & refused).sum() / refused.sum() > 0.5  # most refused readings are outliers
-    assert (outlier & refused).sum() / (outlier & late).sum() > 0.3  # a good part of the late outliers refused
+    assert (outlier & refused).sum() / outlier.sum() > 0.5  # most outliers refused
     clean = ClassicASAMI(Polynomial(3), Polynomial(4), robust=True).fit(log)
     plain = ClassicASAMI(Polynomial(3), Polynomial(4)).fit(log)
-    assert clean.history.rejected.mean() < 0.01  # a clean run: almost nothing refused
+    # a clean run: few refused (3 running mean |r| is about 2.4 sigma for Gaussian residuals: ~1.6 %)
+    assert clean.history.rejected.mean() < 0.03
     assert np.allclose(clean.sensor_model(np.array([20.0, 50.0])), plain.sensor_model(np.array([20.0, 50.0])), rtol=0.05)
+
+
+def test_the_reading_gate_refuses_an_early_outlier_before_any_model_exists():
+    """A wrong detection 5 s into the run, before W_s exists (t_start = 20 s): the disagreement gate
+    cannot see it, the model-free reading gate refuses it, and the plain run learns from it."""
+    from asami_prob import Log
+    from asami_prob.estimators import ClassicASAMI
+    from asami_prob.models import Polynomial
+    from asami_prob.sims import Aibo
+
+    clean = Aibo().simulate(60.0, 3151)
+    readings = clean.observation.copy()
+    rows = np.flatnonzero(~np.isnan(readings))
+    i = int(rows[100])  # about 5 s in
+    readings[i] += 15.0
+    dirty = Log(t=clean.t, command=clean.command, observation=readings)
+    robust = ClassicASAMI(Polynomial(3), Polynomial(4), robust=True).fit(dirty)
+    assert robust.history.rejected[100] and robust.history.t[100] < 20.0
+    assert robust.history.rejected.mean() < 0.03  # clean readings are kept (about 1.6 % refused, as above)

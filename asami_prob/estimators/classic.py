@@ -33,7 +33,7 @@ import numpy as np
 from ..models.bases import Basis
 from ..models.regressions import DirectRegression, IntegratedRegression, LinearModel
 from .base import ExtendedHistory, StreamingEstimator, finite, resolve_bases
-from .divergence import DisagreementGate, DisagreementWatch, DivergenceWarning, check_divergence
+from .divergence import DisagreementGate, DisagreementWatch, DivergenceWarning, ReadingGate, check_divergence
 from .kernels import Arrays, check_engine, raise_status
 from .kernels import classic as _kernel
 from .kernels.linear import RCOND as _RCOND
@@ -74,6 +74,9 @@ def starting_action_model(a0) -> Callable[[float], float]:
     except (KeyError, TypeError):
         raise ValueError(f"a0 must be one of {sorted(_A0)} or a callable, got {a0!r}") from None
 
+
+#: Robust classic ASAMI's model-free reading gate (:class:`~asami_prob.estimators.divergence.ReadingGate`).
+_READING_GATE = True
 
 #: The steps the kernel replaces: a subclass that overrides one runs on the readable code.
 _KERNEL_STEPS = ("on_command", "on_observation", "_combine", "_pull", "_discount", "_grow", "_velocity", "_advance")
@@ -320,6 +323,8 @@ class ClassicASAMI(StreamingEstimator):
         sensor, action = self._sensor_regression, self._action_regression
         w_a_before = self._w_a
         w_s = math.nan
+        if self.robust and self._reading_gate is not None and self._reading_gate.refuses(rel, observation):
+            return self._refuse(t, rel, w_a_before, w_s)  # robust: far from the readings' own line
         row = sensor.features(observation)
         if rel > self.t_start and sensor.n_updates:
             w_s = sensor.value(observation, row)  # W_s <- S_t(obs)
@@ -496,6 +501,7 @@ class ClassicASAMI(StreamingEstimator):
         if self.robust:
             pending["rejected"] = False
             self._gate = DisagreementGate(warmup=3.0 * self.t_start)
+            self._reading_gate = ReadingGate() if _READING_GATE else None
         if self.divergence is not None:
             pending.update(divergence=math.nan, diverged=False)
             self._watch = DisagreementWatch()

@@ -226,6 +226,63 @@ class DisagreementGate:
         return refuse
 
 
+class ReadingGate:
+    """Robust classic ASAMI's model-free gate: refuse a reading far from the line through the last two.
+
+    The state moves continuously, so a reading is predicted by extrapolating the last two accepted
+    readings (o_1 at t_1, o_2 at t_2) to its time t, with no model at all; the residual
+
+        r = o - (o_2 + (o_2 - o_1) (t - t_2) / (t_2 - t_1))
+
+    is refused when it exceeds ``k`` times a running scale of |r| (an exponentially weighted mean,
+    weight ``smoothing``, each value clipped at k scales once the gate is on), after ``warmup``
+    readings, and never twice in a row (``max_run``). Being free of the models, it works from the
+    first readings on, before S_t exists and while A_0 still drives W_a, when the disagreement gate
+    (:class:`DisagreementGate`) cannot. A refused reading is not used as a point of the line.
+    ``k`` = 3 was chosen among 3, 4, 5 and 6 on tuning seeds 5000-5059
+    (``python benchmarks/reading_gate.py``).
+
+    Examples
+    --------
+    >>> gate = ReadingGate(warmup=3, k=4.0, smoothing=0.5)
+    >>> [gate.refuses(t, o) for t, o in enumerate([0.0, 1.0, 2.1, 2.9, 4.0, 15.0, 6.0])]
+    [False, False, False, False, False, True, False]
+    """
+
+    def __init__(self, warmup: int = 20, k: float = 3.0, smoothing: float = 0.01, max_run: int | None = MAX_RUN):
+        self.warmup, self.k, self.smoothing, self.max_run = int(warmup), float(k), float(smoothing), max_run
+        self.points: list[tuple[float, float]] = []
+        self.scale = math.nan
+        self.count = 0
+        self.run = 0
+
+    def refuses(self, t: float, observation: float) -> bool:
+        if len(self.points) < 2 or not self.points[1][0] > self.points[0][0]:
+            self._accept(t, observation)
+            return False
+        (t1, o1), (t2, o2) = self.points
+        a = abs(observation - (o2 + (o2 - o1) * (t - t2) / (t2 - t1)))
+        self.count += 1
+        if math.isnan(self.scale):
+            self.scale = a
+            self._accept(t, observation)
+            return False
+        on = self.count > self.warmup
+        limit = self.k * self.scale
+        refuse = on and a > limit and (self.max_run is None or self.run < self.max_run)
+        self.run = self.run + 1 if refuse else 0
+        self.scale += self.smoothing * ((min(a, limit) if on else a) - self.scale)
+        if not refuse:
+            self._accept(t, observation)
+        return refuse
+
+    def _accept(self, t: float, observation: float) -> None:
+        if self.points and t == self.points[-1][0]:
+            self.points[-1] = (t, observation)
+        else:
+            self.points = (self.points + [(t, observation)])[-2:]
+
+
 class InnovationWatch:
     """The Kalman estimator's divergence watch: the NIS into a :class:`DivergenceDetector` (:data:`KALMAN_SETTINGS`).
 
