@@ -258,7 +258,7 @@ def test_the_estimators_models_meet_their_constraints(cls, short_log):
 
 
 def test_kalman_projection_is_not_fed_back(short_log):
-    # the readable engine for both: a constrained Kalman estimator runs on it (the kernel takes no constraints)
+    # the readable engine for both (the kernel gives the same: test below)
     plain = KalmanASAMI(Polynomial(3), Polynomial(4), engine="python").fit(short_log)
     constrained = KalmanASAMI(Polynomial(3), Polynomial(4), action_constraints=FixedValue(0.0, 0.0),
                               engine="python").fit(short_log)
@@ -278,3 +278,19 @@ def test_estimator_constraints_are_parameters(short_log):
     kf = KalmanASAMI(Polynomial(3), Polynomial(4), sensor_constraints=[1.0])
     with pytest.raises(TypeError, match="linear"):
         kf.fit(short_log)
+
+
+def test_constrained_kalman_runs_on_the_kernel_and_agrees_with_the_readable_engine(short_log):
+    """The projection only reads the posterior, so the kernel serves a constrained filter: the same
+    constrained models and snapshots as the readable engine, to the kernels' tolerance (1e-6 of the
+    scale, tests/test_kernels.py)."""
+    make = lambda engine: KalmanASAMI(Polynomial(3), Polynomial(4), action_constraints=[Monotone(), FixedValue(0.0, 0.0)],
+                                      sensor_constraints=Monotone(), engine=engine)  # noqa: E731
+    readable, compiled = make("python").fit(short_log), make("compiled").fit(short_log)
+    assert compiled._kernel and not readable._kernel and compiled.n_projections_ >= 1
+    c = np.linspace(-300.0, 300.0, 9)
+    scale = np.ptp(readable.action_model(c)) + np.abs(readable.action_model(c)).max()
+    np.testing.assert_allclose(compiled.action_model(c), readable.action_model(c), rtol=0, atol=1e-6 * scale)
+    last_r, last_c = readable.history.snapshots[-1], compiled.history.snapshots[-1]
+    np.testing.assert_allclose(last_c.action_model(c), last_r.action_model(c), rtol=0, atol=1e-6 * scale)
+    assert abs(last_c.action_model(np.array([0.0]))[0]) < 1e-6 * scale  # the snapshot is constrained too

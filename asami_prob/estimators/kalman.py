@@ -519,9 +519,8 @@ class KalmanASAMI(StreamingEstimator):
         for basis in (sensor, action):
             if not supports_basis(basis):
                 return f"the basis {type(basis).__name__}"
-        for name in ("sensor_constraints", "action_constraints", "divergence"):
-            if getattr(self, name, None):
-                return f"{name}={getattr(self, name)!r}"
+        if getattr(self, "divergence", None):  # (shape constraints are fine: they act on what is read)
+            return f"divergence={self.divergence!r}"
         return None
 
     def _start_kernel(self) -> None:
@@ -638,6 +637,7 @@ class KalmanASAMI(StreamingEstimator):
         dim = layout.dim
         for row in rows:
             x, p = row[1 : 1 + dim], row[1 + dim :].reshape(dim, dim)
+            x = self._reported_mean(x, p)  # projected where there are shape constraints
             s = layout.sensor_coefficients(x[layout.iu])
             sensor = GaussianLinearModel(
                 layout.sensor, s[0], s[1:], covariance=layout.null @ p[layout.iu, layout.iu] @ layout.null.T
@@ -782,14 +782,15 @@ class KalmanASAMI(StreamingEstimator):
     #: How many times the posterior mean was projected (it broke a constraint).
     n_projections_ = 0
 
-    def _reported_mean(self) -> np.ndarray:
-        """The filter's mean x, or its projection onto the constraint set in the metric P^{-1}."""
+    def _reported_mean(self, x=None, p=None) -> np.ndarray:
+        """The mean x (default: the filter's), or its projection onto the constraint set in the metric P^{-1}."""
         kf, layout = self.filter_, self._layout
-        x = kf.x[:, 0]
+        if x is None:
+            x, p = kf.x[:, 0], kf.P
         rows = self._rows_on_x(layout)
         if rows is None:
             return x
-        key = (x.tobytes(), kf.P.tobytes())
+        key = (x.tobytes(), p.tobytes())
         if self._projection is not None and self._projection[0] == key:
             return self._projection[1]
         if rows.satisfied_by(x):
@@ -797,7 +798,7 @@ class KalmanASAMI(StreamingEstimator):
         else:
             if getattr(self, "_projection_cache", None) is None:
                 self._projection_cache = ProjectionCache()
-            mean = project_gaussian(x, kf.P, rows, self._projection_cache)
+            mean = project_gaussian(x, p, rows, self._projection_cache)
             self.n_projections_ += 1
         self._projection = (key, mean)
         return mean
