@@ -47,7 +47,7 @@ import numpy as np
 from scipy.special import ndtr
 
 from ..log import Log
-from .base import GroundTruth, explore, measured_truth
+from .base import GroundTruth, measured_truth, simulate_domain
 from .policy import BackAndForth, Policy
 
 __all__ = ["Aibo", "SLOW_COMMANDS"]
@@ -280,21 +280,10 @@ class Aibo:
             change that falls between frames (command only). ``state`` is the
             true distance at each event.
         """
-        from . import compiled  # numba is imported with the first simulation, not with the package
-
-        if not compiled.use_compiled(engine, compiled.unsupported(self, Aibo, self.policy)):
-            return self._explore(duration, seed)
-        return compiled.run(
-            compiled.AIBO, compiled.aibo_parameters(self), self.policy, duration, seed, self.initial_distance,
-            self.frame_interval, self.frame_jitter, self.velocity_noise, self.velocity_noise_time, self._explore,
-        )
-
-    def _explore(self, duration: float, seed) -> Log:
-        """The readable reference loop: :func:`~asami_prob.sims.base.explore` with this object's methods."""
-        return explore(
-            duration, seed, self.policy, self.initial_distance, self.state_velocity, self._step,
-            lambda d, rng: self.read(d, rng, self.walking_noise),
-            self.frame_interval, self.frame_jitter, self.velocity_noise, self.velocity_noise_time,
+        return simulate_domain(
+            self, Aibo, "aibo", duration, seed, engine, lambda d, rng: self.read(d, rng, self.walking_noise),
+            self.policy, self.initial_distance, self.frame_interval, self.frame_jitter, self.velocity_noise,
+            self.velocity_noise_time,
         )
 
     def _step(self, distance: float, speed: float, target: float, wobble: float, dt: float) -> tuple[float, float]:

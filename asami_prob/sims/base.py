@@ -10,7 +10,7 @@ import numpy as np
 
 from ..log import Log
 
-__all__ = ["Domain", "GroundTruth", "as_generator", "explore", "measured_truth"]
+__all__ = ["Domain", "GroundTruth", "as_generator", "explore", "measured_truth", "simulate_domain"]
 
 
 @dataclass(frozen=True)
@@ -209,6 +209,32 @@ def explore(
         states.append(state)
         pending_command = math.nan
     return Log(t=times, command=commands, observation=readings, state=states)
+
+
+def simulate_domain(
+    domain, cls, kind: str, duration: float, seed, engine: str, read, policy, initial, sample_interval,
+    sample_jitter, noise_std, noise_time,
+) -> Log:
+    """A domain's ``simulate``: the compiled loop where it covers the domain, else :func:`explore`.
+
+    One place for what every domain passes twice, to the readable loop and to the compiled one:
+    ``read(state, rng)``, the policy, the initial interval, the sampling and the rate noise (as
+    :func:`explore`). ``cls`` is the domain's own class (a subclass runs the readable loop: it may
+    override ``_step``, ``read`` or ``state_velocity``), ``kind`` its name in
+    :mod:`~asami_prob.sims.compiled` (``"aibo"``, ``"temperature"``, ``"throttle"``). numba is
+    imported with the first simulation, not with the package.
+    """
+    from . import compiled
+
+    def python(duration: float, seed) -> Log:  # the readable reference loop
+        return explore(duration, seed, policy, initial, domain.state_velocity, domain._step, read,
+                       sample_interval, sample_jitter, noise_std, noise_time)
+
+    if not compiled.use_compiled(engine, compiled.unsupported(domain, cls, policy)):
+        return python(duration, seed)
+    code, parameters = compiled.DOMAIN_KERNELS[kind]
+    return compiled.run(code, parameters(domain), policy, duration, seed, initial, sample_interval, sample_jitter,
+                        noise_std, noise_time, python)
 
 
 def measured_truth(domain, commands, states) -> GroundTruth:

@@ -28,7 +28,7 @@ Python loop evaluates, is the C library's ``pow`` and needs no ledger.
 The kernel is compiled on first use and cached on disk (numba's ``cache=True``, in
 ``__pycache__`` next to this file); ``benchmarks/bench_simulators.py`` measures both.
 
-Public names: :data:`ENGINES`, :func:`use_compiled`, :func:`run`, :func:`explore_kernel`, the
+Public names: :data:`ENGINES`, :data:`DOMAIN_KERNELS`, :func:`use_compiled`, :func:`run`, :func:`explore_kernel`, the
 domain and policy codes, and the parameter packers :func:`aibo_parameters`,
 :func:`temperature_parameters`, :func:`throttle_parameters`, :func:`policy_parameters`.
 """
@@ -46,6 +46,7 @@ from .policy import BackAndForth, Constant
 
 __all__ = [
     "ENGINES",
+    "DOMAIN_KERNELS",
     "AIBO",
     "TEMPERATURE",
     "THROTTLE",
@@ -656,3 +657,11 @@ def throttle_read(speed, rng, pitch, frequency, overflow_speed, noise):
     if not math.isfinite(period + 0.5):
         return math.nan
     return _round_clip(period + 0.5, TIMER_MAX_TICKS)
+
+
+#: Each domain's kernel code and parameter packer, by the name :func:`.base.simulate_domain` is given.
+DOMAIN_KERNELS = {
+    "aibo": (AIBO, aibo_parameters),
+    "temperature": (TEMPERATURE, temperature_parameters),
+    "throttle": (THROTTLE, throttle_parameters),
+}

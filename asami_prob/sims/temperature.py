@@ -57,7 +57,7 @@ import numpy as np
 
 from ..log import Log
 from .aibo import _expected_round
-from .base import GroundTruth, explore, measured_truth
+from .base import GroundTruth, measured_truth, simulate_domain
 from .policy import BackAndForth, Policy
 
 __all__ = ["Temperature", "ntc_resistance", "tec_parameters"]
@@ -343,21 +343,9 @@ class Temperature:
             that falls between readings (command only). ``state`` is the true
             temperature at each event, °C.
         """
-        from . import compiled  # numba is imported with the first simulation, not with the package
-
-        policy = self.exploration_policy
-        if not compiled.use_compiled(engine, compiled.unsupported(self, Temperature, policy)):
-            return self._explore(duration, seed)
-        return compiled.run(
-            compiled.TEMPERATURE, compiled.temperature_parameters(self), policy, duration, seed, self.initial_temperature,
-            self.sample_interval, self.sample_jitter, self.rate_noise, self.rate_noise_time, self._explore,
-        )
-
-    def _explore(self, duration: float, seed) -> Log:
-        """The readable reference loop: :func:`~asami_prob.sims.base.explore` with this object's methods."""
-        return explore(
-            duration, seed, self.exploration_policy, self.initial_temperature, self.state_velocity, self._step, self.read,
-            self.sample_interval, self.sample_jitter, self.rate_noise, self.rate_noise_time,
+        return simulate_domain(
+            self, Temperature, "temperature", duration, seed, engine, self.read, self.exploration_policy,
+            self.initial_temperature, self.sample_interval, self.sample_jitter, self.rate_noise, self.rate_noise_time,
         )
 
     def _step(self, temperature: float, rate: float, target: float, wobble: float, dt: float) -> tuple[float, float]:

@@ -70,7 +70,7 @@ import numpy as np
 
 from ..log import Log
 from .aibo import _expected_round
-from .base import GroundTruth, explore, measured_truth
+from .base import GroundTruth, measured_truth, simulate_domain
 from .policy import BackAndForth, Policy
 
 __all__ = ["Throttle", "motor_acceleration"]
@@ -326,21 +326,9 @@ class Throttle:
             that falls between readings (command only). ``state`` is the true
             speed at each event, m/s.
         """
-        from . import compiled  # numba is imported with the first simulation, not with the package
-
-        policy = self.exploration_policy
-        if not compiled.use_compiled(engine, compiled.unsupported(self, Throttle, policy)):
-            return self._explore(duration, seed)
-        return compiled.run(
-            compiled.THROTTLE, compiled.throttle_parameters(self), policy, duration, seed, self.initial_speed,
-            self.sample_interval, self.sample_jitter, self.accel_noise, self.accel_noise_time, self._explore,
-        )
-
-    def _explore(self, duration: float, seed) -> Log:
-        """The readable reference loop: :func:`~asami_prob.sims.base.explore` with this object's methods."""
-        return explore(
-            duration, seed, self.exploration_policy, self.initial_speed, self.state_velocity, self._step, self.read,
-            self.sample_interval, self.sample_jitter, self.accel_noise, self.accel_noise_time,
+        return simulate_domain(
+            self, Throttle, "throttle", duration, seed, engine, self.read, self.exploration_policy,
+            self.initial_speed, self.sample_interval, self.sample_jitter, self.accel_noise, self.accel_noise_time,
         )
 
     def _step(self, speed: float, accel: float, target: float, wobble: float, dt: float) -> tuple[float, float]:
