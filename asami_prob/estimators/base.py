@@ -21,6 +21,7 @@ from ..log import Events, Log
 from ..screening import FitWarning, screen_for_fit
 from ..models.bases import Basis, check_domain
 from .kernels import snapshot_rows
+from .kernels.linear import CLOCK_T, CLOCK_T0
 from .units import action_in_units, check_units, drift_in_units, sensor_in_units, unit_map
 
 __all__ = ["Estimator", "StreamingEstimator", "History", "Snapshot", "data_domains", "clone", "replay", "as_events"]
@@ -446,6 +447,11 @@ class StreamingEstimator:
     def _replay(self, events: Events, progress=None) -> None:
         """Feed the events of ``fit`` (estimators with a compiled kernel replace this)."""
         replay(self, events, progress)
+
+    def _sync_clock(self, st) -> None:
+        """The event clock from a kernel's state vector (its first two slots, ``kernels.linear.clock``)."""
+        started = not math.isnan(st[CLOCK_T])
+        self._t0, self._t = (float(st[CLOCK_T0]), float(st[CLOCK_T])) if started else (None, None)
 
     def _compiled_replay(self, events: Events, progress, chunk, snapshot_width: int) -> bool:
         """The driver of a kernel's whole-log replay, shared by the estimators that have one.

@@ -32,7 +32,7 @@ import numpy as np
 
 from ..models.bases import Basis
 from ..models.regressions import DirectRegression, IntegratedRegression, LinearModel
-from .base import ExtendedHistory, StreamingEstimator, finite, resolve_bases
+from .base import ExtendedHistory, Snapshot, StreamingEstimator, finite, resolve_bases
 from .divergence import DisagreementGate, DisagreementWatch, DivergenceWarning, ReadingGate, check_divergence
 from .kernels import Arrays, check_engine, raise_status
 from .kernels import classic as _kernel
@@ -415,7 +415,7 @@ class ClassicASAMI(StreamingEstimator):
         action._integrand = k.integrand.copy() if st[_kernel.HOLDING] else None
         action._velocity = None
         self._w_a, self._a0_velocity = float(st[_kernel.W_A]), float(st[_kernel.A0_VELOCITY])
-        self._t0, self._t = (None, None) if math.isnan(st[_kernel.T]) else (float(st[_kernel.T0]), float(st[_kernel.T]))
+        self._sync_clock(st)
         for which, index in (("sensor", _kernel.LAST_SENSOR), ("action", _kernel.LAST_ACTION),
                              ("observation", _kernel.LAST_OBSERVATION)):
             self._last_update[which] = None if math.isnan(st[index]) else float(st[index])
@@ -479,8 +479,6 @@ class ClassicASAMI(StreamingEstimator):
         return self._sensor_regression.basis.domain, self._action_regression.basis.domain
 
     def _collect_snapshots(self, rows) -> None:
-        from .base import Snapshot
-
         n_s1 = self._k.s_mean.size
         sensor_basis = self._sensor_regression.basis
         action_basis = self._action_regression.basis

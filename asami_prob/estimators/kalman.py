@@ -74,7 +74,7 @@ from ..models.gaussian import GaussianLinearModel
 from ..models.regressions import DirectRegression, IntegratedRegression, constant_and_features
 from ..models.regressions import _feature_row as _row
 from ..models.selection import SelectsDegree
-from .base import ExtendedHistory, StreamingEstimator, as_events, finite, resolve_bases
+from .base import ExtendedHistory, Snapshot, StreamingEstimator, as_events, finite, resolve_bases
 from .divergence import DivergenceWarning, InnovationWatch, check_divergence
 from .classic import starting_action_model
 from .gauge import default_references, pin_sensor, robust_reading_range, secant_slope
@@ -580,7 +580,7 @@ class KalmanASAMI(StreamingEstimator):
         self.filter_.y = np.array([[st[_kernel.INNOVATION]]])
         self.filter_.S = np.array([[st[_kernel.INNOVATION_VARIANCE]]])
         self._integrand = k.integrand.copy() if st[_kernel.HOLDING] else None
-        self._t0, self._t = (None, None) if math.isnan(st[_kernel.T]) else (float(st[_kernel.T0]), float(st[_kernel.T]))
+        self._sync_clock(st)
 
     def _require_started(self) -> None:
         super()._require_started()
@@ -631,8 +631,6 @@ class KalmanASAMI(StreamingEstimator):
         return self._layout.sensor.domain, self._layout.action.domain
 
     def _collect_snapshots(self, rows) -> None:
-        from .base import Snapshot
-
         layout = self._layout
         dim = layout.dim
         for row in rows:
