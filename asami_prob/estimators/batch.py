@@ -50,7 +50,7 @@ from .gauge import default_references, robust_reading_range, secant_slope
 from .kalman import action_prior
 from .layout import StateLayout
 from .measurements import ReadingNoise
-from .noise import FALLBACK_Q, FALLBACK_R, Q_RATIO, R_RATIO
+from .noise import FALLBACK_Q, FALLBACK_R, tuned_levels
 from .units import check_units
 
 __all__ = ["BatchASAMI", "ObservationGraph", "observation_graph", "batch_noise"]
@@ -131,9 +131,8 @@ def batch_noise(events, secant: float, reading_noise: float | None = None) -> tu
     sigma = reading_noise if reading_noise is not None else noise.std()
     if not sigma > 0 or len(obs_times) < 2 or obs_times[-1] <= obs_times[0]:
         return sigma, FALLBACK_R, FALLBACK_Q
-    sigma_w = sigma * abs(secant)  # sigma_o in state units
     interval = (obs_times[-1] - obs_times[0]) / (len(obs_times) - 1)
-    return sigma, R_RATIO * sigma_w, Q_RATIO * sigma_w / math.sqrt(interval)
+    return (sigma, *tuned_levels(sigma, secant, interval))
 
 
 class BatchASAMI(StreamingEstimator):

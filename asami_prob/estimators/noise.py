@@ -40,7 +40,7 @@ import math
 
 from .measurements import ReadingNoise
 
-__all__ = ["NoiseSettings", "R_RATIO", "Q_RATIO", "ADAPT_RATE"]
+__all__ = ["NoiseSettings", "tuned_levels", "R_RATIO", "Q_RATIO", "ADAPT_RATE"]
 
 #: r / sigma_W for the pseudo-measurement (chosen on tuning seeds, ``benchmarks/tune_noise.py``).
 R_RATIO = 8.0
@@ -56,6 +56,17 @@ NIS_CLIP = 9.0
 MAX_REJECTIONS = 1
 #: Before sigma_o is known: the defaults chosen on the Aibo at 20 Hz (units of D, D per sqrt(s)).
 FALLBACK_R, FALLBACK_Q = 0.2, 0.01
+
+
+def tuned_levels(sigma: float, secant: float, interval: float) -> tuple[float, float]:
+    """(r, q_W) from the reading noise sigma_o: ``R_RATIO`` sigma_W and ``Q_RATIO`` sigma_W / sqrt(interval).
+
+    sigma_W = sigma_o |secant| is the reading noise in state units, ``interval`` the mean time
+    between readings (the module docstring). The self-tuned filter's start and the batch
+    estimator's noise both come from here.
+    """
+    sigma_w = sigma * abs(secant)  # sigma_o in state units
+    return R_RATIO * sigma_w, Q_RATIO * sigma_w / math.sqrt(interval)
 
 
 class NoiseSettings:
@@ -118,12 +129,11 @@ class NoiseSettings:
         sigma = self.reading_std()
         if not sigma > 0 or self._n < 2 or self._last_t <= self._first_t:
             return
-        sigma_w = sigma * self.secant  # sigma_o in state units
+        r, q = tuned_levels(sigma, self.secant, (self._last_t - self._first_t) / (self._n - 1))
         if not self.fixed_r:
-            self.r = R_RATIO * sigma_w
+            self.r = r
         if not self.fixed_q:
-            interval = (self._last_t - self._first_t) / (self._n - 1)
-            self.q = Q_RATIO * sigma_w / math.sqrt(interval)
+            self.q = q
         self.tuned = True
 
     def match(self, nis: float, reading_update: bool) -> None:
