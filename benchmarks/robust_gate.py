@@ -12,7 +12,8 @@ On the tuning seeds 5000-5019 (each domain's own trial, its clean log and the re
   Kalman estimator r and q_W set once from the first clipped sigma_o estimate);
 * ``limit L``: at most L refusals in a row (``noise.MAX_REJECTIONS``, ``divergence.MAX_RUN``;
   the default is 1), for the Kalman estimator without and with the retuning of r and q_W from the
-  current sigma_o until the matching starts.
+  current sigma_o until the matching starts; classic ASAMI with its disagreement gate alone (its
+  model-free reading gate came later: ``benchmarks/reading_gate.py``).
 
 It runs the readable engine (the limit is a module constant there; the kernel takes it at compile
 time), so it is slower than the fault suite.
@@ -27,6 +28,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+import asami_prob.estimators.classic as classic
 import asami_prob.estimators.divergence as divergence
 import asami_prob.estimators.noise as noise
 from asami_prob.estimators import ClassicASAMI, KalmanASAMI
@@ -65,7 +67,8 @@ def run(job):
     domain_name, fault, seed, variant = job
     label, kind, robust, limit, retune = variant
     noise.MAX_REJECTIONS = 10**9 if limit is None else limit
-    divergence.DisagreementGate.__init__.__defaults__ = (4.0, 0.01, limit)  # k, smoothing, max_run
+    divergence.MAX_RUN = 10**9 if limit is None else limit  # robust classic's limit on refusals in a row
+    classic._READING_GATE = False  # the disagreement gate alone, as when these were chosen (reading_gate.py)
     domain = DOMAINS[domain_name]()
     log = domain.simulate(domain.trial_duration, seed)
     if fault != "clean":

@@ -133,3 +133,18 @@ def test_the_reading_gate_refuses_an_early_outlier_before_any_model_exists():
     robust = ClassicASAMI(Polynomial(3), Polynomial(4), robust=True).fit(dirty)
     assert robust.history.rejected[100] and robust.history.t[100] < 20.0
     assert robust.history.rejected.mean() < 0.03  # clean readings are kept (about 1.6 % refused, as above)
+
+
+def test_robust_classic_never_refuses_two_readings_in_a_row(log):
+    """The run limit is the estimator's, over both gates: before it was, each gate kept its own and
+    they could refuse alternately (871 refused pairs over 60 fault-suite logs)."""
+    from asami_prob.estimators.divergence import MAX_RUN
+
+    faulty = gross_outliers(log, 6, fraction=0.05)
+    refused = ClassicASAMI(Polynomial(3), Polynomial(4), robust=True).fit(faulty).history.rejected
+    assert refused.any()
+    longest = run = 0
+    for r in refused:
+        run = run + 1 if r else 0
+        longest = max(longest, run)
+    assert longest <= MAX_RUN

@@ -33,6 +33,7 @@ import numpy as np
 from ..models.bases import Basis
 from ..models.regressions import DirectRegression, IntegratedRegression, LinearModel
 from .base import ExtendedHistory, Snapshot, StreamingEstimator, finite, resolve_bases
+from . import divergence
 from .divergence import DisagreementGate, DisagreementWatch, DivergenceWarning, ReadingGate, check_divergence
 from .kernels import Arrays, check_engine, raise_status
 from .kernels import classic as _kernel
@@ -323,15 +324,17 @@ class ClassicASAMI(StreamingEstimator):
         sensor, action = self._sensor_regression, self._action_regression
         w_a_before = self._w_a
         w_s = math.nan
-        if self.robust and self._reading_gate is not None and self._reading_gate.refuses(rel, observation):
+        may_refuse = self.robust and self._refusal_run < divergence.MAX_RUN  # never two refused in a row
+        if self.robust and self._reading_gate is not None and self._reading_gate.refuses(rel, observation, may_refuse):
             return self._refuse(t, rel, w_a_before, w_s)  # robust: far from the readings' own line
         row = sensor.features(observation)
         if rel > self.t_start and sensor.n_updates:
             w_s = sensor.value(observation, row)  # W_s <- S_t(obs)
-            if self.robust and self._gate.refuses(rel, w_s - w_a_before):  # robust: refused, nothing updated
+            if self.robust and self._gate.refuses(rel, w_s - w_a_before, may_refuse):  # robust: nothing updated
                 return self._refuse(t, rel, w_a_before, w_s)
             action_target, self._w_a = self._combine(self._w_a, w_s, self._pull(rel))
             action.update(action_target, t=rel, gamma=self._discount("action", rel))  # UPDATE A_t with (t, W_s), Eq. 3
+        self._refusal_run = 0
         sensor.update(observation, self._w_a, t=rel, row=row, gamma=self._discount("sensor", rel))  # UPDATE S_t
         self._last_update["observation"] = rel
         if self.divergence is not None:  # may restart; the history's time goes on from the first event
@@ -500,6 +503,7 @@ class ClassicASAMI(StreamingEstimator):
             pending["rejected"] = False
             self._gate = DisagreementGate(warmup=3.0 * self.t_start)
             self._reading_gate = ReadingGate() if _READING_GATE else None
+        self._refusal_run = 0  # readings refused in a row, by either gate
         if self.divergence is not None:
             pending.update(divergence=math.nan, diverged=False)
             self._watch = DisagreementWatch()
@@ -507,6 +511,7 @@ class ClassicASAMI(StreamingEstimator):
 
     def _refuse(self, t: float, rel: float, w_a: float, w_s: float) -> None:
         """Record a refused reading (nothing learned from it, W_a not pulled)."""
+        self._refusal_run += 1
         history = self.history_
         if self.divergence is not None:
             rel = self._watch_divergence(t, rel, w_a, w_s)

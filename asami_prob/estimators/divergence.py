@@ -180,7 +180,7 @@ class DisagreementWatch:
         return self.detector.update((w_s - w_a) ** 2 / v.variance)
 
 
-#: Most readings robust classic ASAMI's gate refuses in a row (as the Kalman estimator's robust gate;
+#: Most readings robust classic ASAMI's gates, together, refuse in a row (as the Kalman estimator's robust gate;
 #: chosen on tuning seeds among 1, 2 and no limit, ``benchmarks/robust_gate.py``).
 MAX_RUN = 1
 
@@ -193,12 +193,13 @@ class DisagreementGate:
     that outliers hardly move it and a lasting change re-enters (the scale then grows by a
     factor 1 + smoothing (k - 1) per refused reading)::
 
-        refuse_k = rel_k >= warmup and a_k > k s_{k-1} and fewer than max_run refused just before
+        refuse_k = allowed_k and rel_k >= warmup and a_k > k s_{k-1}
         s_k = (1 - smoothing) s_{k-1} + smoothing min(a_k, k s_{k-1})     (unclipped before the warm-up)
 
-    At most ``max_run`` readings are refused in a row; the next is taken whatever its
-    disagreement, so that a run whose W_a has moved away from W_s (a transient the models do not
-    yet follow) is not locked out of its readings (``benchmarks/robust_gate.py``).
+    ``allowed`` is the caller's: robust classic ASAMI allows a refusal only when fewer than
+    ``MAX_RUN`` readings were refused just before, by this gate or the reading gate, so that a run
+    whose W_a has moved away from W_s (a transient the models do not yet follow) is never locked
+    out of its readings (``benchmarks/robust_gate.py``).
 
     Examples
     --------
@@ -207,21 +208,18 @@ class DisagreementGate:
     [False, False, True, False]
     """
 
-    def __init__(self, warmup: float, k: float = 4.0, smoothing: float = 0.01, max_run: int | None = MAX_RUN):
+    def __init__(self, warmup: float, k: float = 4.0, smoothing: float = 0.01):
         self.warmup, self.k, self.smoothing = float(warmup), float(k), float(smoothing)
-        self.max_run = max_run
         self.scale = math.nan
-        self.run = 0
 
-    def refuses(self, rel: float, disagreement: float) -> bool:
+    def refuses(self, rel: float, disagreement: float, allowed: bool = True) -> bool:
         a = abs(float(disagreement))
         if math.isnan(self.scale):
             self.scale = a
             return False
         on = rel >= self.warmup
         limit = self.k * self.scale
-        refuse = on and a > limit and (self.max_run is None or self.run < self.max_run)
-        self.run = self.run + 1 if refuse else 0
+        refuse = allowed and on and a > limit
         self.scale += self.smoothing * ((min(a, limit) if on else a) - self.scale)
         return refuse
 
@@ -236,7 +234,8 @@ class ReadingGate:
 
     is refused when it exceeds ``k`` times a running scale of |r| (an exponentially weighted mean,
     weight ``smoothing``, each value clipped at k scales once the gate is on), after ``warmup``
-    readings, and never twice in a row (``max_run``). Being free of the models, it works from the
+    readings, where the caller ``allowed`` it (robust classic ASAMI: never two refusals in a row,
+    with the disagreement gate's counted too). Being free of the models, it works from the
     first readings on, before S_t exists and while A_0 still drives W_a, when the disagreement gate
     (:class:`DisagreementGate`) cannot. A refused reading is not used as a point of the line.
     ``k`` = 3 was chosen among 3, 4, 5 and 6 on tuning seeds 5000-5059
@@ -249,14 +248,13 @@ class ReadingGate:
     [False, False, False, False, False, True, False]
     """
 
-    def __init__(self, warmup: int = 20, k: float = 3.0, smoothing: float = 0.01, max_run: int | None = MAX_RUN):
-        self.warmup, self.k, self.smoothing, self.max_run = int(warmup), float(k), float(smoothing), max_run
+    def __init__(self, warmup: int = 20, k: float = 3.0, smoothing: float = 0.01):
+        self.warmup, self.k, self.smoothing = int(warmup), float(k), float(smoothing)
         self.points: list[tuple[float, float]] = []
         self.scale = math.nan
         self.count = 0
-        self.run = 0
 
-    def refuses(self, t: float, observation: float) -> bool:
+    def refuses(self, t: float, observation: float, allowed: bool = True) -> bool:
         if len(self.points) < 2 or not self.points[1][0] > self.points[0][0]:
             self._accept(t, observation)
             return False
@@ -269,8 +267,7 @@ class ReadingGate:
             return False
         on = self.count > self.warmup
         limit = self.k * self.scale
-        refuse = on and a > limit and (self.max_run is None or self.run < self.max_run)
-        self.run = self.run + 1 if refuse else 0
+        refuse = allowed and on and a > limit
         self.scale += self.smoothing * ((min(a, limit) if on else a) - self.scale)
         if not refuse:
             self._accept(t, observation)
