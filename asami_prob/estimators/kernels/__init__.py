@@ -45,16 +45,18 @@ def check_engine(engine: str, unsupported: str | None) -> bool:
 
 
 def raise_status(status: int, t: float, value: float, what: str, previous: float) -> None:
-    """Raise the error the readable path raises for a kernel's status code (1-4; 0 is no error)."""
-    if status == 1:
+    """Raise the error the readable path raises for a kernel's status code (:mod:`.linear`'s ``ERR_*``)."""
+    from .linear import ERR_ARITHMETIC, ERR_BACKWARDS, ERR_TIME, ERR_VALUE, OK
+
+    if status == ERR_TIME:
         raise ValueError(f"time must be finite, got {float(t)!r}")
-    if status == 2:
+    if status == ERR_BACKWARDS:
         raise ValueError(f"time goes backwards: {float(t)} s after {previous} s")
-    if status == 3:
+    if status == ERR_VALUE:
         raise ValueError(f"{what} must be finite, got {float(value)!r}")
-    if status == 4:
+    if status == ERR_ARITHMETIC:
         raise FloatingPointError("overflow or invalid value: the fit has diverged numerically")
-    if status != 0:
+    if status != OK:
         raise RuntimeError(f"unknown kernel status {status}")
 
 

@@ -14,7 +14,7 @@ constants below; the regressions' sums are the arrays of the estimator's own
 copied back by the estimator before a model is read). :func:`replay` runs a whole log in compiled
 code, which is what ``fit`` and ``fit_many`` use.
 
-Every function returns a status: 0, or one of the ``ERR_*`` codes; the estimator then replays the
+Every function returns a status: ``OK``, or one of the ``ERR_*`` codes of :mod:`.linear`; the estimator then replays the
 log through its readable path to raise the error that names the event.
 """
 
@@ -25,7 +25,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .linear import CLOCK_T, CLOCK_T0, clock, features, wls_solve, wls_update
+from .linear import CLOCK_T, CLOCK_T0, ERR_ARITHMETIC, ERR_VALUE, OK, clock, features, wls_solve, wls_update
 
 # ---- the state vector ------------------------------------------------------------------------
 T0, T, W_A, A0_VELOCITY, HOLDING = CLOCK_T0, CLOCK_T, 2, 3, 4
@@ -40,10 +40,6 @@ STATE_SIZE = 18
 T_START, GAMMA, LAM, HALF_LIFE, PULL_RATE, SNAPSHOT_INTERVAL = 0, 1, 2, 3, 4, 5  # NaN: not given
 PARAM_SIZE = 6
 
-OK, ERR_TIME, ERR_BACKWARDS, ERR_VALUE, ERR_ARITHMETIC = 0, 1, 2, 3, 4
-
-#: History columns written by the kernel, in order (the core columns).
-HISTORY_COLUMNS = 4
 
 
 def new_state() -> np.ndarray:

@@ -32,7 +32,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .linear import CLOCK_T, CLOCK_T0, clock, features, series
+from .linear import CLOCK_T, CLOCK_T0, ERR_ARITHMETIC, ERR_VALUE, OK, clock, features, series
 
 # ---- the state vector ------------------------------------------------------------------------
 T0, T, HOLDING, R, Q, TUNED, FIRST_T, LAST_T, N_READINGS = CLOCK_T0, CLOCK_T, 2, 3, 4, 5, 6, 7, 8
@@ -48,12 +48,6 @@ N_U = 15
 # the noise constants of :mod:`asami_prob.estimators.noise`, passed in (not frozen into the cached code)
 R_RATIO, Q_RATIO, ADAPT_RATE, NIS_CLIP, MAX_REJECTIONS = 16, 17, 18, 19, 20
 PARAM_SIZE = 21
-
-OK, ERR_TIME, ERR_BACKWARDS, ERR_VALUE, ERR_ARITHMETIC = 0, 1, 2, 3, 4
-
-#: History columns written by the kernel: the core four, state_std, innovation, its variance,
-#: reading_update, rejected.
-HISTORY_COLUMNS = 9
 
 
 def new_state(r: float, q: float, tuned: bool) -> np.ndarray:

@@ -31,6 +31,9 @@ RCOND = 1e-12
 
 POLYNOMIAL, RADIAL = 0.0, 1.0
 
+#: The kernels' status codes (``kernels.raise_status`` turns one into the readable code's error).
+OK, ERR_TIME, ERR_BACKWARDS, ERR_VALUE, ERR_ARITHMETIC = 0, 1, 2, 3, 4
+
 #: The event clock's slots, first in every kernel's state vector: the run's first and latest event times.
 CLOCK_T0, CLOCK_T = 0, 1
 
@@ -54,19 +57,19 @@ def pack_basis(basis) -> np.ndarray:
 def clock(st, t):
     """Move the event clock to ``t`` (``StreamingEstimator._clock``): (status, previous event time).
 
-    Status 0, 1 for a non-finite time, 2 for a time before the previous event (the clock then
-    stays). The first event fixes the time origin and returns itself as the previous time.
+    Status ``OK``, ``ERR_TIME`` for a non-finite time, ``ERR_BACKWARDS`` for a time before the
+    previous event (the clock then stays). The first event fixes the time origin and returns itself as the previous time.
     """
     if not math.isfinite(t):
-        return 1, 0.0
+        return ERR_TIME, 0.0
     if math.isnan(st[CLOCK_T]):
         st[CLOCK_T0] = st[CLOCK_T] = t
-        return 0, t
+        return OK, t
     previous = st[CLOCK_T]
     if t < previous:
-        return 2, 0.0
+        return ERR_BACKWARDS, 0.0
     st[CLOCK_T] = t
-    return 0, previous
+    return OK, previous
 
 
 @njit(cache=True, error_model="numpy", inline="always")
