@@ -265,17 +265,24 @@ def _fit(args) -> int:
         f"(every event used; a row with both is the command, then the reading)"
     )
     print(f"estimator: {estimator!r}")
-    print(diagnose(estimator, log))
+    # the fit's products first: a diagnosis that cannot be made must not lose them
     if args.out:
         save_models(args.out, estimator, log=log)
         print(f"wrote {args.out}")
+    try:
+        diagnosis = diagnose(estimator, log)
+    except ValueError as exc:
+        diagnosis = None
+        print(f"asami-prob fit: warning: no diagnosis: {exc}", file=sys.stderr)
+    else:
+        print(diagnosis)
     if args.plot:
         import matplotlib
 
         matplotlib.use("Agg")
         from .plotting import plot_diagnosis
 
-        figure = plot_diagnosis(estimator, log)
+        figure = plot_diagnosis(estimator, log, diagnosis=diagnosis if diagnosis is not None else False)
         figure.savefig(args.plot, dpi=100, bbox_inches="tight")
         print(f"wrote {args.plot}")
     return 0

@@ -107,6 +107,7 @@ __all__ = [
     "rate_slope_test",
     "segment_velocities",
     "history_states",
+    "fitted_events",
     "invert_sensor_on_grid",
     "WARNING_CODES",
 ]
@@ -325,6 +326,36 @@ def _events(log) -> Events:
     from .estimators.base import as_events as events_of
 
     return events_of(log)
+
+
+def fitted_events(estimator, log) -> Events:
+    """The events ``estimator.fit(log)`` replayed: the log's, less the values its screening skipped.
+
+    The screening (:mod:`asami_prob.screening`) skips bad values before a fit
+    and records them in ``fit_report_``; the history then has one row per
+    reading *kept*. Everything that lines the history up with a log's readings
+    reads the log through this function.
+
+    Parameters
+    ----------
+    estimator : fitted estimator
+        With ``fit_report_`` (None, or absent, for a fit without screening).
+    log : Log or Events
+        The log it was fitted on.
+
+    Returns
+    -------
+    Events
+        The log's events, with each value the fit's screening skipped made
+        absent (NaN); the log's events unchanged when nothing was skipped, when
+        the fit had no screening, or when ``log`` is not the log the report was
+        made on (the caller's own checks then say so).
+    """
+    events = _events(log)
+    report = getattr(estimator, "fit_report_", None)
+    if report is None or not np.array_equal(np.asarray(events.t, dtype=float), report.t):
+        return events
+    return report.apply(events)
 
 
 def _held(command: np.ndarray) -> np.ndarray:
@@ -635,7 +666,7 @@ def segment_velocities(estimator, log, min_readings: int = 3) -> tuple[np.ndarra
     velocities : ndarray, shape (k,)
         State units per second.
     """
-    events = _events(log)
+    events = fitted_events(estimator, log)
     t = np.asarray(events.t, dtype=float)
     command = np.asarray(events.command, dtype=float)
     obs_mask = ~np.isnan(events.observation)
@@ -741,7 +772,8 @@ def diagnose(estimator, log, horizon: float | None = None, commands=None, readin
         ``sensor_model``, ``action_model``, ``history`` (one row per reading),
         ``get_params()`` and, with a ``drift`` parameter, ``drift_model``.
     log : Log or Events
-        The log the estimator was fitted on.
+        The log the estimator was fitted on. The values its screening skipped
+        (``fit_report_``) are left out here too (:func:`fitted_events`).
     horizon : float, optional
         Seconds ahead; default :func:`default_horizon` (max(20 median
         reading intervals, 1 % of the duration)).
@@ -778,7 +810,7 @@ def diagnose(estimator, log, horizon: float | None = None, commands=None, readin
     Diagnosis of KalmanASAMI on ... readings (no ground truth used)
     ...
     """
-    events = _events(log)
+    events = fitted_events(estimator, log)
     t = np.asarray(events.t, dtype=float)
     observation = np.asarray(events.observation, dtype=float)
     command = np.asarray(events.command, dtype=float)

@@ -307,9 +307,10 @@ def _document(estimator, log, extra) -> dict:
     params = dict(get_params()) if get_params is not None else {}
 
     if log is not None:
-        from .estimators.base import as_events, data_domains
+        from .diagnostics import fitted_events
+        from .estimators.base import data_domains
 
-        observation, command = data_domains(as_events(log))
+        observation, command = data_domains(fitted_events(estimator, log))  # the domains the fit took
     else:
         observation, command = models["sensor"].basis.domain, models["action"].basis.domain
 

@@ -123,9 +123,9 @@ def plot_learned_sensor(estimator, log, ax=None, sigmas: float = 2.0, n: int = 2
     -------
     matplotlib.figure.Figure
     """
-    from .diagnostics import _events, history_states
+    from .diagnostics import fitted_events, history_states
 
-    events = _events(log)
+    events = fitted_events(estimator, log)
     ax = _ax_or_new(ax)
     readings = np.asarray(events.observation, dtype=float)
     readings = readings[~np.isnan(readings)]
@@ -162,9 +162,9 @@ def plot_learned_action(estimator, log, ax=None, sigmas: float = 2.0, n: int = 2
     -------
     matplotlib.figure.Figure
     """
-    from .diagnostics import _events, segment_velocities
+    from .diagnostics import fitted_events, segment_velocities
 
-    events = _events(log)
+    events = fitted_events(estimator, log)
     ax = _ax_or_new(ax)
     commands, velocities = segment_velocities(estimator, events)
     ax.plot(commands, velocities, ".", color="0.4", label="per-segment velocity (S)")
@@ -280,8 +280,9 @@ def plot_diagnosis(estimator, log, fig=None, diagnosis=None):
         The log it was fitted on.
     fig : matplotlib.figure.Figure, optional
         Drawn into (cleared first); a new 12 x 8 inch figure when None.
-    diagnosis : Diagnosis, optional
-        For the title; computed by :func:`~asami_prob.diagnose` when None.
+    diagnosis : Diagnosis or False, optional
+        For the title; computed by :func:`~asami_prob.diagnose` when None;
+        False for a title without one (a log too short to diagnose).
 
     Returns
     -------
@@ -313,10 +314,13 @@ def plot_diagnosis(estimator, log, fig=None, diagnosis=None):
     plot_state_estimates(estimator, log, ax=axes[1, 0])
     plot_innovations(estimator, log, ax=axes[1, 1])
     d = diagnose(estimator, log) if diagnosis is None else diagnosis
-    title = f"{d.estimator}: skill ratio {d.skill_ratio:.2f} at {d.horizon:.3g} s"
-    if d.nis_mean is not None:
-        title += f", NIS {d.nis_mean:.2f}"
-    title += "; warnings: " + (", ".join(d.codes) if d.codes else "none")
+    if d is False:
+        title = f"{type(estimator).__name__} (no diagnosis)"
+    else:
+        title = f"{d.estimator}: skill ratio {d.skill_ratio:.2f} at {d.horizon:.3g} s"
+        if d.nis_mean is not None:
+            title += f", NIS {d.nis_mean:.2f}"
+        title += "; warnings: " + (", ".join(d.codes) if d.codes else "none")
     fig.suptitle(title)
     fig.tight_layout()
     return fig

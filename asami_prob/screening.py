@@ -74,6 +74,8 @@ SKIPPED = (
 )
 #: The kinds of flagged (kept) events.
 FLAGGED = ("gap",)
+#: The kinds of skipped values that are commands (the others are readings).
+COMMAND_KINDS = frozenset(kind for kind in SKIPPED if "command" in kind)
 
 
 class FitWarning(UserWarning):
@@ -161,6 +163,40 @@ class FitReport:
     def clean(self) -> bool:
         """Nothing skipped or flagged."""
         return self.n_skipped == 0 and self.n_flagged == 0
+
+    def apply(self, events: Events) -> Events:
+        """The events the fit replayed: ``events`` with every value this report skipped made absent (NaN).
+
+        Parameters
+        ----------
+        events : Events
+            The events of the log this report was made on (the same times).
+
+        Returns
+        -------
+        Events
+            The events as given when nothing was skipped; else a copy with the
+            skipped readings and commands replaced by NaN (rows kept, indices unchanged).
+
+        Raises
+        ------
+        ValueError
+            If the events are not those of the screened log (another number of
+            events, or other times).
+        """
+        t = np.asarray(events.t, dtype=float)
+        if t.shape != self.t.shape or not np.array_equal(t, self.t):
+            raise ValueError(
+                f"these {t.size} events are not the {self.n_events} events this report screened "
+                "(their times differ): apply a report to the log it was made on"
+            )
+        if not self.n_skipped:
+            return events
+        command = np.array(events.command, dtype=float)
+        observation = np.array(events.observation, dtype=float)
+        for kind, index in self.skipped.items():
+            (command if kind in COMMAND_KINDS else observation)[index] = np.nan
+        return Events(t, command, observation)
 
     def counts(self) -> dict[str, int]:
         """Kind -> number, for the kinds that occurred."""
@@ -284,17 +320,12 @@ def screen_events(events: Events, screening: Screening | None = None) -> tuple[E
     skipped = {kind: np.flatnonzero(masks[kind]) for kind in SKIPPED}
     flagged = {"gap": _gaps(t, s.gap)}
     report = FitReport(t.size, MappingProxyType(skipped), MappingProxyType(flagged), t)
-    reading_out = masks["infinite reading"] | masks["reading out of range"] | repeated | masks["stuck sensor"]
-    command_out = masks["infinite command"] | masks["command out of range"]
-    if not (reading_out.any() or command_out.any()):
-        return events, report
-    for out, values, what in ((reading_out, observation, "reading"), (command_out, command, "command")):
-        if out.any() and np.isnan(values[~out]).all():
+    screened = report.apply(events)
+    for kind, values, what in (("command", command, "command"), ("observation", observation, "reading")):
+        kept = np.asarray(getattr(screened, kind), dtype=float)
+        if screened is not events and np.isnan(kept).all() and not np.isnan(values).all():
             raise ValueError(f"the screening skipped every {what} of the log: {report.summary()}")
-    observation, command = observation.copy(), command.copy()
-    observation[reading_out] = np.nan
-    command[command_out] = np.nan
-    return Events(t, command, observation), report
+    return screened, report
 
 
 def screen_for_fit(events: Events, screening=None, stacklevel: int = 3) -> tuple[Events, FitReport | None]:
