@@ -7,7 +7,11 @@ where one was learned, a drift model D (state -> rate, dW/dt = A(c) + D(W)):
 * :func:`velocity_from_command`: dW/dt = A(c) (+ D(W) at a given state);
 * :func:`time_to_reach`: how long a held command takes to bring the reading from one value to
   another, t = integral from W_0 to W_1 of dW / (A(c) + D(W)) (= (W_1 - W_0) / A(c) without D);
-* :func:`command_to_reach`: the command that does it in a given time.
+* :func:`command_to_reach`: the command that does it in a given time;
+* :func:`operating_point`: where a held command settles, W* with A(c) + D(W*) = 0, and what a
+  control engineer reads off the linearised plant there: the time constant tau = -1 / D'(W*),
+  the static gain dW*/dc = A'(c) tau, the reading at W*; :func:`steady_state` for W* alone;
+* :func:`command_for_steady_state`: the command whose steady state gives a reading.
 
 ``models`` is anything with ``sensor_model`` and ``action_model`` (and optionally
 ``drift_model``): a fitted estimator, or what :func:`asami_prob.load_models` returns. The
@@ -22,15 +26,30 @@ that gives the range: a learned polynomial says nothing reliable beyond its data
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.integrate import quad
 from scipy.optimize import brentq
 
-__all__ = ["PlanningError", "state_from_reading", "velocity_from_command", "time_to_reach", "command_to_reach"]
+__all__ = [
+    "PlanningError",
+    "state_from_reading",
+    "velocity_from_command",
+    "time_to_reach",
+    "command_to_reach",
+    "OperatingPoint",
+    "operating_point",
+    "steady_state",
+    "command_for_steady_state",
+]
 
 #: Points of the grid over the command range on which a command is first bracketed.
 COMMAND_GRID = 401
+#: Points of the grid over the learned state range on which a steady state is first bracketed.
+STATE_GRID = 401
+#: Step of the central differences for D'(W) and A'(c), as a fraction of the model's input span.
+DERIVATIVE_STEP = 1e-4
 
 
 class PlanningError(ValueError):
@@ -176,3 +195,174 @@ def command_to_reach(models, from_reading: float, to_reading: float, duration: f
             f"to {to_reading:g} in {duration:g} s"
         )
     return float(min(roots, key=abs))
+
+
+@dataclass(frozen=True)
+class OperatingPoint:
+    """Where a held command settles, and the plant linearised there (see :func:`operating_point`).
+
+    Attributes
+    ----------
+    command : float
+        The command held.
+    state : float
+        W*, the state where A(c) + D(W*) = 0 (the models' state units).
+    reading : float
+        The reading at W*: the solution of S(o) = W* over the learned readings.
+    time_constant : float
+        tau = -1 / D'(W*), in the log's time unit: small deviations from W* decay as exp(-t / tau).
+    gain : float
+        The static gain dW*/dc = A'(c) tau: state units per command unit.
+    """
+
+    command: float
+    state: float
+    reading: float
+    time_constant: float
+    gain: float
+
+
+def _derivative(model, x: float) -> float:
+    """dModel/dx at ``x``: a central difference of step DERIVATIVE_STEP of the basis's span."""
+    low, high = model.basis.domain
+    h = DERIVATIVE_STEP * (high - low)
+    return (_one(model, x + h) - _one(model, x - h)) / (2.0 * h)
+
+
+def _roots(f, low: float, high: float, n: int) -> list[float]:
+    """The roots of ``f`` on [low, high]: sign changes on an n-point grid, refined by Brent's method."""
+    grid = np.linspace(low, high, n)
+    values = np.array([f(x) for x in grid])
+    roots = [float(x) for x, v in zip(grid, values) if v == 0.0]
+    for i in np.flatnonzero(values[:-1] * values[1:] < 0):
+        roots.append(float(brentq(f, grid[i], grid[i + 1], xtol=1e-12 * (high - low))))
+    return sorted(roots)
+
+
+def _reading_of_state(models, state: float) -> float:
+    """The reading o with S(o) = state, over the learned readings (the one nearest the middle if several)."""
+    sensor = models.sensor_model
+    low, high = sensor.basis.domain
+    roots = _roots(lambda o: _one(sensor, o) - state, low, high, STATE_GRID)
+    if not roots:
+        raise PlanningError(f"no learned reading ({low:g} to {high:g}) has state {state:g}")
+    return min(roots, key=lambda o: abs(o - 0.5 * (low + high)))
+
+
+def _state_range(models) -> tuple[float, float]:
+    """The states the sensor model gives over the learned readings."""
+    sensor = models.sensor_model
+    states = np.asarray(sensor(np.linspace(*sensor.basis.domain, STATE_GRID)), dtype=float)
+    return float(states.min()), float(states.max())
+
+
+def operating_point(models, command: float) -> OperatingPoint:
+    """Where ``command``, held, brings the plant dW/dt = A(c) + D(W), and the plant linearised there.
+
+    W* solves A(c) + D(W*) = 0 over the states the sensor model gives on the learned readings
+    (grid bracketing, then Brent's method); a stable W* has D'(W*) < 0, and the one returned is
+    the stable root nearest the middle of that range. Around it, dW/dt ~ D'(W*) (W - W*) +
+    A'(c) (c' - c), a first-order plant with time constant tau = -1 / D'(W*) and static gain
+    dW*/dc = -A'(c) / D'(W*) = A'(c) tau. Derivatives are central differences
+    (:data:`DERIVATIVE_STEP`).
+
+    Parameters
+    ----------
+    models : fitted estimator or loaded models
+        With ``sensor_model``, ``action_model`` and a ``drift_model`` (a plant without one has no
+        steady state: a held command moves it at the constant rate A(c)).
+    command : float
+        Within the learned command range.
+
+    Returns
+    -------
+    OperatingPoint
+
+    Raises
+    ------
+    PlanningError
+        Without a drift model, for a command outside the learned range, or when no stable steady
+        state lies within the learned states.
+
+    Examples
+    --------
+    Newton cooling towards 20 with a heater that adds 2 c per time unit (tau 10, gain 20):
+
+    >>> from asami_prob.models import LinearModel, Polynomial
+    >>> class Models:
+    ...     sensor_model = LinearModel(Polynomial(1, (0.0, 100.0)), 50.0, [50.0])   # S(o) = o
+    ...     action_model = LinearModel(Polynomial(1, (0.0, 2.0)), 2.0, [2.0])       # A(c) = 2 c
+    ...     drift_model = LinearModel(Polynomial(1, (0.0, 100.0)), -3.0, [-5.0])    # D(W) = -(W - 20) / 10
+    >>> p = operating_point(Models, 1.5)
+    >>> round(p.state, 9), round(p.reading, 9), round(p.time_constant, 6), round(p.gain, 6)
+    (50.0, 50.0, 10.0, 20.0)
+    """
+    drift = _drift_model(models)
+    if drift is None:
+        raise PlanningError(
+            "the models have no drift model: a held command moves the state at the constant rate A(c) and never "
+            "settles; fit with drift (e.g. drift=Polynomial(1)) to get steady states and time constants"
+        )
+    action = models.action_model
+    command = _within(command, action.basis.domain, "command")
+    a = _one(action, command)
+    low, high = _state_range(models)
+    roots = _roots(lambda w: a + _one(drift, w), low, high, STATE_GRID)
+    stable = [w for w in roots if _derivative(drift, w) < 0]
+    if not stable:
+        found = f"the unstable one(s) at {', '.join(f'{w:.4g}' for w in roots)}" if roots else "none"
+        raise PlanningError(
+            f"command {command:g} has no stable steady state within the learned states {low:.4g} to {high:.4g} "
+            f"({found}): the plant runs out of the range the models were learned on"
+        )
+    state = min(stable, key=lambda w: abs(w - 0.5 * (low + high)))
+    tau = -1.0 / _derivative(drift, state)
+    return OperatingPoint(
+        command=command,
+        state=state,
+        reading=_reading_of_state(models, state),
+        time_constant=tau,
+        gain=_derivative(action, command) * tau,
+    )
+
+
+def steady_state(models, command: float) -> float:
+    """W*, the state where ``command``, held, settles: :func:`operating_point`'s ``state``."""
+    return operating_point(models, command).state
+
+
+def command_for_steady_state(models, reading: float) -> float:
+    """The command whose steady state has this reading: A(c) = -D(S(reading)), solved over the learned commands.
+
+    Where several commands do it (an action model that is not monotone), the one nearest to
+    command 0 is returned.
+
+    Raises
+    ------
+    PlanningError
+        Without a drift model, for a reading outside the learned range, or when no command in the
+        learned range holds the plant there.
+
+    Examples
+    --------
+    >>> from asami_prob.models import LinearModel, Polynomial
+    >>> class Models:
+    ...     sensor_model = LinearModel(Polynomial(1, (0.0, 100.0)), 50.0, [50.0])
+    ...     action_model = LinearModel(Polynomial(1, (0.0, 2.0)), 2.0, [2.0])
+    ...     drift_model = LinearModel(Polynomial(1, (0.0, 100.0)), -3.0, [-5.0])
+    >>> round(command_for_steady_state(Models, 40.0), 9)
+    1.0
+    """
+    drift = _drift_model(models)
+    if drift is None:
+        raise PlanningError("the models have no drift model: no command holds the plant still but one with A(c) = 0")
+    needed = -_one(drift, state_from_reading(models, reading))
+    action = models.action_model
+    low, high = action.basis.domain
+    roots = _roots(lambda c: _one(action, c) - needed, low, high, COMMAND_GRID)
+    if not roots:
+        raise PlanningError(
+            f"no command in the learned range {low:g} to {high:g} holds the reading at {reading:g} "
+            f"(it needs a rate of {needed:.4g} against the drift)"
+        )
+    return min(roots, key=abs)

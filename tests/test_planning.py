@@ -10,7 +10,10 @@ from asami_prob.estimators import ClassicASAMI, KalmanASAMI
 from asami_prob.models import Polynomial
 from asami_prob.planning import (
     PlanningError,
+    command_for_steady_state,
     command_to_reach,
+    operating_point,
+    steady_state,
     state_from_reading,
     time_to_reach,
     velocity_from_command,
@@ -63,16 +66,24 @@ def test_questions_outside_the_learned_range_are_refused(aibo_fit):
         command_to_reach(est, 25.0, 40.0, -1.0)
 
 
-def test_with_a_drift_model_the_time_follows_newton_cooling():
-    """The synthetic plant of tests/test_drift.py: dW/dt = RATE c - (W - 20) / 120, readings 3 W.
+@pytest.fixture(scope="module")
+def newton_fit():
+    """The synthetic plant of tests/test_drift.py (dW/dt = RATE c - (W - 20) / 120, readings 3 W), fitted with drift."""
+    from test_drift import newton_plant_log
 
-    Truth for a held c: W approaches W_eq = 20 + 120 RATE c, t = 120 ln((W_0 - W_eq) / (W_1 - W_eq)).
-    Bound 3 %: the time constant is recovered to 0.05 % and the rate to about 1 % there."""
-    from test_drift import RATE, TAU, newton_plant_log
-
-    log = newton_plant_log(11)
     units = ((60.0, 20.0), (66.0, 22.0))  # readings are exactly 3 W: two known temperatures
-    est = KalmanASAMI(Polynomial(1), Polynomial(1), drift=Polynomial(1), measurement="state", units=units).fit(log)
+    return KalmanASAMI(Polynomial(1), Polynomial(1), drift=Polynomial(1), measurement="state", units=units).fit(
+        newton_plant_log(11)
+    )
+
+
+def test_with_a_drift_model_the_time_follows_newton_cooling(newton_fit):
+    """Truth for a held c: W approaches W_eq = 20 + 120 RATE c, t = 120 ln((W_0 - W_eq) / (W_1 - W_eq)).
+
+    Bound 3 %: the time constant is recovered to 0.05 % and the rate to about 1 % there."""
+    from test_drift import RATE, TAU
+
+    est = newton_fit
     c, w0, w1 = 0.8, 17.5, 21.0  # within the log's states, 16.8-21.6
     w_eq = 20.0 + TAU * RATE * c
     truth = TAU * math.log((w0 - w_eq) / (w1 - w_eq))
@@ -83,6 +94,52 @@ def test_with_a_drift_model_the_time_follows_newton_cooling():
         velocity_from_command(est, c)
     with pytest.raises(PlanningError, match="never brings"):  # beyond the equilibrium it cannot go
         time_to_reach(est, 0.1, 3 * 18.0, 3 * 21.0)  # W_eq = 20.6
+
+
+def test_the_operating_point_of_newton_cooling(newton_fit):
+    """W* = 20 + TAU RATE c, tau = TAU, gain = TAU RATE, reading 3 W*, from the drift fit.
+
+    Bounds as above: the time constant to 1 % (recovered to 0.05 %), the rate to about 1 %, so
+    W* - 20 and the gain to 3 %; W* itself within 0.1 (its offset from 20 is at most 2.4 here)."""
+    from test_drift import AMBIENT, RATE, TAU
+
+    for c in (-0.4, -0.1, 0.2):  # W* = 17.6, 19.4, 21.2: within the log's states, 16.8-21.6
+        p = operating_point(newton_fit, c)
+        w_eq = AMBIENT + TAU * RATE * c
+        assert p.command == c
+        assert p.state == pytest.approx(w_eq, abs=0.1) and steady_state(newton_fit, c) == p.state
+        assert p.time_constant == pytest.approx(TAU, rel=0.01)
+        assert p.gain == pytest.approx(TAU * RATE, rel=0.03)
+        assert float(newton_fit.sensor_model(p.reading)) == pytest.approx(p.state, abs=1e-6)
+        assert command_for_steady_state(newton_fit, p.reading) == pytest.approx(c, abs=1e-6)
+
+
+def test_operating_point_errors(newton_fit, aibo_fit):
+    _, no_drift = aibo_fit
+    with pytest.raises(PlanningError, match="no drift model"):
+        operating_point(no_drift, 100.0)
+    with pytest.raises(PlanningError, match="no drift model"):
+        command_for_steady_state(no_drift, 30.0)
+    low, high = newton_fit.action_model.basis.domain
+    with pytest.raises(PlanningError, match="outside the range"):
+        operating_point(newton_fit, high + 1.0)
+    with pytest.raises(PlanningError, match="no stable steady state"):  # W* beyond the learned states
+        operating_point(newton_fit, high)
+    with pytest.raises(PlanningError, match="outside the range"):
+        command_for_steady_state(newton_fit, 1e6)
+
+
+def test_operating_point_refuses_an_unstable_plant():
+    """D'(W) > 0 (a runaway): the root exists but is not a steady state."""
+    from asami_prob.models import LinearModel
+
+    class Runaway:
+        sensor_model = LinearModel(Polynomial(1, (0.0, 100.0)), 50.0, [50.0])
+        action_model = LinearModel(Polynomial(1, (0.0, 2.0)), 2.0, [2.0])
+        drift_model = LinearModel(Polynomial(1, (0.0, 100.0)), 3.0, [5.0])  # D(W) = (W - 20) / 10
+
+    with pytest.raises(PlanningError, match="unstable one"):
+        operating_point(Runaway, 0.5)  # root at W = 0: -> 20 - 10 = 10
 
 
 def test_any_object_with_the_models_will_do(aibo_fit):
