@@ -3,6 +3,11 @@
 ASAMI (Autonomous Sensor and Actuator Model Induction; Stronger and Stone)
 as a probabilistic state-space framework.
 
+The names a script needs are here, imported the first time they are used
+(PEP 562), so ``import asami_prob`` itself loads nothing heavy::
+
+    from asami_prob import Aibo, KalmanASAMI, Polynomial, read_log
+
 Subpackages: :mod:`asami_prob.models` (bases and learners),
 :mod:`asami_prob.estimators`, :mod:`asami_prob.sims` (domain simulators),
 :mod:`asami_prob.evaluation`, :mod:`asami_prob.experiments`; :func:`diagnose` judges a
@@ -11,24 +16,103 @@ fit without ground truth (:mod:`asami_prob.diagnostics`); :func:`save_models` /
 uses them.
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
 __version__ = "0.1.0"
 
-from .diagnostics import Diagnosis, diagnose  # noqa: E402
-from .io import LearnedModels, ModelFileError, load_models, save_models  # noqa: E402
-from .log import Events, Log, LogFormatError, LogFormatWarning, parse_column_mapping, read_log  # noqa: E402
+#: Each top-level name and the module it comes from (imported on first use).
+_EXPORTS = {
+    # the log
+    "Log": ".log",
+    "Events": ".log",
+    "LogFormatError": ".log",
+    "LogFormatWarning": ".log",
+    "read_log": ".log",
+    "parse_column_mapping": ".log",
+    # bases, models and constraints
+    "Polynomial": ".models",
+    "AutoPolynomial": ".models",
+    "RBF": ".models",
+    "LinearModel": ".models",
+    "GaussianLinearModel": ".models",
+    "Monotone": ".models",
+    "FixedValue": ".models",
+    "Bounds": ".models",
+    # estimators
+    "ClassicASAMI": ".estimators",
+    "KalmanASAMI": ".estimators",
+    "BatchASAMI": ".estimators",
+    "ScalarFusedASAMI": ".estimators",
+    "History": ".estimators",
+    "clone": ".estimators",
+    # domains
+    "Aibo": ".sims",
+    "Temperature": ".sims",
+    "Throttle": ".sims",
+    "BackAndForth": ".sims",
+    "get_domain": ".sims",
+    # judging a fit, screening it
+    "evaluate": ".evaluation",
+    "Evaluation": ".evaluation",
+    "diagnose": ".diagnostics",
+    "Diagnosis": ".diagnostics",
+    "Screening": ".screening",
+    "FitReport": ".screening",
+    "FitWarning": ".screening",
+    # saved models
+    "save_models": ".io",
+    "load_models": ".io",
+    "LearnedModels": ".io",
+    "ModelFileError": ".io",
+    # studies
+    "Sweep": ".experiments",
+}
 
-__all__ = [
-    "Log",
-    "Events",
-    "LogFormatError",
-    "LogFormatWarning",
-    "read_log",
-    "parse_column_mapping",
-    "diagnose",
-    "Diagnosis",
-    "save_models",
-    "load_models",
-    "LearnedModels",
-    "ModelFileError",
-    "__version__",
-]
+_SUBMODULES = frozenset(
+    {
+        "cli",
+        "diagnostics",
+        "estimators",
+        "evaluation",
+        "experiments",
+        "io",
+        "log",
+        "models",
+        "planning",
+        "plotting",
+        "screening",
+        "sims",
+    }
+)
+
+__all__ = [*_EXPORTS, "__version__"]
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is not None:
+        value = getattr(importlib.import_module(module, __name__), name)
+        globals()[name] = value  # the next access is a plain attribute
+        return value
+    if name in _SUBMODULES:
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_EXPORTS, *_SUBMODULES})
+
+
+if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names come from __getattr__
+    from .diagnostics import Diagnosis, diagnose
+    from .estimators import BatchASAMI, ClassicASAMI, History, KalmanASAMI, ScalarFusedASAMI, clone
+    from .evaluation import Evaluation, evaluate
+    from .experiments import Sweep
+    from .io import LearnedModels, ModelFileError, load_models, save_models
+    from .log import Events, Log, LogFormatError, LogFormatWarning, parse_column_mapping, read_log
+    from .models import RBF, AutoPolynomial, Bounds, FixedValue, GaussianLinearModel, LinearModel, Monotone, Polynomial
+    from .screening import FitReport, FitWarning, Screening
+    from .sims import Aibo, BackAndForth, Temperature, Throttle, get_domain

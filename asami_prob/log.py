@@ -255,6 +255,93 @@ class Log:
             for row in zip(*(a.tolist() for a in arrays)):
                 handle.write(",".join("" if math.isnan(v) else repr(v) for v in row) + "\n")
 
+    def to_dataframe(self):
+        """The log as a :class:`pandas.DataFrame`, one row per event.
+
+        Returns
+        -------
+        pandas.DataFrame, shape (n, 3) or (n, 4)
+            Columns ``t``, ``command``, ``observation`` and, for a simulated log,
+            ``state``; NaN where a cell is absent. The arrays are copies, so editing
+            the frame leaves the log as it was. :meth:`from_dataframe` reads it back.
+
+        Examples
+        --------
+        >>> log = Log(t=[0.0, 0.05], command=[100.0, np.nan], observation=[30.0, 31.0])
+        >>> log.to_dataframe().columns.tolist()
+        ['t', 'command', 'observation']
+        """
+        import pandas as pd
+
+        names = ["t", "command", "observation"] + (["state"] if self.has_state else [])
+        return pd.DataFrame({name: np.array(getattr(self, name)) for name in names})
+
+    @classmethod
+    def from_dataframe(cls, frame, columns: Mapping[str, str] | None = None) -> "Log":
+        """A log from a :class:`pandas.DataFrame` (or any mapping of column names to arrays).
+
+        Parameters
+        ----------
+        frame : pandas.DataFrame
+            One row per event. Without ``columns`` it must have exactly the columns
+            ``t``, ``command``, ``observation`` and optionally ``state``; missing values
+            (NaN, None, ``pd.NA``) are absent cells, as an empty cell in a CSV log.
+        columns : mapping of str to str, optional
+            The project's names to the frame's, as in :func:`read_log`
+            (``{"t": "Time", "command": "Q1", "observation": "T1"}``); the frame's
+            other columns are then ignored.
+
+        Returns
+        -------
+        Log
+
+        Raises
+        ------
+        LogFormatError
+            For a missing or unexpected column, a non-numeric column (named), and
+            everything :class:`Log` refuses.
+
+        Examples
+        --------
+        >>> import pandas as pd
+        >>> frame = pd.DataFrame({"Time": [0.0, 0.05], "Q1": [100.0, None], "T1": [30.0, 31.0]})
+        >>> log = Log.from_dataframe(frame, columns={"t": "Time", "command": "Q1", "observation": "T1"})
+        >>> len(log), log.n_observations
+        (2, 2)
+        """
+        available = [str(name) for name in frame.keys()]
+        if columns is None:
+            unexpected = sorted(set(available) - set(COLUMNS))
+            if unexpected:
+                raise LogFormatError(
+                    f"the frame has column(s) {unexpected} besides {list(COLUMNS)}: name the ones to use"
+                    " with columns={'t': ..., 'command': ..., 'observation': ...}"
+                )
+            mapping = {name: name for name in COLUMNS if name in available}
+        else:
+            unknown = sorted(set(columns) - set(COLUMNS))
+            if unknown:
+                raise LogFormatError(f"columns= has unknown key(s) {unknown}; the keys are {list(COLUMNS)}")
+            mapping = {key: str(value) for key, value in columns.items()}
+        for name in REQUIRED:
+            if name not in mapping:
+                raise LogFormatError(f"the frame has no {name!r} column (its columns: {available})")
+        missing = sorted(value for value in mapping.values() if value not in available)
+        if missing:
+            raise LogFormatError(f"the frame has no column(s) {missing} (its columns: {available})")
+        by_name = dict(zip(available, frame.keys()))
+        arrays = {}
+        for name, column in mapping.items():
+            values = frame[by_name[column]]
+            try:
+                if hasattr(values, "to_numpy"):
+                    arrays[name] = values.to_numpy(dtype=float, na_value=np.nan)
+                else:
+                    arrays[name] = np.array([np.nan if v is None else v for v in values], dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise LogFormatError(f"column {column!r} ({name}) must be numeric: {exc}") from None
+        return cls(**arrays)
+
 
 def validate_events(t, command, observation, state=None, line_of=None, path=None, columns=None) -> None:
     """Check event arrays.
