@@ -1,24 +1,41 @@
-"""The README's Python example runs as written."""
+"""The README's tour runs as written, its links lead somewhere, and it stays a README."""
 
 import re
 from pathlib import Path
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
 
 
 def test_readme_python_example_runs(capsys, tmp_path, monkeypatch):
-    """Every Python block, in order, in a scratch folder (the walkthrough writes and reads files)."""
+    """Every Python block, in order, in one namespace, in a scratch folder (the tour writes and reads files)."""
     monkeypatch.chdir(tmp_path)
-    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
-    assert blocks, "the README has a Python example"
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(encoding="utf-8"), flags=re.S)
+    assert len(blocks) >= 5, "the README's tour: simulate and fit, your CSV, save and load, compare, sweep"
+    namespace: dict = {}
     for block in blocks:
-        exec(compile(block, str(README), "exec"), {})
+        exec(compile(block, str(README), "exec"), namespace)
     out = capsys.readouterr().out
-    assert "Evaluation(" in out and "sensor" in out
+    assert "Evaluation(" in out and "Diagnosis of KalmanASAMI" in out and "KalmanASAMI   sensor" in out
+    assert (tmp_path / "heater_models.json").exists() and (tmp_path / "results.sqlite").exists()
 
 
 def test_ci_runs_the_readme_test_command():
-    ci = (README.parent / ".ci" / "run").read_text()
-    commands = re.findall(r"```\n(python3 -m venv .*?)\n```", README.read_text())
+    ci = (ROOT / ".ci" / "run").read_text()
+    commands = re.findall(r"```\n(python3 -m venv .*?)\n```", README.read_text(encoding="utf-8"))
     test_command = [c for c in commands if "pytest" in c]
     assert len(test_command) == 1 and test_command[0] in ci
+
+
+def test_readme_links_point_at_files():
+    """The README is not part of the docs build, so its relative links are checked here."""
+    targets = re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", README.read_text(encoding="utf-8"))
+    local = [t for t in targets if "://" not in t]
+    assert local, "the README links the docs"
+    missing = [t for t in local if not (ROOT / t).exists()]
+    assert not missing, missing
+
+
+def test_readme_stays_short():
+    """About 250 lines: what it is, the two commands, a tour; the rest lives in docs/ (issue 26)."""
+    assert len(README.read_text(encoding="utf-8").splitlines()) <= 275
