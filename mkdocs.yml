@@ -3,6 +3,10 @@ site_description: A machine learns its own sensor and actuator models from each 
 repo_name: asami_prob
 docs_dir: docs
 strict: true
+exclude_docs: |
+  hooks/
+hooks:
+  - docs/hooks/sphinx_roles.py
 
 theme:
   name: material

@@ -29,3 +29,53 @@ def test_notebook_runs(path, tmp_path):
 
 def test_there_is_a_notebook():
     assert NOTEBOOKS
+
+
+# ---- notebooks/execute.py: a fast run never overwrites the committed outputs ----
+
+
+def _executor():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("notebook_execute", NOTEBOOKS[0].parent / "execute.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _tiny_notebook(path, fast_mode: bool):
+    source = ["import os\n", 'FULL = os.environ.get("ASAMI_FULL") == "1"\n'] if fast_mode else []
+    source += ["import matplotlib.pyplot as plt\n", "fig, ax = plt.subplots()\n", "ax.plot([0, 1], [0, 1])\n", "print('ran')\n"]
+    cell = {"cell_type": "code", "execution_count": None, "metadata": {}, "outputs": [], "source": source}
+    notebook = {"cells": [cell], "metadata": {}, "nbformat": 4, "nbformat_minor": 5}
+    path.write_text(json.dumps(notebook))
+    return path.read_text()
+
+
+def test_fast_run_writes_a_copy_not_the_committed_notebook(tmp_path, monkeypatch):
+    execute = _executor()
+    monkeypatch.delenv("ASAMI_FULL", raising=False)
+    (tmp_path / "tmp").mkdir()
+    monkeypatch.setattr(execute.tempfile, "tempdir", str(tmp_path / "tmp"))  # the copy's folder, cleaned up
+    committed = _tiny_notebook(tmp_path / "study.ipynb", fast_mode=True)
+    target = execute.execute(tmp_path / "study.ipynb")
+    assert (tmp_path / "study.ipynb").read_text() == committed
+    assert target.parent.parent == tmp_path / "tmp" and target.name == "study.ipynb"
+    outputs = json.loads(target.read_text())["cells"][0]["outputs"]
+    assert [o["output_type"] for o in outputs] == ["stream", "display_data"]
+    plt.close("all")
+
+
+def test_full_run_and_notebooks_without_fast_mode_are_written_in_place(tmp_path, monkeypatch):
+    execute = _executor()
+    monkeypatch.setenv("ASAMI_FULL", "1")
+    committed = _tiny_notebook(tmp_path / "study.ipynb", fast_mode=True)
+    assert execute.execute(tmp_path / "study.ipynb") == tmp_path / "study.ipynb"
+    assert (tmp_path / "study.ipynb").read_text() != committed
+    monkeypatch.delenv("ASAMI_FULL")
+    _tiny_notebook(tmp_path / "plain.ipynb", fast_mode=False)
+    assert execute.execute(tmp_path / "plain.ipynb") == tmp_path / "plain.ipynb"
+    assert json.loads((tmp_path / "plain.ipynb").read_text())["cells"][0]["outputs"]
+    out = execute.execute(tmp_path / "plain.ipynb", out=tmp_path / "elsewhere")
+    assert out == tmp_path / "elsewhere" / "plain.ipynb" and out.exists()
+    plt.close("all")

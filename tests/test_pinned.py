@@ -18,6 +18,11 @@ The compiled kernels (the default engine) do the same arithmetic with other summ
 amplifies a rounding difference: measured over these pins, at most 6e-7 relative after a 60 s
 run (classic, A0 = sgn(c)). They are held to ``KERNEL_RTOL`` = 1e-5 here, and to the readable
 code over many logs in ``tests/test_kernels.py``.
+
+The reported compare run in full (15 trials of every estimator and condition, once on each
+engine) is the slow tier (``pytest -m slow``): it was 45 % of the default run. The default run
+pins its first ``HEAD_TRIALS`` trials on both engines (``SeedSequence.spawn`` gives the first k
+of n trials the same seeds as a run of k), trial by trial against the same JSON.
 """
 
 from __future__ import annotations
@@ -37,6 +42,8 @@ from asami_prob.sims import Aibo
 DATA = Path(__file__).parent / "data"
 RTOL = 1e-9
 KERNEL_RTOL = 1e-5
+#: Trials of the reported compare run pinned in the default run (the full 15 are ``slow``).
+HEAD_TRIALS = 3
 
 BACKENDS = {
     "polynomial": lambda: (Polynomial(3), Polynomial(4)),
@@ -101,8 +108,11 @@ def _per_trial(conditions):
     ]
 
 
-def _assert_same_trials(got_conditions, pinned_conditions):
+def _assert_same_trials(got_conditions, pinned_conditions, head=None):
+    """Trial by trial; with ``head``, the first ``head`` trials of each pinned condition."""
     for got, pinned in zip(_per_trial(got_conditions), _per_trial(pinned_conditions), strict=True):
+        pinned = pinned if head is None else pinned[:head]
+        assert len(got) == len(pinned)
         assert [g[3] for g in got] == [p[3] for p in pinned]
         _close([g[:3] for g in got], [[np.inf if v is None else v for v in p[:3]] for p in pinned])
 
@@ -128,18 +138,34 @@ def _readable(factory):
     return build
 
 
-@pytest.fixture(scope="module")
-def comparison():
-    """The reported compare run on the readable code: pinned trial by trial."""
+def _readable_compare(trials):
     from asami_prob.experiments.compare import default_estimators
 
-    return run_compare(trials=15, seed=0, estimators=[(n, _readable(f)) for n, f in default_estimators()])
+    return run_compare(trials=trials, seed=0, estimators=[(n, _readable(f)) for n, f in default_estimators()])
+
+
+@pytest.fixture(scope="module")
+def comparison():
+    """The reported compare run on the readable code: pinned trial by trial (slow tier)."""
+    return _readable_compare(15)
 
 
 @pytest.fixture(scope="module")
 def comparison_compiled():
-    """The same run on the default engine (the compiled kernels): what the CLI reports."""
+    """The same run on the default engine (the compiled kernels): what the CLI reports (slow tier)."""
     return run_compare(trials=15, seed=0)
+
+
+@pytest.fixture(scope="module")
+def comparison_head():
+    """The first ``HEAD_TRIALS`` trials of the reported compare run, on the readable code."""
+    return _readable_compare(HEAD_TRIALS)
+
+
+@pytest.fixture(scope="module")
+def comparison_compiled_head():
+    """The same trials on the default engine."""
+    return run_compare(trials=HEAD_TRIALS, seed=0)
 
 
 def test_table1_is_pinned(table1):
@@ -148,6 +174,37 @@ def test_table1_is_pinned(table1):
     _assert_same_trials(_jsonish(table1.conditions), pinned["conditions"])
 
 
+def _compiled_agrees(comparison, head=None):
+    pinned = json.loads((DATA / "compare_seed0.json").read_text())
+    for name in pinned["estimators"]:
+        got_conditions = _jsonish(comparison.estimators[name]["conditions"])
+        for got, want in zip(_per_trial(got_conditions), _per_trial(pinned["estimators"][name]["conditions"]), strict=True):
+            want = want if head is None else want[:head]
+            assert len(got) == len(want)
+            assert [g[3] for g in got] == [p[3] for p in want]
+            rtol = 1e-9 if name != "kalman" else 5e-2
+            _close([g[:2] for g in got], [[np.inf if v is None else v for v in p[:2]] for p in want], rtol)
+
+
+def _readable_is_pinned(comparison, head=None):
+    pinned = json.loads((DATA / "compare_seed0.json").read_text())
+    assert list(comparison.estimators)[: len(pinned["estimators"])] == list(pinned["estimators"])
+    for name in pinned["estimators"]:  # rows added since (the offline optimum) are not pinned here
+        entry = comparison.estimators[name]
+        _assert_same_trials(_jsonish(entry["conditions"]), pinned["estimators"][name]["conditions"], head)
+
+
+def test_compare_head_is_pinned(comparison_head):
+    """The first trials of the reported compare run, readable engine, trial by trial to 1e-9."""
+    _readable_is_pinned(comparison_head, HEAD_TRIALS)
+
+
+def test_compiled_compare_head_agrees_with_the_pin(comparison_compiled_head):
+    """The same trials on the kernels: the same successes, errors as close as in the full run."""
+    _compiled_agrees(comparison_compiled_head, HEAD_TRIALS)
+
+
+@pytest.mark.slow
 def test_compiled_compare_agrees_with_the_pin(comparison_compiled):
     """The kernels' compare run against the readable pin: the same successes, errors close.
 
@@ -158,25 +215,16 @@ def test_compiled_compare_agrees_with_the_pin(comparison_compiled):
     and 1.1e-5 (kernel) (``python benchmarks/kernel_precision.py``). Errors are held to 5 %
     of the pin (measured: 2.7 % on that trial, below 4e-6 on the others).
     """
-    pinned = json.loads((DATA / "compare_seed0.json").read_text())
-    for name in pinned["estimators"]:
-        got_conditions = _jsonish(comparison_compiled.estimators[name]["conditions"])
-        for got, want in zip(_per_trial(got_conditions), _per_trial(pinned["estimators"][name]["conditions"]), strict=True):
-            assert [g[3] for g in got] == [p[3] for p in want]
-            rtol = 1e-9 if name != "kalman" else 5e-2
-            _close([g[:2] for g in got], [[np.inf if v is None else v for v in p[:2]] for p in want], rtol)
+    _compiled_agrees(comparison_compiled)
 
 
+@pytest.mark.slow
 def test_compare_is_pinned(comparison):
     """The reported compare run (seed 0, 15 trials, polynomial backend), trial by trial."""
-    pinned = json.loads((DATA / "compare_seed0.json").read_text())
-    assert list(comparison.estimators)[: len(pinned["estimators"])] == list(pinned["estimators"])
-    for name in pinned["estimators"]:  # rows added since (the offline optimum) are not pinned here
-        entry = comparison.estimators[name]
-        _assert_same_trials(_jsonish(entry["conditions"]), pinned["estimators"][name]["conditions"])
+    _readable_is_pinned(comparison)
 
 
-# ---- the targets the reported runs meet (they were the slow tier; they fit the default run now) ----
+# ---- the targets the reported runs meet (Table 1 in the default run; the compare run's are slow) ----
 
 
 def test_table1_within_the_papers_bands(table1):
@@ -191,6 +239,7 @@ def test_table1_within_the_papers_bands(table1):
     assert by["sign"]["successes"] >= 13
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("run", ["comparison", "comparison_compiled"])
 def test_kalman_targets(run, request):
     """The Kalman estimator's defaults (self-tuned noise) on the reported run.
