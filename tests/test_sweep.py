@@ -87,7 +87,7 @@ def test_any_factory_domains_and_seeds():
     c = final[final["configuration"] == "class"]["sensor_error"].to_numpy()
     assert np.array_equal(a, b, equal_nan=True) and np.array_equal(a, c, equal_nan=True)
     # domain default duration
-    assert Sweep([("c", CubicClassic)], ["aibo"], seeds=1)._tasks[0].duration == 150.0
+    assert next(Sweep([("c", CubicClassic)], ["aibo"], seeds=1).tasks()).duration == 150.0
 
 
 def test_bad_factories_fail_before_any_trial():
