@@ -16,8 +16,12 @@ simulated logs, ``state`` (any order), then one line per event::
 
 An empty cell is an absent value: no new command (the previous one is still
 held), no reading. Times are seconds and must not decrease. Header names are
-matched after trimming spaces and ignoring case (``T,Command,Observation`` is
-a log).
+matched after trimming spaces and ignoring ASCII case (``T,Command,Observation``
+is a log; only the letters A-Z are folded, so ``ſtate`` is not ``state``).
+
+Only a regular file is read (a FIFO, a device such as ``/dev/urandom`` or a
+folder is refused before any byte is read), of at most ``MAX_BYTES`` (256 MiB,
+about ten million events; ``read_log(path, max_bytes=...)`` to raise it).
 
 The file is UTF-8 (ASCII is UTF-8); a byte-order mark at its start is
 skipped. Lines may end in LF, CRLF or CR; blank lines are skipped. Cells may
@@ -31,7 +35,10 @@ and tabs around it are trimmed; anything else is refused: non-ASCII digits
 (``１５０``, ``٣١``, which ``float()`` would read: in a data file they are a
 sign of corruption or of a locale tool), the digit separator ``_``, a
 decimal comma, other whitespace, and ``nan`` and ``inf`` (leave a cell empty
-for an absent value). A bad file raises :class:`LogFormatError` naming its
+for an absent value). A number that underflows to zero (``1e-400``) is
+refused, as one that overflows to infinity is; so is any value beyond
+``±MAX_MAGNITUDE`` (1e100): the estimators square and sum the values, which
+must stay far inside a float's range (rescale such a column). A bad file raises :class:`LogFormatError` naming its
 line and, for a cell, the column.
 
 A file whose last line has no line ending is read with a
@@ -60,7 +67,9 @@ import codecs
 import csv
 import io
 import math
+import os
 import re
+import stat
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -69,7 +78,23 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["Log", "Events", "LogFormatError", "LogFormatWarning", "read_log", "parse_column_mapping"]
+__all__ = ["Log", "Events", "LogFormatError", "LogFormatWarning", "read_log", "parse_column_mapping", "MAX_BYTES",
+           "MAX_MAGNITUDE"]
+
+#: The largest file :func:`read_log` reads by default (bytes): 256 MiB, about ten million events.
+MAX_BYTES = 256 * 1024 * 1024
+
+#: The largest magnitude of a time, command, reading or state: the estimators square and sum these,
+#: so they must stay far inside a float's range (about 1.8e308).
+MAX_MAGNITUDE = 1e100
+
+_ASCII_LOWER = str.maketrans("ABCDEFGHIJKLMNOPQRSTUVWXYZ", "abcdefghijklmnopqrstuvwxyz")
+
+
+def _fold(name: str) -> str:
+    """``name`` with the ASCII letters A-Z lowered and nothing else changed (no Unicode case folding:
+    ``"ſtate"`` stays itself, where ``casefold`` makes it ``"state"``)."""
+    return name.translate(_ASCII_LOWER)
 
 COLUMNS = ("t", "command", "observation", "state")
 REQUIRED = ("t", "command", "observation")
@@ -243,7 +268,7 @@ class Log:
             raise ValueError(f"columns= has unknown key(s) {unknown}; the keys are {list(COLUMNS)}")
         header = [str(mapping.get(name, name)).strip() for name in columns_out]
         # read_log matches names ignoring case and reads the header as CSV: refuse what would not read back.
-        if len({h.casefold() for h in header}) != len(header) or any(
+        if len({_fold(h) for h in header}) != len(header) or any(
             not h or h.startswith('"') or any(c in h for c in ",\r\n") for h in header
         ):
             raise ValueError(
@@ -276,6 +301,11 @@ def validate_events(t, command, observation, state=None, line_of=None, path=None
     if bad.size:
         i = int(bad[0])
         raise error(f"time must be finite, got {float(t[i])!r} at event {i}", i, "t")
+    huge = np.flatnonzero(np.abs(t) > MAX_MAGNITUDE)
+    if huge.size:
+        i = int(huge[0])
+        raise error(f"time {float(t[i])!r} s at event {i} is beyond ±{MAX_MAGNITUDE:g} s: shift the times"
+                    " (start the log near 0)", i, "t")
     back = np.flatnonzero(np.diff(t) < 0)
     if back.size:
         i = int(back[0]) + 1
@@ -291,6 +321,12 @@ def validate_events(t, command, observation, state=None, line_of=None, path=None
         if inf.size:
             i = int(inf[0])
             raise error(f"{name} is infinite at event {i}", i, name)
+        with np.errstate(invalid="ignore"):
+            huge = np.flatnonzero(np.abs(array) > MAX_MAGNITUDE)  # NaN compares False
+        if huge.size:
+            i = int(huge[0])
+            raise error(f"{name} {float(array[i])!r} at event {i} is beyond ±{MAX_MAGNITUDE:g}: the estimators"
+                        " square and sum the values, so rescale the column (other units)", i, name)
     if np.isnan(command).all():
         raise error("the log has no command at all")
     if np.isnan(observation).all():
@@ -332,6 +368,8 @@ def _parse_cell(
         value = float(text)
         if math.isinf(value):
             raise error(f"{cell} is too large for a float (it reads as infinity)")
+        if value == 0.0 and re.search(r"[1-9]", re.split(r"[eE]", text)[0]):
+            raise error(f"{cell} is too small for a float (it reads as zero)")
         return value
     if not text.isascii():
         char = next(c for c in text if not c.isascii())
@@ -428,8 +466,8 @@ def _check_mapping(columns, path) -> dict[str, str]:
         mapping[key] = column.strip()
     seen: dict[str, tuple[str, str]] = {}  # file name ignoring case -> (key, file name)
     for key, column in mapping.items():
-        if column.casefold() in seen:
-            other_key, other_column = seen[column.casefold()]
+        if _fold(column) in seen:
+            other_key, other_column = seen[_fold(column)]
             case = ""
             if other_column != column:
                 case = f" (as {other_column!r} and {column!r}: names are matched ignoring case)"
@@ -438,7 +476,7 @@ def _check_mapping(columns, path) -> dict[str, str]:
                 None,
                 path,
             )
-        seen[column.casefold()] = (key, column)
+        seen[_fold(column)] = (key, column)
     missing = [name for name in REQUIRED if name not in mapping]
     if missing:
         raise LogFormatError(
@@ -518,7 +556,45 @@ def _same_names(header: list[str], indices: list[int]) -> str:
     return f"{names}" + (" (names are matched ignoring case)" if len(names) > 1 else "")
 
 
-def read_log(path, columns: Mapping[str, str] | None = None) -> Log:
+def _kind(mode: int) -> str:
+    if stat.S_ISDIR(mode):
+        return "a folder"
+    if stat.S_ISFIFO(mode):
+        return "a FIFO"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    return "a special file"
+
+
+def _read_bytes(path: Path, max_bytes: int) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes``; a FIFO, a device or a folder is refused unread."""
+    if isinstance(max_bytes, bool) or not isinstance(max_bytes, (int, np.integer)) or max_bytes < 0:
+        raise TypeError(f"max_bytes must be a non-negative integer, got {max_bytes!r}")
+    # O_NONBLOCK: opening a FIFO with no writer does not wait; a regular file reads as usual
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise LogFormatError(f"{_kind(info.st_mode)}, not a regular file: a log is read from a file", None, path)
+        if info.st_size > max_bytes:
+            raise LogFormatError(
+                f"the file has {info.st_size} bytes, more than the {max_bytes} read_log reads"
+                " (read_log(path, max_bytes=...) to raise the limit)", None, path)
+        chunks, size = [], 0
+        while size <= max_bytes:
+            chunk = os.read(fd, min(1 << 24, max_bytes + 1 - size))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    finally:
+        os.close(fd)
+    if size > max_bytes:  # it grew while being read
+        raise LogFormatError(f"the file has more than the {max_bytes} bytes read_log reads", None, path)
+    return b"".join(chunks)
+
+
+def read_log(path, columns: Mapping[str, str] | None = None, max_bytes: int | None = None) -> Log:
     """Read a log from a CSV file (see the module docstring for the format).
 
     Parameters
@@ -532,7 +608,9 @@ def read_log(path, columns: Mapping[str, str] | None = None) -> Log:
         ``t``, ``command``, ``observation`` and optionally ``state`` (and
         unnamed columns whose cells are all empty). With or without a
         mapping, header names (and the mapping's file names) are matched
-        after trimming spaces and ignoring case.
+        after trimming spaces and ignoring ASCII case.
+    max_bytes : int, optional
+        The largest file read; default ``MAX_BYTES`` (256 MiB).
 
     Returns
     -------
@@ -554,7 +632,9 @@ def read_log(path, columns: Mapping[str, str] | None = None) -> Log:
         to the same file column, a mapping that leaves out ``t``, ``command``
         or ``observation``, or a mapped column absent from the header (the
         header's columns are listed) or matched by two header names that
-        differ only in case. Nothing is returned for a bad file.
+        differ only in case. A path that is not a regular file (a FIFO, a
+        device, a folder) or a file larger than ``max_bytes``. Nothing is
+        returned for a bad file.
     TypeError
         If ``columns`` is not a mapping of names to strings.
     OSError
@@ -574,7 +654,7 @@ def read_log(path, columns: Mapping[str, str] | None = None) -> Log:
     """
     path = Path(path)
     mapping = None if columns is None else _check_mapping(columns, path)
-    text = _decode(path.read_bytes(), path)
+    text = _decode(_read_bytes(path, MAX_BYTES if max_bytes is None else max_bytes), path)
     records = _records(text, path)
     header = None
     for header_line, row in records:
@@ -583,7 +663,7 @@ def read_log(path, columns: Mapping[str, str] | None = None) -> Log:
             break
     if header is None:
         raise LogFormatError("the file is empty", None, path)
-    folded = [name.casefold() for name in header]
+    folded = [_fold(name) for name in header]
     unnamed: list[int] = []  # columns without a name: each cell must be empty
     if mapping is None:
         unknown = [name for name, low in zip(header, folded) if name and low not in COLUMNS]
@@ -605,7 +685,7 @@ def read_log(path, columns: Mapping[str, str] | None = None) -> Log:
         used = [(low, i, "") for i, low in enumerate(folded) if low]
     else:
         matches = {
-            key: [i for i, low in enumerate(folded) if low == column.casefold()] for key, column in mapping.items()
+            key: [i for i, low in enumerate(folded) if low == _fold(column)] for key, column in mapping.items()
         }
         absent = [mapping[key] for key, found in matches.items() if not found]
         if absent:

@@ -1,5 +1,6 @@
 import csv
 import math
+import re
 import warnings
 from pathlib import Path
 
@@ -768,3 +769,85 @@ def test_to_csv_writes_utf8_and_refuses_names_read_log_would_not_read_back(tmp_p
     for bad in ({"command": "T"}, {"command": "a\nb"}, {"command": '"q"'}):
         with pytest.raises(ValueError, match="distinct"):
             log.to_csv(tmp_path / "x.csv", columns=bad)
+
+
+# --- what is read at all: regular files, a size limit, ASCII names, the float range ------------------
+def test_only_regular_files_are_read(tmp_path):
+    """A FIFO would block forever and /dev/urandom read until memory runs out: both refused unread."""
+    import os
+    import time
+
+    from asami_prob.log import LogFormatError
+
+    fifo = tmp_path / "log.csv"
+    os.mkfifo(fifo)
+    start = time.perf_counter()
+    with pytest.raises(LogFormatError, match="a FIFO, not a regular file"):
+        read_log(fifo)
+    with pytest.raises(LogFormatError, match="a device, not a regular file"):
+        read_log("/dev/urandom")
+    with pytest.raises(LogFormatError, match="a folder, not a regular file"):
+        read_log(tmp_path)
+    assert time.perf_counter() - start < 5.0
+
+
+def test_the_size_limit(tmp_path):
+    from asami_prob.log import MAX_BYTES, LogFormatError
+
+    path = tmp_path / "log.csv"
+    path.write_text("t,command,observation\n0,1,2\n")
+    assert MAX_BYTES == 256 * 1024 * 1024
+    assert len(read_log(path, max_bytes=28)) == 1
+    with pytest.raises(LogFormatError, match="more than the 27 read_log reads"):
+        read_log(path, max_bytes=27)
+    with pytest.raises(TypeError, match="max_bytes"):
+        read_log(path, max_bytes=-1)
+
+
+@pytest.mark.parametrize("header", ["t,command,\u017ftate,observation", "t,command,ob\u017fervation",
+                                    "\u212a,command,observation"])
+def test_header_names_are_matched_in_ascii_only(tmp_path, header):
+    """casefold() makes 'ſ' (U+017F) an 's' and the Kelvin sign a 'k': a header with them is not a log's."""
+    from asami_prob.log import LogFormatError
+
+    path = tmp_path / "log.csv"
+    path.write_text(header + "\n" + "0,1,2" + ",3" * (header.count(",") - 2) + "\n", encoding="utf-8")
+    with pytest.raises(LogFormatError, match="unknown column|missing column"):
+        read_log(path)
+    # ASCII case is still folded
+    path.write_text("T,Command,OBSERVATION\n0,1,2\n")
+    assert len(read_log(path)) == 1
+
+
+@pytest.mark.parametrize(
+    "row, message",
+    [
+        ("0,1e-400,2", "command cell '1e-400' is too small for a float (it reads as zero)"),
+        ("0,1,-0.00001e-330", "too small for a float"),
+        ("0,1,1e299", "observation 1e+299 at event 0 is beyond ±1e+100"),
+        ("0,1e300,2", "command 1e+300 at event 0 is beyond ±1e+100"),
+        ("1.7e308,1,2", "time -1.7e+308 s at event 0 is beyond ±1e+100 s"),
+    ],
+)
+def test_the_float_range_is_refused_clearly(tmp_path, row, message):
+    """Underflow to zero is reported as overflow is; values the estimators' sums of squares cannot hold are refused
+    (no numpy warning escapes: the test run turns RuntimeWarning into an error)."""
+    from asami_prob.log import LogFormatError
+
+    path = tmp_path / "log.csv"
+    path.write_text("t,command,observation\n-1.7e308,1,2\n" if row.startswith("1.7") else "t,command,observation\n")
+    with path.open("a") as handle:
+        handle.write(row + "\n")
+    with pytest.raises(LogFormatError, match=re.escape(message)):
+        read_log(path)
+    for zero in ("0", "0e-400", "-0.0", "0.000e5"):
+        path.write_text(f"t,command,observation\n0,{zero},1\n")
+        assert read_log(path).command[0] == 0.0
+
+
+def test_the_magnitude_limit_holds_for_arrays_too():
+    from asami_prob.log import MAX_MAGNITUDE, LogFormatError
+
+    Log([0.0, 1.0], [MAX_MAGNITUDE, np.nan], [-MAX_MAGNITUDE, 1.0])
+    with pytest.raises(LogFormatError, match="observation .* is beyond"):
+        Log([0.0, 1.0], [1.0, np.nan], [1.0, 1e299])

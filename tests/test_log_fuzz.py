@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from asami_prob import Log, LogFormatError, read_log
-from asami_prob.log import LogFormatWarning
+from asami_prob.log import MAX_MAGNITUDE, LogFormatWarning, _fold
 
 # --- the valid log every mutant starts from ------------------------------------------------
 
@@ -345,7 +345,8 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import assume, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-finite = st.floats(allow_nan=False, allow_infinity=False)
+# every finite value a log may hold (beyond MAX_MAGNITUDE a value is refused: test_log.py)
+finite = st.floats(min_value=-MAX_MAGNITUDE, max_value=MAX_MAGNITUDE, allow_nan=False)
 maybe = st.one_of(st.just(math.nan), finite)
 column_name = st.text(
     st.characters(codec="utf-8", exclude_characters=",\r\n\ufeff", exclude_categories=("Cs",)),
@@ -373,8 +374,8 @@ def test_to_csv_then_read_log_is_bit_exact(tmp_path_factory, log, names):
     columns = None
     if names is not None:
         columns = dict(zip(NAMES[: 3 + log.has_state], names))
-        # Names that differ only in case or surrounding spaces are one column to the reader.
-        assume(len({name.strip().casefold() for name in columns.values()}) == len(columns))
+        # Names that differ only in ASCII case or surrounding spaces are one column to the reader.
+        assume(len({_fold(name.strip()) for name in columns.values()}) == len(columns))
     log.to_csv(path, columns=columns)
     with warnings.catch_warnings():
         warnings.simplefilter("error", LogFormatWarning)  # to_csv ends the file with a line ending
