@@ -22,8 +22,14 @@ sweep CONFIG.toml --store results.sqlite [--executor serial|process|dask] [--sch
 from __future__ import annotations
 
 import argparse
+import math
+import os
+import signal
+import sqlite3
 import sys
+import warnings
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 from .evaluation import PAPER_CALIBRATION, calibration_figures
 from .sims import DOMAINS, get_domain
@@ -31,18 +37,67 @@ from .sims import DOMAINS, get_domain
 __all__ = ["main"]
 
 
-def _positive_float(text: str) -> float:
-    value = float(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+#: The longest simulated log (seconds): a day; beyond it the arrays run to gigabytes.
+MAX_DURATION = 86400.0
+
+#: The most trials per condition of table1, compare and domains, and the most worker processes.
+MAX_TRIALS = 10_000
+MAX_JOBS = 256
+
+#: The largest seed (numpy's SeedSequence takes any non-negative integer; this keeps them readable).
+MAX_SEED = 2**63 - 1
+
+
+def _positive_float(text: str, limit: float = math.inf) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    if value > limit:
+        raise argparse.ArgumentTypeError(f"must be at most {limit:g}, got {text}")
+    return value
+
+
+def _duration(text: str) -> float:
+    return _positive_float(text, MAX_DURATION)
+
+
+def _int(text: str, low: int, high: int) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if not low <= value <= high:
+        raise argparse.ArgumentTypeError(f"must lie in {low}..{high}, got {text}")
     return value
 
 
 def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
-    return value
+    return _int(text, 1, MAX_TRIALS)
+
+
+def _jobs(text: str) -> int:
+    return _int(text, 1, MAX_JOBS)
+
+
+def _seed(text: str) -> int:
+    try:
+        return _int(text, 0, MAX_SEED)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer below 2**63, got {text!r}") from None
+
+
+def _basis(text: str):
+    """A basis from its command-line form (:func:`parse_basis`), of at most ``MAX_BASIS_SIZE`` features."""
+    from .experiments.sweep_config import MAX_BASIS_SIZE
+
+    basis = parse_basis(text)
+    size = max(int(getattr(basis, "n_features", 0) or 0), int(getattr(basis, "max_degree", 0) or 0))
+    if size > MAX_BASIS_SIZE:
+        raise argparse.ArgumentTypeError(f"{text!r} has {size} features, more than the {MAX_BASIS_SIZE} allowed")
+    return basis
 
 
 def _simulate(args) -> int:
@@ -105,6 +160,11 @@ def _table1(args) -> int:
     return _report(args, format_table1(table), lambda path: to_json(table, path))
 
 
+def _ignore_interrupt() -> None:
+    """In a worker process: Ctrl-C is the parent's to report (once, without a traceback per worker)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _executor_map(jobs: int):
     """A ``map`` over ``jobs`` worker processes (the builtin map for 1), as a context manager."""
     from contextlib import contextmanager
@@ -114,7 +174,7 @@ def _executor_map(jobs: int):
         if jobs <= 1:
             yield map
             return
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
+        with ProcessPoolExecutor(max_workers=jobs, initializer=_ignore_interrupt) as pool:
             yield lambda f, xs: pool.map(f, xs, chunksize=1)
 
     return context()
@@ -145,29 +205,112 @@ def _domains(args) -> int:
 def _sweep(args) -> int:
     from .experiments.sweep import format_summary, load_config, summarise_sweep
 
+    _check_store(args.store)
     sweep = load_config(args.config)
-    if args.executor == "dask" or args.scheduler:
-        from distributed import Client, LocalCluster
 
-        if args.scheduler:
-            with Client(args.scheduler) as client:
-                frame = sweep.run(store=args.store, executor=client, progress=True)
+    def on_start(done: int, to_run: int) -> None:
+        if done:
+            print(f"resumed: {done} done, {to_run} to run", file=sys.stderr)
+
+    run = dict(store=args.store, progress=True, on_start=on_start)
+    try:
+        if args.executor == "dask" or args.scheduler:
+            from distributed import Client, LocalCluster
+
+            if args.scheduler:
+                with Client(args.scheduler) as client:
+                    frame = sweep.run(executor=client, **run)
+            else:
+                with LocalCluster(n_workers=args.jobs, threads_per_worker=1) as cluster, Client(cluster) as client:
+                    frame = sweep.run(executor=client, **run)
+        elif args.executor == "process" and args.jobs > 1:
+            with ProcessPoolExecutor(max_workers=args.jobs, initializer=_ignore_interrupt) as pool:
+                frame = sweep.run(executor=pool, **run)
         else:
-            with LocalCluster(n_workers=args.jobs, threads_per_worker=1) as cluster, Client(cluster) as client:
-                frame = sweep.run(store=args.store, executor=client, progress=True)
-    elif args.executor == "process" and args.jobs > 1:
-        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            frame = sweep.run(store=args.store, executor=pool, progress=True)
-    else:
-        frame = sweep.run(store=args.store, progress=True)
+            frame = sweep.run(**run)
+    except KeyboardInterrupt:
+        saved = _saved(sweep, args.store)
+        print(f"asami-prob sweep: interrupted: {saved} trial{'s' if saved != 1 else ''} saved in {args.store}; "
+              "rerun the same command to resume", file=sys.stderr)
+        return 130
     print(format_summary(summarise_sweep(frame, threshold=args.threshold)))
     print(
         f"{sweep.n_trials} trials in {args.store}; diverged: final models failing the success criteria "
         f"(Wilson 95 % interval); converged: sensor error within {args.threshold:g} x floor from a snapshot on "
         f"(median and quartiles over the converged trials); S, A x floor: mean final error ratios of the "
-        f"successful trials"
+        f"successful trials; n/a: no successful or converged trial"
     )
     return 0
+
+
+def _saved(sweep, path) -> int:
+    """How many of the sweep's trials the store holds (counted there: exact whenever the interrupt came)."""
+    from .experiments.store import ResultStore
+
+    try:
+        with ResultStore(path) as store:
+            stored = store.finished_keys()
+        return sum(1 for key in sweep.keys() if key in stored)
+    except (sqlite3.Error, OSError):
+        return sweep.last_run.saved
+
+
+def _check_store(path) -> None:
+    """The results store opens (or can be made) here: before the sweep file is read or any trial run."""
+    from .experiments.store import ResultStore
+
+    place = Path(path)
+    if place.exists() or place.is_symlink():
+        if not place.is_file():
+            raise ValueError(f"--store {path}: not a file")
+    else:
+        ancestor = place.parent
+        while not ancestor.exists() and ancestor != ancestor.parent:
+            ancestor = ancestor.parent
+        if not ancestor.is_dir() or not os.access(ancestor, os.W_OK | os.X_OK):
+            raise ValueError(f"--store {path}: cannot create it: the folder {ancestor} is not writable")
+        return
+    ResultStore(place).close()  # a corrupt file, another schema, a read-only place: refused here
+
+
+def _check_output(path, flag: str, formats=None) -> None:
+    """An output file can be written at ``path``: its folder exists and is writable, it is no folder,
+    and (``formats``) its suffix is one of them. Checked before any work."""
+    if path is None:
+        return
+    place = Path(path)
+    if place.is_dir():
+        raise ValueError(f"{flag} {path}: is a folder; give a file name")
+    folder = place.parent
+    if not folder.exists():
+        raise ValueError(f"{flag} {path}: the folder {folder} does not exist")
+    if not folder.is_dir():
+        raise ValueError(f"{flag} {path}: {folder} is not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ValueError(f"{flag} {path}: the folder {folder} is not writable")
+    if place.exists() and not os.access(place, os.W_OK):
+        raise ValueError(f"{flag} {path}: the file is not writable")
+    if formats is not None:
+        suffix = place.suffix.lstrip(".").lower()
+        if suffix not in formats:
+            raise ValueError(f"{flag} {path}: unknown image format {suffix!r}; use one of {', '.join(sorted(formats))}")
+
+
+def _plot_formats() -> set:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    return set(FigureCanvasAgg(Figure()).get_supported_filetypes())
+
+
+def _check_outputs(args) -> None:
+    """Every output path of the command, checked before it starts."""
+    if args.command == "sweep":
+        return  # the store is checked by _sweep (it may be created with its folders)
+    _check_output(getattr(args, "out", None), "--out")
+    _check_output(getattr(args, "json", None), "--json")
+    if getattr(args, "plot", None) is not None:
+        _check_output(args.plot, "--plot", _plot_formats())
 
 
 def parse_basis(text: str):
@@ -283,10 +426,10 @@ def _fit(args) -> int:
 
 def _protocol_arguments(p, trials_help: str) -> None:
     """The arguments every fixed protocol takes (table1, compare, domains)."""
-    p.add_argument("--trials", type=_positive_int, default=15, help=trials_help)
-    p.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
+    p.add_argument("--trials", type=_positive_int, default=15, help=trials_help + f", at most {MAX_TRIALS}")
+    p.add_argument("--seed", type=_seed, default=0, help="master seed, a non-negative integer (default 0)")
     p.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
-    p.add_argument("--jobs", type=_positive_int, default=1, help="worker processes (default 1)")
+    p.add_argument("--jobs", type=_jobs, default=1, help="worker processes (default 1)")
 
 
 def _report(args, text: str, write=None) -> int:
@@ -297,6 +440,35 @@ def _report(args, text: str, write=None) -> int:
         write(args.json)
         print(f"wrote {args.json}")
     return 0
+
+
+#: Each command's description and example, shown by ``asami-prob COMMAND --help``.
+ABOUT = {
+    "simulate": ("Write a simulated log as CSV (with the true state column, for evaluation). The same domain, "
+                 "duration and seed give the same log, bit for bit.",
+                 "asami-prob simulate aibo --duration 60 --seed 0 --out aibo.csv"),
+    "calibrate": ("Print a simulated domain's calibration figures: for the Aibo beside the paper's measurements, "
+                  "for the others against their own ranges.",
+                  "asami-prob calibrate aibo"),
+    "table1": ("Reproduce the paper's Table 1 with classic ASAMI: three starting action models, identical logs, "
+               "errors as mean ± std over the successful trials.",
+               "asami-prob table1 --trials 5 --jobs 2 --json table1.json"),
+    "compare": ("Classic, Kalman and scalar-fused ASAMI (and the offline batch optimum) on identical logs under "
+                "the Table 1 protocol, for one or several model backends. For your own grid of settings, "
+                "domains and seeds, use sweep.",
+                "asami-prob compare --trials 5 --backend polynomial rbf"),
+    "fit": ("Fit sensor and action models to a CSV log of your own machine: a report with no ground truth in it, "
+            "the models saved as JSON (asami_prob.load_models reads them) and drawn.",
+            "asami-prob fit my_robot.csv --columns t=time,command=pwm,observation=range --out models.json "
+            "--plot models.png"),
+    "domains": ("Every estimator, with and without the drift option, on every simulated domain, with and without "
+                "state-dependent rates.",
+                "asami-prob domains --trials 3 --jobs 2"),
+    "sweep": ("Run configurations x domains x seeds from a TOML file (its keys: docs/sweep_file.md), each trial "
+              "stored in an SQLite file as it finishes; rerun the same command to resume; Ctrl-C keeps what is "
+              "done. Prints success rates with 95 % intervals and convergence times.",
+              "asami-prob sweep benchmarks/sweep_example.toml --store results.sqlite --executor process --jobs 2"),
+}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -311,15 +483,18 @@ def build_parser() -> argparse.ArgumentParser:
         prog="asami-prob",
         description="ASAMI: a machine learns its sensor and actuator models from each other.",
     )
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("simulate", help="write a simulated log as CSV")
     p.add_argument("domain", choices=sorted(DOMAINS))
     p.add_argument(
-        "--duration", type=_positive_float, default=None,
-        help="seconds (default: the domain's trial length: aibo 150, temperature 1800, throttle 150)",
+        "--duration", type=_duration, default=None,
+        help="seconds, at most a day (default: the domain's trial length: aibo 150, temperature 1800, throttle 150)",
     )
-    p.add_argument("--seed", type=int, required=True, help="random seed (same seed, same log)")
+    p.add_argument("--seed", type=_seed, required=True, help="random seed, a non-negative integer (same seed, same log)")
     p.add_argument("--out", required=True, help="CSV path to write")
     p.set_defaults(run=_simulate)
 
@@ -351,9 +526,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--estimator", choices=["classic", "kalman", "batch"], default="kalman",
                    help="default kalman; batch: the offline optimum (BatchASAMI)")
-    p.add_argument("--sensor", type=parse_basis, default="poly:3", help="sensor basis: poly:D, auto[:D], rbf:N (default poly:3)")
-    p.add_argument("--action", type=parse_basis, default="poly:4", help="action basis (default poly:4)")
-    p.add_argument("--drift", type=parse_basis, default=None, help="a drift basis, e.g. poly:1 (default none)")
+    p.add_argument("--sensor", type=_basis, default="poly:3", help="sensor basis: poly:D, auto[:D], rbf:N (default poly:3)")
+    p.add_argument("--action", type=_basis, default="poly:4", help="action basis (default poly:4)")
+    p.add_argument("--drift", type=_basis, default=None, help="a drift basis, e.g. poly:1 (default none)")
     p.add_argument(
         "--units", type=_units, default=None, metavar="R1:S1,R2:S2",
         help="two readings at known states, to give the models your units",
@@ -367,24 +542,64 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_domains)
 
     p = sub.add_parser("sweep", help="configurations x domains x seeds into a resumable SQLite store")
-    p.add_argument("config", metavar="CONFIG.toml", help="the sweep (see asami_prob/experiments/sweep.py)")
+    p.add_argument("config", metavar="CONFIG.toml", help="the sweep file (its keys: docs/sweep_file.md)")
     p.add_argument("--store", required=True, metavar="results.sqlite", help="results file (finished trials are skipped)")
     p.add_argument("--executor", choices=["serial", "process", "dask"], default="serial", help="default serial")
     p.add_argument("--scheduler", metavar="ADDRESS", default=None, help="a dask scheduler address (implies dask)")
-    p.add_argument("--jobs", type=_positive_int, default=1, help="worker processes (process, local dask; default 1)")
+    p.add_argument("--jobs", type=_jobs, default=1, help="worker processes (process, local dask; default 1)")
     p.add_argument("--threshold", type=_positive_float, default=2.0, help="convergence: sensor error within this x floor (default 2)")
     p.set_defaults(run=_sweep)
+    for command, sub_parser in sub.choices.items():
+        if command in ABOUT:
+            sub_parser.description, example = ABOUT[command]
+            sub_parser.epilog = "example:\n  " + example
+            sub_parser.formatter_class = argparse.RawDescriptionHelpFormatter
     return parser
 
 
+def _one_line(text) -> str:
+    return " ".join(str(text).split())
+
+
 def main(argv=None) -> int:
+    """Run ``asami-prob`` with ``argv``; the exit status.
+
+    Every failure is one line on stderr (``asami-prob COMMAND: error: ...``) and a non-zero status: 2
+    for a bad input (arguments, files, stores, values), 130 for Ctrl-C, 1 for an internal error (set
+    ``ASAMI_PROB_TRACEBACK=1`` to see its traceback). Warnings are one line each too.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        return args.run(args)
-    except (ValueError, OSError) as exc:
-        print(f"asami-prob {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+    name = f"asami-prob {args.command}"
+
+    def fail(message, status: int = 2) -> int:
+        print(f"{name}: error: {_one_line(message)}", file=sys.stderr)
+        return status
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"{name}: warning: {_one_line(message)}", file=sys.stderr if file is None else file)
+
+    with warnings.catch_warnings():
+        warnings.showwarning = show
+        try:
+            _check_outputs(args)
+            return args.run(args)
+        except KeyboardInterrupt:
+            print(f"{name}: interrupted", file=sys.stderr)
+            return 130
+        except sqlite3.Error as exc:  # a store's own errors name the file (StoreError); others say SQLite
+            return fail(exc if type(exc).__name__ == "StoreError" else f"the results store: SQLite: {exc}")
+        except RecursionError:
+            return fail("an input is nested too deeply to read")
+        except MemoryError:
+            return fail("out of memory: is an input (a size, a duration, a basis) too large?")
+        except (ValueError, OSError) as exc:
+            return fail(exc)
+        except Exception as exc:
+            if os.environ.get("ASAMI_PROB_TRACEBACK"):
+                raise
+            return fail(f"internal error (please report it; ASAMI_PROB_TRACEBACK=1 shows where): "
+                        f"{type(exc).__name__}: {exc}", 1)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -35,6 +35,7 @@ from ..models.bases import RBF, Polynomial
 from ..models.selection import AutoPolynomial
 from ..sims.aibo import Aibo
 from .protocol import Condition, build_estimator, condition_summary, run_protocol, write_json
+from .trials import MISSING, format_number
 
 __all__ = [
     "BACKENDS",
@@ -144,29 +145,50 @@ def format_compare(comparison: Comparison) -> str:
         f"{'estimator':<14}{'A0':<16}{'time':>5}  {'sensor (' + us + ')':<16}{'action (' + ua + ')':<16}"
         f"{'success':<9}{'scale consist.':<16}{'x floor (S, A)':<16}{'S at 60 s (x floor)'}",
     ]
+    merged_any = False
     for name, entry in comparison.estimators.items():
+        rows = []  # (label, duration, the rest of the row)
         for c in entry["conditions"]:
             ratio = (
                 f"{c['sensor_ratio_to_floor'].mean:.2f}, {c['action_ratio_to_floor'].mean:.2f}"
                 if c["successes"]
-                else "n/a"
+                else MISSING
             )
             s60 = _curve_at(c["curve"], "sensor_error", 60.0)
-            lines.append(
-                f"{name:<14}{c['label']:<16}{c['duration']:>4.0f}s  {format(c['sensor_error']):<16}"
+            at60 = f"{format_number(s60)} ({format_number(s60 / fs, '.2f')})" if math.isfinite(s60) else MISSING
+            rest = (
+                f"{format(c['sensor_error']):<16}"
                 f"{format(c['action_error']):<16}{str(c['successes']) + '/' + str(c['trials']):<9}"
-                f"{format(c['scale_consistency'], '.2f'):<16}{ratio:<16}"
-                f"{s60:.1f} ({s60 / fs:.2f})"
+                f"{format(c['scale_consistency'], '.2f'):<16}{ratio:<16}{at60}"
             )
+            rows.append((c["label"], c["duration"], rest))
+        # rows that say the same thing (an estimator that does not use A0, as the batch optimum) once
+        groups: list = []
+        for label, duration, rest in rows:
+            same = next((g for g in groups if g[1] == duration and g[2] == rest), None)
+            if same is None:
+                groups.append([[label], duration, rest])
+            else:
+                same[0].append(label)
+        for labels, duration, rest in groups:
+            merged_any |= len(labels) > 1
+            label = labels[0] if len(labels) == 1 else "any A0 *"
+            lines.append(f"{name:<14}{label:<16}{duration:>4.0f}s  {rest}")
     lines += ["", "learning curves, A0(c) = c (mean over successful trials): sensor / action error"]
     grid = np.arange(10.0, 151.0, 10.0)
     lines.append(f"{'t (s)':<14}" + "".join(f"{t:>11.0f}" for t in grid))
     for name, entry in comparison.estimators.items():
         curve = entry["conditions"][0]["curve"]
-        lines.append(f"{name:<14}" + "".join(f"{_curve_at(curve, 'sensor_error', t):>11.1f}" for t in grid))
-        lines.append(f"{'':<14}" + "".join(f"{_curve_at(curve, 'action_error', t):>11.1f}" for t in grid))
+        lines.append(f"{name:<14}" + "".join(f"{format_number(_curve_at(curve, 'sensor_error', t)):>11}"
+                                             for t in grid))
+        lines.append(f"{'':<14}" + "".join(f"{format_number(_curve_at(curve, 'action_error', t)):>11}"
+                                           for t in grid))
     lines.append("")
-    lines.append("errors: mean ± sample std over the successful trials; scale consistency: | |k|/|b| - 1 |")
+    lines.append("errors: mean ± sample std over the successful trials; scale consistency: | |k|/|b| - 1 |; "
+                 f"{MISSING}: no successful trial (or, for a spread, only one)")
+    if merged_any:
+        lines.append("* any A0: the rows of these starting models were identical to the printed digits (the "
+                     "estimator does not use A0, or its effect is smaller than that), so they are shown once")
     return "\n".join(lines)
 
 
@@ -191,8 +213,9 @@ def format_backend_table(comparisons: list[Comparison], condition: int = 0) -> s
             rs = c["sensor_ratio_to_floor"].mean if c["successes"] else math.nan
             ra = c["action_ratio_to_floor"].mean if c["successes"] else math.nan
             lines.append(
-                f"{name:<14}{comparison.protocol['backend']:<12}{format(c['sensor_error']):<16}{fs:>7.1f}{rs:>6.2f}  "
-                f"{format(c['action_error']):<16}{fa:>7.1f}{ra:>6.2f}  {c['successes']}/{c['trials']}"
+                f"{name:<14}{comparison.protocol['backend']:<12}{format(c['sensor_error']):<16}{fs:>7.1f}"
+                f"{format_number(rs, '.2f'):>6}  "
+                f"{format(c['action_error']):<16}{fa:>7.1f}{format_number(ra, '.2f'):>6}  {c['successes']}/{c['trials']}"
             )
     return "\n".join(lines)
 

@@ -38,7 +38,7 @@ from ..evaluation import drift_time_constant, floors
 from ..models.bases import Polynomial
 from ..sims import Aibo, Temperature, Throttle
 from .protocol import Fresh, build_estimator, write_json
-from .trials import TrialSpec, batches, run_batch, summarise, trial_seeds
+from .trials import MISSING, TrialSpec, batches, format_number, run_batch, summarise, trial_seeds
 
 __all__ = ["DOMAIN_SETTINGS", "default_domain_estimators", "run_domains", "format_domains", "write_domains_json"]
 
@@ -177,7 +177,7 @@ def _median(values) -> float:
 
 
 def _fmt(summary, spec=".2f") -> str:
-    return "n/a" if summary.n == 0 else f"{summary.mean:{spec}}"
+    return MISSING if summary.n == 0 else format_number(summary.mean, spec)
 
 
 def format_domains(table: DomainsTable) -> str:
@@ -197,8 +197,7 @@ def format_domains(table: DomainsTable) -> str:
             f"{row['domain']:<30}{row['estimator']:<15}{str(row['successes']) + '/' + str(row['trials']):>8}  "
             f"{_fmt(row['sensor_ratio_to_floor']):>10}{_fmt(row['sensor_percent_of_range']):>10}"
             f"{_fmt(row['action_ratio_to_floor']):>10}{_fmt(row['early_sensor_ratio_to_floor']):>19}"
-            f"{(_fmt(row['nis']) if row['nis'].n else '-'):>6}  "
-            f"{(f'{tau:.0f}' if math.isfinite(tau) else '-'):>16}{(f'{true_tau:.0f}' if math.isfinite(true_tau) else '-'):>7}"
+            f"{_fmt(row['nis']):>6}  {format_number(tau, '.0f'):>16}{format_number(true_tau, '.0f'):>7}"
         )
     lines += ["", "floors (cubic sensor, quartic action):"]
     seen = set()
@@ -213,7 +212,8 @@ def format_domains(table: DomainsTable) -> str:
         "S, A x floor: mean ratio of the final error to the floor over the successful trials; S % range: sensor "
         "error as a percentage of the measured state range; NIS: mean normalised innovation squared over the "
         "second half of each run, averaged over the trials (1 for a consistent filter); tau: median over all "
-        "trials of -1/D' of the learned linear drift (negative: a learned rate growing with the state)"
+        "trials of -1/D' of the learned linear drift (negative: a learned rate growing with the state); "
+        f"{MISSING}: no successful trial, no such figure for the estimator (NIS: a filter's), or no drift model"
     )
     return "\n".join(lines)
 

@@ -33,7 +33,14 @@ import sqlite3
 import time
 from pathlib import Path
 
-__all__ = ["ResultStore", "SCHEMA", "KEY_COLUMNS"]
+__all__ = ["ResultStore", "StoreError", "SCHEMA", "KEY_COLUMNS"]
+
+
+class StoreError(sqlite3.DatabaseError, ValueError):
+    """A results store that cannot be opened or used: not an SQLite file, another schema, a read-only place.
+
+    A ``sqlite3.DatabaseError`` (as before) and a ``ValueError`` (a bad input), its message naming the file.
+    """
 
 #: The columns that identify a trial.
 KEY_COLUMNS = ("configuration", "settings", "domain", "state_dependent", "domain_repr", "seed", "duration")
@@ -143,7 +150,21 @@ class ResultStore:
 
     def __init__(self, path, timeout: float = 60.0):
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise StoreError(f"{self.path}: cannot make its folder: {exc.strerror or exc}") from None
+        if self.path.exists() and not self.path.is_file():
+            raise StoreError(f"{self.path}: not a file")
+        self._db = None
+        try:
+            self._open(timeout)
+        except sqlite3.Error as exc:
+            if self._db is not None:
+                self._db.close()
+            raise StoreError(f"{self.path}: {_explain(exc)}") from None
+
+    def _open(self, timeout: float) -> None:
         # isolation_level=None: autocommit; transactions are explicit (BEGIN IMMEDIATE ... COMMIT)
         self._db = sqlite3.connect(str(self.path), timeout=timeout, isolation_level=None)
         self._db.execute(f"PRAGMA busy_timeout = {int(timeout * 1000)}")
@@ -158,6 +179,15 @@ class ResultStore:
                 if statement.strip():
                     self._db.execute(statement)
             self._db.execute("INSERT OR IGNORE INTO meta (key, value) VALUES ('schema_version', ?)", (SCHEMA_VERSION,))
+        version = self._db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
+        if version is None or version[0] != SCHEMA_VERSION:
+            raise sqlite3.DatabaseError(f"a results store of schema version {version and version[0]!r}; "
+                                        f"this library reads version {SCHEMA_VERSION!r}")
+        for table, needed in (("trials", TRIAL_COLUMNS), ("snapshots", SNAPSHOT_COLUMNS)):
+            have = {row[1] for row in self._db.execute(f"PRAGMA table_info({table})")}
+            missing = [c for c in needed if c not in have]
+            if missing:
+                raise sqlite3.DatabaseError(f"not a results store: its {table} table has no {', '.join(missing)}")
 
     # ---- transactions ----------------------------------------------------
     class _Tx:
@@ -233,6 +263,18 @@ class ResultStore:
     def __exit__(self, *exc):
         self.close()
         return False
+
+
+def _explain(exc: sqlite3.Error) -> str:
+    """SQLite's message, with what it means for a results store."""
+    text = str(exc)
+    if "file is not a database" in text or "malformed" in text:
+        return f"not a results store, or a damaged one (SQLite: {text})"
+    if "readonly" in text or "unable to open" in text:
+        return f"cannot write there (SQLite: {text}); give a --store in a writable folder"
+    if "locked" in text:
+        return f"another process holds the store's lock (SQLite: {text}); try again when it is done"
+    return text
 
 
 def _key(row) -> tuple:

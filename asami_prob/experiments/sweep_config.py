@@ -130,12 +130,28 @@ def configuration_factory(table: dict, where: str = "configuration"):
     if unknown:
         raise ValueError(f"{where}: {cls.__name__} has no setting {', '.join(map(repr, unknown))}; "
                          f"its settings: {', '.join(valid)}")
+    _check_types(cls, table, where)
     factory = functools.partial(cls, **table)
     try:  # validate the settings now, not in a worker: reset() checks them
         factory().reset(observation_domain=(0.0, 1.0), command_domain=(-1.0, 1.0))
     except (ValueError, TypeError, AttributeError, KeyError, IndexError, ArithmeticError) as exc:
         raise ValueError(f"{where}: {exc}") from None
     return label, factory
+
+
+def _check_types(cls, table: dict, where: str) -> None:
+    """A number where the estimator's default is a number, a boolean where it is one: TOML has the types,
+    so ``gamma = "0.9"`` or ``robust = 1`` is a mistake in the file, refused by name."""
+    import inspect
+
+    defaults = {name: p.default for name, p in inspect.signature(cls.__init__).parameters.items()}
+    for name, value in table.items():
+        default = defaults.get(name, inspect.Parameter.empty)
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise ValueError(f"{where}: {name}: needs true or false, got {_kind(value)}")
+        elif _is_number(default) and not _is_number(value):
+            raise ValueError(f"{where}: {name}: needs a number, got {_kind(value)}")
 
 
 def _domains(value):

@@ -23,12 +23,10 @@ import math
 import numpy as np
 
 from .store import KEY_COLUMNS, SNAPSHOT_COLUMNS, TRIAL_COLUMNS, ResultStore, _key
+from .trials import MISSING
 
 __all__ = ["FRAME_COLUMNS", "GROUP", "wilson_interval", "convergence_time", "summarise_sweep", "learning_curves",
            "format_summary", "load_sweep", "MISSING"]
-
-#: How a missing value (no successful trial, no converged trial) is printed in every table.
-MISSING = "n/a"
 
 FRAME_COLUMNS = (
     "configuration",

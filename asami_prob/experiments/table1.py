@@ -38,6 +38,7 @@ from ..evaluation import floors
 from ..models.bases import Polynomial
 from ..sims.aibo import Aibo
 from .protocol import Condition, condition_summary, run_protocol, write_json
+from .trials import MISSING
 
 __all__ = ["CONDITIONS", "PAPER_TABLE1", "run_table1", "format_table1", "to_json", "Table1"]
 
@@ -126,7 +127,7 @@ def format_table1(table: Table1) -> str:
     for c in table.conditions:
         paper = c["paper"] or {}
         ps, pa = paper.get("sensor_error"), paper.get("action_error")
-        psc = "{:.2f} ± {:.2f}".format(*PAPER_SCALE_CONSISTENCY) if c["a0"] == "identity" else "-"
+        psc = "{:.2f} ± {:.2f}".format(*PAPER_SCALE_CONSISTENCY) if c["a0"] == "identity" else MISSING
         ratio = (
             f"{c['sensor_ratio_to_floor'].mean:.2f}, {c['action_ratio_to_floor'].mean:.2f}"
             if c["successes"]
@@ -134,9 +135,9 @@ def format_table1(table: Table1) -> str:
         )
         lines.append(
             f"{c['label']:<16}{c['duration']:>4.0f}s  {format(c['sensor_error']):<15}"
-            f"{(f'{ps[0]} ± {ps[1]}' if ps else '-'):<13}{format(c['action_error']):<16}"
-            f"{(f'{pa[0]} ± {pa[1]}' if pa else '-'):<13}{str(c['successes']) + '/' + str(c['trials']):<9}"
-            f"{(str(paper['successes']) + '/15') if paper else '-':<7}"
+            f"{(f'{ps[0]} ± {ps[1]}' if ps else MISSING):<13}{format(c['action_error']):<16}"
+            f"{(f'{pa[0]} ± {pa[1]}' if pa else MISSING):<13}{str(c['successes']) + '/' + str(c['trials']):<9}"
+            f"{(str(paper['successes']) + '/15') if paper else MISSING:<7}"
             f"{format(c['scale_consistency'], '.2f'):<15}{psc:<13}{ratio}"
         )
     lines.append("")

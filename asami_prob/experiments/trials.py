@@ -158,9 +158,29 @@ def _result(spec: TrialSpec, log, estimator, truth, fit_seconds: float) -> Trial
     )
 
 
+#: How every table prints a missing figure (no successful trial, no model yet, a single trial's spread).
+MISSING = "n/a"
+
+
+def format_number(x, spec: str = ".1f") -> str:
+    """``format(x, spec)``, or ``MISSING`` for None or a non-finite number.
+
+    Examples
+    --------
+    >>> format_number(2.345, ".2f"), format_number(float("nan"))
+    ('2.35', 'n/a')
+    """
+    if x is None or not math.isfinite(x):
+        return MISSING
+    return format(x, spec)
+
+
 @dataclass(frozen=True)
 class Summary:
-    """Mean and sample standard deviation (ddof=1) of a figure over the successful trials."""
+    """Mean and sample standard deviation (ddof=1) of a figure over the successful trials.
+
+    Printed ``mean ± std``; ``n/a`` with no trial, ``mean ± n/a`` with one (a spread needs two).
+    """
 
     mean: float
     std: float
@@ -170,10 +190,11 @@ class Summary:
         return {"mean": _finite_or_none(self.mean), "std": _finite_or_none(self.std), "n": self.n}
 
     def __format__(self, spec: str) -> str:
-        if self.n == 0:
-            return "n/a"
         spec = spec or ".1f"
-        return f"{self.mean:{spec}} ± {self.std:{spec}}"
+        if self.n == 0 or not math.isfinite(self.mean):
+            return MISSING
+        std = format_number(self.std, spec) if self.n > 1 else MISSING
+        return f"{self.mean:{spec}} ± {std}"
 
 
 def _finite_or_none(x):
