@@ -172,6 +172,17 @@ FORMAT_VERSION = 1
 #: The versions :func:`load_models` reads.
 READABLE_VERSIONS = (1,)
 
+#: The largest models file :func:`load_models` reads (bytes). A file of this library is a few
+#: kilobytes (a 200-feature basis with its covariance, about 1 MB).
+MAX_BYTES = 16 * 1024 * 1024
+
+#: The deepest nesting of arrays and objects read (a file of this library nests 5 deep; ``extra``
+#: and ``params`` may add some).
+MAX_DEPTH = 32
+
+#: The most features a basis in a models file may have (a polynomial's degree, an rbf's centres).
+MAX_FEATURES = 1000
+
 class ModelFileError(ValueError):
     """A file that cannot be read as a models file.
 
@@ -265,10 +276,21 @@ def save_models(path, estimator, *, log=None, extra=None) -> None:
     ``{"callable": repr(it)}``: the function itself cannot be saved.
     """
     document = _document(estimator, log, extra)
+    deep = _nested_deeper_than(document, MAX_DEPTH)
+    if deep is not None:
+        raise ValueError(f"{deep} is nested more than {MAX_DEPTH} deep: load_models would not read the file")
     text = _dumps(document) + "\n"
     path = Path(path)
+    folder = path.parent
+    if not folder.is_dir():  # said of the folder, not of the temporary file written in it
+        raise FileNotFoundError(f"cannot write {path}: the folder {folder} does not exist")
+    if path.is_dir():
+        raise IsADirectoryError(f"cannot write {path}: it is a folder")
     temporary = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
-    descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies
+    try:
+        descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies
+    except PermissionError:
+        raise PermissionError(f"cannot write {path}: the folder {folder} is not writable") from None
     try:
         with os.fdopen(descriptor, "w", encoding="utf-8") as handle:
             handle.write(text)
@@ -461,22 +483,60 @@ def load_models(path) -> LearnedModels:
         library does not read, a missing member (named, e.g.
         ``models.sensor.coefficients``), a member of the wrong type or shape
         (coefficients against the basis, the covariance), an unknown basis
-        type, a non-finite number.
+        type, a non-finite number. And the limits: a path that is not a
+        regular file (a FIFO, a device), a file over ``MAX_BYTES`` (16 MiB),
+        nesting over ``MAX_DEPTH`` (32), an integer over ``MAX_DIGITS`` (100)
+        digits, a basis over ``MAX_FEATURES`` (1000) features.
     OSError
         If the file cannot be read.
     """
+    from .log import read_regular_file
+
     path = os.fspath(path)
     reader = _Reader(path)
-    raw = Path(path).read_bytes()
+    raw = read_regular_file(path, MAX_BYTES, lambda message: ModelFileError(message, path))
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ModelFileError(f"not JSON: not UTF-8 text ({exc})", path) from None
     try:
-        document = json.loads(text, parse_constant=float)  # NaN/Infinity read, then refused below by name
+        document = json.loads(text, parse_constant=float, parse_int=_integer)  # NaN/Infinity refused below by name
     except json.JSONDecodeError as exc:
         raise ModelFileError(f"not JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}", path) from None
+    except RecursionError:
+        raise ModelFileError(f"not a models file: arrays or objects nested more than {MAX_DEPTH} deep", path) from None
+    except ValueError as exc:  # an integer too long to read
+        raise ModelFileError(f"not a models file: {exc}", path) from None
+    deep = _nested_deeper_than(document, MAX_DEPTH)
+    if deep is not None:
+        raise ModelFileError(f"not a models file: {deep} is nested more than {MAX_DEPTH} deep", path, deep)
     return reader.document(document)
+
+
+#: The most digits of an integer in a models file (Python refuses to read more than 4300 at all).
+MAX_DIGITS = 100
+
+
+def _integer(text: str) -> int:
+    digits = len(text.lstrip("-"))
+    if digits > MAX_DIGITS:
+        raise ValueError(f"an integer of {digits} digits (at most {MAX_DIGITS} are read)")
+    return int(text)
+
+
+def _nested_deeper_than(value, limit: int):
+    """The field (dotted) of the first value nested more than ``limit`` deep, or None; without recursion."""
+    stack = [(value, "", 0)]
+    while stack:
+        item, where, depth = stack.pop()
+        if isinstance(item, (dict, list)):
+            if depth >= limit:
+                return where or "the document"
+            children = item.items() if isinstance(item, dict) else enumerate(item)
+            for key, child in children:
+                name = f"{where}[{key}]" if isinstance(item, list) else (f"{where}.{key}" if where else str(key))
+                stack.append((child, name, depth + 1))
+    return None
 
 
 def _json_type(value) -> str:
@@ -639,6 +699,11 @@ class _Reader:
                 f"{where}.type",
             )
         domain = self.domain(*self.member(spec, "domain", where), nullable=False)
+        size_name = "degree" if kind == "polynomial" else "n_centers"
+        size = spec.get(size_name)
+        if isinstance(size, int) and not isinstance(size, bool) and size > MAX_FEATURES:
+            self.fail(f"{where}.{size_name} is {size}: more than the {MAX_FEATURES} features a models file may have",
+                      f"{where}.{size_name}")
         if kind == "polynomial":
             args = (self.integer(*self.member(spec, "degree", where)), domain)
             make = Polynomial

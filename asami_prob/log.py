@@ -566,8 +566,14 @@ def _kind(mode: int) -> str:
     return "a special file"
 
 
-def _read_bytes(path: Path, max_bytes: int) -> bytes:
-    """The bytes of a regular file of at most ``max_bytes``; a FIFO, a device or a folder is refused unread."""
+def read_regular_file(path, max_bytes: int, error=None) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes``; a FIFO, a device or a folder is refused unread.
+
+    ``error(message)`` makes the exception raised (default :class:`LogFormatError` naming ``path``).
+    """
+    if error is None:
+        def error(message):
+            return LogFormatError(message, None, path)
     if isinstance(max_bytes, bool) or not isinstance(max_bytes, (int, np.integer)) or max_bytes < 0:
         raise TypeError(f"max_bytes must be a non-negative integer, got {max_bytes!r}")
     # O_NONBLOCK: opening a FIFO with no writer does not wait; a regular file reads as usual
@@ -575,11 +581,9 @@ def _read_bytes(path: Path, max_bytes: int) -> bytes:
     try:
         info = os.fstat(fd)
         if not stat.S_ISREG(info.st_mode):
-            raise LogFormatError(f"{_kind(info.st_mode)}, not a regular file: a log is read from a file", None, path)
+            raise error(f"{_kind(info.st_mode)}, not a regular file: only a regular file is read")
         if info.st_size > max_bytes:
-            raise LogFormatError(
-                f"the file has {info.st_size} bytes, more than the {max_bytes} read_log reads"
-                " (read_log(path, max_bytes=...) to raise the limit)", None, path)
+            raise error(f"the file has {info.st_size} bytes, more than the {max_bytes} read (max_bytes=)")
         chunks, size = [], 0
         while size <= max_bytes:
             chunk = os.read(fd, min(1 << 24, max_bytes + 1 - size))
@@ -590,7 +594,7 @@ def _read_bytes(path: Path, max_bytes: int) -> bytes:
     finally:
         os.close(fd)
     if size > max_bytes:  # it grew while being read
-        raise LogFormatError(f"the file has more than the {max_bytes} bytes read_log reads", None, path)
+        raise error(f"the file has more than the {max_bytes} bytes read (max_bytes=)")
     return b"".join(chunks)
 
 
@@ -654,7 +658,7 @@ def read_log(path, columns: Mapping[str, str] | None = None, max_bytes: int | No
     """
     path = Path(path)
     mapping = None if columns is None else _check_mapping(columns, path)
-    text = _decode(_read_bytes(path, MAX_BYTES if max_bytes is None else max_bytes), path)
+    text = _decode(read_regular_file(path, MAX_BYTES if max_bytes is None else max_bytes), path)
     records = _records(text, path)
     header = None
     for header_line, row in records:

@@ -555,3 +555,84 @@ def test_the_documented_conditioning_figures():
         assert err < 2e-15, err
         measured = np.max(power_series.polyval(np.abs(x), np.abs(c))) / scale
         assert measured == pytest.approx(amplification, rel=0.05)
+
+
+# ---- limits: hostile files are refused with ModelFileError, quickly -------------------------------------
+def _saved_document(tmp_path):
+    import json
+
+    from asami_prob.estimators import KalmanASAMI
+    from asami_prob.io import save_models
+    from asami_prob.models import Polynomial
+    from asami_prob.sims import Aibo
+
+    estimator = KalmanASAMI(Polynomial(3), Polynomial(4)).fit(Aibo().simulate(40.0, 3))
+    path = tmp_path / "m.json"
+    save_models(path, estimator)
+    return json.loads(path.read_text())
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("[" * 100_000 + "]" * 100_000, "nested more than 32 deep"),
+        ("[" * 40 + "]" * 40, "nested more than 32 deep"),
+        ('{"format": "asami-prob-models", "version": 1' + "0" * 5000 + "}", "an integer of 5001 digits"),
+        ("[" + "1" * 4400 + "]", "an integer of 4400 digits"),
+    ],
+)
+def test_hostile_json_is_a_model_file_error(tmp_path, text, message):
+    from asami_prob.io import ModelFileError, load_models
+
+    path = tmp_path / "m.json"
+    path.write_text(text)
+    with pytest.raises(ModelFileError, match=message):
+        load_models(path)
+
+
+def test_a_huge_degree_is_refused_before_it_is_built(tmp_path):
+    import json
+    import time
+
+    from asami_prob.io import ModelFileError, load_models
+
+    document = _saved_document(tmp_path)
+    document["models"]["sensor"]["basis"]["degree"] = 10**7
+    path = tmp_path / "big.json"
+    path.write_text(json.dumps(document))
+    start = time.perf_counter()
+    with pytest.raises(ModelFileError, match="degree is 10000000: more than the 1000 features") as caught:
+        load_models(path)
+    assert caught.value.field == "models.sensor.basis.degree" and time.perf_counter() - start < 5.0
+
+
+def test_only_regular_files_of_a_limited_size_are_read(tmp_path, monkeypatch):
+    import os
+
+    import asami_prob.io as io_module
+    from asami_prob.io import MAX_BYTES, ModelFileError, load_models
+
+    fifo = tmp_path / "fifo.json"
+    os.mkfifo(fifo)
+    with pytest.raises(ModelFileError, match="a FIFO, not a regular file"):
+        load_models(fifo)
+    with pytest.raises(ModelFileError, match="a device, not a regular file"):
+        load_models("/dev/urandom")
+    assert MAX_BYTES == 16 * 1024 * 1024
+    monkeypatch.setattr(io_module, "MAX_BYTES", 100)
+    path = tmp_path / "m.json"
+    path.write_text(" " * 101)
+    with pytest.raises(ModelFileError, match="101 bytes, more than the 100"):
+        load_models(path)
+
+
+def test_save_names_a_missing_folder_not_its_temporary_file(tmp_path):
+    from asami_prob.estimators import KalmanASAMI
+    from asami_prob.io import save_models
+    from asami_prob.models import Polynomial
+    from asami_prob.sims import Aibo
+
+    estimator = KalmanASAMI(Polynomial(3), Polynomial(4)).fit(Aibo().simulate(40.0, 3))
+    with pytest.raises(FileNotFoundError, match=r"the folder .*missing does not exist") as caught:
+        save_models(tmp_path / "missing" / "m.json", estimator)
+    assert ".tmp" not in str(caught.value)

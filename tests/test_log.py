@@ -798,7 +798,7 @@ def test_the_size_limit(tmp_path):
     path.write_text("t,command,observation\n0,1,2\n")
     assert MAX_BYTES == 256 * 1024 * 1024
     assert len(read_log(path, max_bytes=28)) == 1
-    with pytest.raises(LogFormatError, match="more than the 27 read_log reads"):
+    with pytest.raises(LogFormatError, match="more than the 27 read"):
         read_log(path, max_bytes=27)
     with pytest.raises(TypeError, match="max_bytes"):
         read_log(path, max_bytes=-1)
