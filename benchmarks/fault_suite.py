@@ -11,15 +11,19 @@ Printed: one markdown table per domain; each cell "successes · median sensor er
 median action error ratio", the ratios being the faulty run's error over the clean run's on the
 same seed and estimator (medians over the seeds where both are finite). A "!" marks a cell whose
 successes fall more than one in ten (trials / 10) below the same estimator's clean successes.
+Then, per fault, how many of the failed fits (that returned models) ``asami_prob.diagnose``
+warned on (any warning), and the warnings it gave most.
 
 Tuning seeds, not reported here: 5000-5019 (the robust classic gate, 150 s Aibo and throttle,
 clean and 5 % outliers) and the Table 1 master seeds 100-102 (the divergence detector).
-Usage: ``python benchmarks/fault_suite.py [--jobs 2] [--trials 20] [--domains aibo,throttle]``.
+Usage: ``python benchmarks/fault_suite.py [--jobs 2] [--trials 20] [--domains aibo,throttle]
+[--faults "30 s replayed,10 % bias jump"]`` (the clean run is always included).
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
 import math
 import time
 import warnings
@@ -27,6 +31,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from asami_prob.diagnostics import diagnose
 from asami_prob.estimators import ClassicASAMI, KalmanASAMI
 from asami_prob.evaluation import evaluate
 from asami_prob.models import Polynomial
@@ -44,13 +49,18 @@ ESTIMATORS = {
 
 
 def run(job):
-    """One domain and seed: the clean log and every fault, every estimator."""
-    domain_name, seed = job
+    """One domain and seed: the clean log and the chosen faults, every estimator.
+
+    A row: (domain, seed, fault, estimator, success, sensor error, action error, diagnose's warnings
+    of a failed fit (a tuple of kinds; None for a success or a fit that raised)).
+    """
+    domain_name, seed, faults = job
     domain = DOMAINS[domain_name]()
     truth = domain.ground_truth()
     clean = domain.simulate(domain.trial_duration, seed)
     rows = []
-    for k, fault in enumerate(FAULT_NAMES):
+    for fault in faults:
+        k = FAULT_NAMES.index(fault)  # the seed of a fault is its place in the full list, whatever is chosen
         log = clean if fault == "clean" else FAULTS[fault](clean, np.random.SeedSequence([seed, k]))
         for name, make in ESTIMATORS.items():
             try:
@@ -58,9 +68,18 @@ def run(job):
                     warnings.simplefilter("ignore")  # the screening's and estimators' warnings: counted elsewhere
                     est = make().fit(log)
                 e = evaluate(est.sensor_model, est.action_model, truth)
-                rows.append((domain_name, seed, fault, name, e.success, e.sensor_error, e.action_error))
             except (ValueError, ArithmeticError, np.linalg.LinAlgError):
-                rows.append((domain_name, seed, fault, name, False, math.inf, math.inf))
+                rows.append((domain_name, seed, fault, name, False, math.inf, math.inf, None))
+                continue
+            said = None
+            if not e.success:
+                try:
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")
+                        said = tuple(kind for kind, _ in diagnose(est, log).warnings)
+                except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+                    said = ("diagnose raised",)
+            rows.append((domain_name, seed, fault, name, e.success, e.sensor_error, e.action_error, said))
     return rows
 
 
@@ -69,10 +88,21 @@ def ratio(faulty, clean):
     return float(np.median(r)) if r else math.nan
 
 
-def table(results, domain_name, trials) -> str:
+def warned(results, faults) -> str:
+    """Per fault: failed fits with models, how many diagnose warned on, and its commonest warnings."""
+    lines = ["| fault | failed fits | diagnose warned | commonest warnings |", "|---|---|---|---|"]
+    for fault in faults:
+        said = [r[7] for r in results if r[2] == fault and r[7] is not None]
+        kinds = collections.Counter(kind for s in said for kind in set(s))
+        common = ", ".join(f"{kind} {n}" for kind, n in kinds.most_common(3)) or "none"
+        lines.append(f"| {fault} | {len(said)} | {sum(bool(s) for s in said)} | {common} |")
+    return "\n".join(lines)
+
+
+def table(results, domain_name, trials, faults=FAULT_NAMES) -> str:
     lines = [f"**{domain_name}** ({trials} seeds)", "", "| fault | " + " | ".join(ESTIMATORS) + " |",
              "|---|" + "---|" * len(ESTIMATORS)]
-    for fault in FAULT_NAMES:
+    for fault in faults:
         cells = []
         for name in ESTIMATORS:
             def pick(f):
@@ -96,15 +126,24 @@ def main():
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--trials", type=int, default=20)
     parser.add_argument("--domains", default=",".join(DOMAINS))
+    parser.add_argument("--faults", default=None, help="comma-separated fault names (default all)")
     args = parser.parse_args()
     domains = args.domains.split(",")
+    chosen = tuple(FAULTS) if args.faults is None else tuple(f.strip() for f in args.faults.split(","))
+    unknown = [f for f in chosen if f not in FAULTS]
+    if unknown:
+        parser.error(f"unknown fault(s) {unknown}; known: {list(FAULTS)}")
+    faults = ("clean",) + chosen
     start = time.perf_counter()
-    jobs = [(d, s) for d in domains for s in range(FIRST_SEED, FIRST_SEED + args.trials)]
+    jobs = [(d, s, faults) for d in domains for s in range(FIRST_SEED, FIRST_SEED + args.trials)]
     with ProcessPoolExecutor(args.jobs) as pool:
         results = [row for rows in pool.map(run, jobs) for row in rows]
     for d in domains:
-        print(table(results, d, args.trials))
+        print(table(results, d, args.trials, faults))
         print()
+    print("failed fits that returned models, all domains and estimators:")
+    print(warned(results, faults[1:]))
+    print()
     print(f"cells: successes · median sensor error / clean · median action error / clean; "
           f"! = more than one success in ten below clean; {time.perf_counter() - start:.0f} s")
 

@@ -6,7 +6,14 @@ import pytest
 from asami_prob import Log
 from asami_prob.sims import DOMAINS
 from asami_prob.sims.faults import (
+    DETERMINISTIC,
     FAULTS,
+    bias_jump,
+    late_commands,
+    quantised_readings,
+    reading_clock_drift,
+    reading_step,
+    replayed_segment,
     Fault,
     blackout,
     clock_faults,
@@ -56,7 +63,7 @@ def test_every_fault_applies_to_every_domain_deterministically(name, domain_log)
     assert not same(first, domain_log)  # the fault did something
 
 
-@pytest.mark.parametrize("name", [n for n in FAULTS if "blackout" not in n])
+@pytest.mark.parametrize("name", [n for n in FAULTS if "blackout" not in n and n not in DETERMINISTIC])
 def test_a_different_seed_gives_a_different_fault(name, aibo_log):
     assert not same(FAULTS[name](aibo_log, 1), FAULTS[name](aibo_log, 2))
 
@@ -180,3 +187,77 @@ def test_errors():
         blackout(log, 0, duration=-1.0)
     with pytest.raises(ValueError, match="seed"):
         drop_frames(log, None)
+
+
+# ---- the faults real logs have (issue 25) ---------------------------------------------------------------
+def test_replayed_segment(aibo_log):
+    out = replayed_segment(aibo_log, SEED, duration=5.0)
+    assert np.array_equal(out.t, aibo_log.t) and np.array_equal(out.command, aibo_log.command, equal_nan=True)
+    assert np.array_equal(out.state, aibo_log.state)  # the machine moved on; the log repeats what it saw
+    changed = np.flatnonzero(~np.isnan(aibo_log.observation) & (out.observation != aibo_log.observation))
+    assert changed.size > 10
+    span = aibo_log.t[changed[-1]] - aibo_log.t[changed[0]]
+    assert span <= 5.0
+    # the changed readings are, in order, the readings of the 5 s before them
+    seen = np.flatnonzero(~np.isnan(aibo_log.observation))
+    first = seen[np.searchsorted(seen, changed[0]) - changed.size - 5: np.searchsorted(seen, changed[0])]
+    block = aibo_log.observation[first]
+    replayed = out.observation[seen[np.searchsorted(seen, changed[0]):][:changed.size + 5]]
+    assert any(np.array_equal(block[k:k + 20], replayed[:20]) for k in range(block.size - 19))
+    # never longer than a sixth of the run
+    full = replayed_segment(aibo_log, SEED).observation
+    assert np.count_nonzero(~np.isnan(full) & (full != aibo_log.observation)) <= aibo_log.n_observations / 6 + 1
+
+
+def test_reading_clock_drift(aibo_log):
+    out = reading_clock_drift(aibo_log, SEED, rate=0.02)
+    t0 = aibo_log.t[0]
+    t_in, o_in = readings(aibo_log)
+    t_out, o_out = readings(out)
+    assert np.array_equal(o_out, o_in)  # the readings, in order
+    assert np.allclose(t_out - t0, 1.02 * (t_in - t0), rtol=0, atol=1e-12)
+    has = ~np.isnan(out.command)
+    assert np.array_equal(out.t[has], aibo_log.t[~np.isnan(aibo_log.command)])  # commands keep the true clock
+    assert np.all(np.diff(out.t) >= 0)
+    # each reading row carries the state of the moment it was taken
+    assert np.array_equal(out.state[~np.isnan(out.observation)], aibo_log.state[~np.isnan(aibo_log.observation)])
+
+
+def test_quantised_readings(domain_log):
+    step = reading_step(domain_log)
+    out = quantised_readings(domain_log, SEED, factor=4.0)
+    seen = out.observation[~np.isnan(out.observation)]
+    assert np.allclose(seen / (4 * step), np.round(seen / (4 * step)))
+    assert reading_step(out) >= 4 * step - 1e-9
+    assert np.nanmax(np.abs(out.observation - domain_log.observation)) <= 2 * step + 1e-9
+    assert np.array_equal(out.t, domain_log.t) and np.array_equal(out.command, domain_log.command, equal_nan=True)
+
+
+def test_bias_jump(aibo_log):
+    low, high = reading_range(aibo_log)
+    out = bias_jump(aibo_log, SEED, size=0.1)
+    diff = out.observation - aibo_log.observation
+    moved = np.flatnonzero(np.abs(diff) > 0)
+    assert moved.size > 0
+    rel = (aibo_log.t[moved[0]] - aibo_log.t[0]) / aibo_log.duration
+    assert 0.4 <= rel <= 0.6 + 0.01
+    # from the jump on, every reading offset by 10 % of the span (integers: rounded), the same way
+    after = ~np.isnan(diff) & (aibo_log.t >= aibo_log.t[moved[0]])
+    assert np.all(np.abs(np.abs(diff[after]) - 0.1 * (high - low)) <= 0.5)
+    assert len(set(np.sign(diff[after]))) == 1
+    assert np.all(out.observation[~np.isnan(out.observation)] % 1 == 0)
+
+
+def test_late_commands(aibo_log):
+    out = late_commands(aibo_log, SEED)
+    issued = np.flatnonzero(~np.isnan(aibo_log.command))
+    logged = ~np.isnan(out.command)
+    # each command, but the last if it was on the last row, is logged at the next event's time
+    expected = [aibo_log.t[i + 1] for i in issued if i + 1 < len(aibo_log)]
+    assert np.array_equal(out.t[logged], expected)
+    assert np.array_equal(out.command[logged], aibo_log.command[issued][: len(expected)])
+    t_in, o_in = readings(aibo_log)
+    t_out, o_out = readings(out)
+    assert np.array_equal(t_out, t_in) and np.array_equal(o_out, o_in)
+    with pytest.raises(ValueError, match="frames must be a positive integer"):
+        late_commands(aibo_log, SEED, frames=0)

@@ -31,6 +31,15 @@ The faults (:data:`FAULTS`, the issue's list, with their parameters):
 ``dead sensor``             :func:`dead_sensor`: from a time in 50-70 % of the run, no reading
 ``out-of-range command``    :func:`out_of_range_command`: one command, in the middle half of
                             the run, 2-3 spans of the command range beyond it
+``30 s replayed``           :func:`replayed_segment`: a logger's buffer flushed twice: the
+                            readings of 30 s logged again over the next 30 s
+``reading clock 2 % fast``  :func:`reading_clock_drift`: the readings' clock runs 2 % fast
+                            against the commands'
+``4 x coarser readings``    :func:`quantised_readings`: readings rounded to 4 times the
+                            log's own reading step
+``10 % bias jump``          :func:`bias_jump`: from a time in 40-60 % of the run, every
+                            reading offset by 10 % of the reading span
+``commands a frame late``   :func:`late_commands`: each command logged one event late
 ==========================  ===========================================================
 
 Blackout lengths are in seconds, as the issue states them (on the temperature
@@ -62,6 +71,7 @@ from .base import as_generator
 __all__ = [
     "Fault",
     "FAULTS",
+    "DETERMINISTIC",
     "drop_frames",
     "blackout",
     "gross_outliers",
@@ -70,6 +80,12 @@ __all__ = [
     "frozen_sensor",
     "dead_sensor",
     "out_of_range_command",
+    "replayed_segment",
+    "reading_clock_drift",
+    "quantised_readings",
+    "bias_jump",
+    "late_commands",
+    "reading_step",
     "reading_range",
     "command_range",
 ]
@@ -288,6 +304,123 @@ def out_of_range_command(
     return _replace(log, command=command)
 
 
+def replayed_segment(log: Log, seed, duration: float = 30.0, where: tuple[float, float] = (0.25, 0.75)) -> Log:
+    """A stretch of readings logged twice: a logger's buffer flushed again.
+
+    A stretch of ``duration`` seconds (at most a sixth of the run) is drawn so
+    that it and the stretch after it lie within the ``where`` fractions of the
+    run; the readings of the second stretch are replaced, in order, by those
+    of the first. Times stay as they were (they still increase: the time
+    check cannot see this fault), commands and the truth are unchanged: the
+    machine moved on, the log repeats what it saw.
+
+    Parameters
+    ----------
+    log : Log
+    seed : int, SeedSequence or Generator
+    duration : float
+        Seconds, positive.
+    where : (float, float)
+        Fractions of the run both stretches lie within.
+    """
+    if not duration > 0:
+        raise ValueError(f"duration must be positive, got {duration!r}")
+    rng = as_generator(seed)
+    t0, span = float(log.t[0]), log.duration
+    duration = min(float(duration), span / 6.0)
+    earliest, latest = t0 + where[0] * span, t0 + where[1] * span - 2 * duration
+    start = earliest + max(latest - earliest, 0.0) * rng.uniform()
+    seen = _readings(log)
+    first = seen[(log.t[seen] >= start) & (log.t[seen] < start + duration)]
+    second = seen[(log.t[seen] >= start + duration) & (log.t[seen] < start + 2 * duration)]
+    n = min(first.size, second.size)
+    observation = log.observation.copy()
+    observation[second[:n]] = log.observation[first[:n]]
+    return _replace(log, observation=observation)
+
+
+def reading_clock_drift(log: Log, seed, rate: float = 0.02) -> Log:
+    """The readings stamped by a clock running ``rate`` fast against the commands' clock.
+
+    A reading taken t seconds into the run is logged at ``t0 + (1 + rate) t``;
+    commands keep their times. Rows are merged back in time order (a row that
+    held both becomes two; at equal times the command comes first), each
+    carrying the true state of the moment it records. ``seed`` is unused
+    (the fault is deterministic); it is taken as every injector takes one.
+    """
+    if not (np.isfinite(rate) and rate > -1.0):
+        raise ValueError(f"rate must be a finite number above -1, got {rate!r}")
+    t0 = float(log.t[0])
+    has_command, has_reading = ~np.isnan(log.command), ~np.isnan(log.observation)
+    state = log.state if log.state is not None else np.full(len(log), np.nan)
+    t_command, t_reading = log.t[has_command], t0 + (1.0 + rate) * (log.t[has_reading] - t0)
+    t = np.concatenate([t_command, t_reading])
+    command = np.concatenate([log.command[has_command], np.full(t_reading.size, np.nan)])
+    observation = np.concatenate([np.full(t_command.size, np.nan), log.observation[has_reading]])
+    truth = np.concatenate([state[has_command], state[has_reading]])
+    kind = np.concatenate([np.zeros(t_command.size), np.ones(t_reading.size)])  # commands first at equal times
+    order = np.lexsort((kind, t))
+    return Log(t[order], command[order], observation[order], truth[order] if log.state is not None else None)
+
+
+def reading_step(log: Log) -> float:
+    """The log's reading step: the smallest gap between two distinct readings (1 for integer readings)."""
+    values = np.unique(log.observation[~np.isnan(log.observation)])
+    if values.size < 2:
+        raise ValueError("the log's readings are a single value: their step is undefined")
+    return float(np.diff(values).min())
+
+
+def quantised_readings(log: Log, seed, factor: float = 4.0) -> Log:
+    """Readings rounded to ``factor`` times the log's own step (:func:`reading_step`).
+
+    A coarser converter or a sensor reporting fewer digits: the Aibo's pixels
+    in steps of 4. Readings are rounded to the nearest multiple of the new
+    step; times, commands and the truth are unchanged. ``seed`` is unused (the
+    fault is deterministic).
+    """
+    if not (np.isfinite(factor) and factor >= 1.0):
+        raise ValueError(f"factor must be at least 1, got {factor!r}")
+    step = factor * reading_step(log)
+    observation = np.round(log.observation / step) * step
+    return _replace(log, observation=observation)
+
+
+def bias_jump(log: Log, seed, size: float = 0.1, start: tuple[float, float] = (0.4, 0.6)) -> Log:
+    """From a time drawn in the ``start`` fractions of the run to its end, every reading offset.
+
+    The offset is ``size`` times the log's reading span, up or down with equal
+    chances: a sensor knocked, recalibrated or swapped mid-run. Integer readings
+    stay integers.
+    """
+    rng = as_generator(seed)
+    low, high = reading_range(log)
+    t_jump = _time_in(log, rng, start)
+    offset = size * (high - low) * (1.0 if rng.uniform() < 0.5 else -1.0)
+    observation = log.observation.copy()
+    after = log.t >= t_jump
+    observation[after] = _like_readings(log, observation[after] + offset)
+    return _replace(log, observation=observation)
+
+
+def late_commands(log: Log, seed, frames: int = 1) -> Log:
+    """Every command logged ``frames`` events late (the row after the one it was issued at).
+
+    The command column moves down by ``frames`` rows: a command is logged
+    with the time of a later event; the last ``frames`` commands are lost,
+    and a row left with neither a command nor a reading is dropped. Times,
+    readings and the truth are unchanged. ``seed`` is unused (the fault is
+    deterministic).
+    """
+    if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 1:
+        raise ValueError(f"frames must be a positive integer, got {frames!r}")
+    command = np.full(len(log), np.nan)
+    command[frames:] = log.command[:-frames] if frames < len(log) else []
+    if np.isnan(command).all():
+        raise ValueError("every command would be lost: the log is too short")
+    return _replace(log, keep=~_empty_rows(command, log.observation), command=command)
+
+
 # ---- the registry ------------------------------------------------------------
 @dataclass(frozen=True)
 class Fault:
@@ -329,4 +462,12 @@ FAULTS: Mapping[str, Fault] = _registry(
     Fault("frozen sensor", frozen_sensor, {}),
     Fault("dead sensor", dead_sensor, {}),
     Fault("out-of-range command", out_of_range_command, {}),
+    Fault("30 s replayed", replayed_segment, {"duration": 30.0}),
+    Fault("reading clock 2 % fast", reading_clock_drift, {"rate": 0.02}),
+    Fault("4 x coarser readings", quantised_readings, {"factor": 4.0}),
+    Fault("10 % bias jump", bias_jump, {"size": 0.1}),
+    Fault("commands a frame late", late_commands, {"frames": 1}),
 )
+
+#: The faults whose injector draws nothing: the same log whatever the seed.
+DETERMINISTIC = frozenset({"reading clock 2 % fast", "4 x coarser readings", "commands a frame late"})
