@@ -209,3 +209,11 @@ def test_the_sweep_file_must_be_a_regular_file(tmp_path):
     big.write_text("# " + "x" * (1 << 20) + "\n")
     with pytest.raises(ValueError, match="more than the"):
         load_config(big)
+
+
+def test_trial_seed_keys_without_making_the_seeds():
+    seeds = TrialSeeds(12, 1000)
+    assert list(seeds.keys()) == [seed_key(s) for s in seeds]
+    start = time.perf_counter()
+    assert sum(1 for _ in TrialSeeds(0, 1_000_000).keys()) == 1_000_000
+    assert time.perf_counter() - start < 10.0

@@ -71,6 +71,12 @@ class TrialSeeds(Sequence):
     def __iter__(self):
         return (self[i] for i in range(self._n))
 
+    def keys(self) -> Iterator[str]:
+        """``seed_key`` of each seed, in order, without making the seeds (a million in a second)."""
+        root = self._root
+        prefix = "".join(f"{k}." for k in root.spawn_key)
+        return (f"{root.entropy}/{prefix}{i}" for i in range(self._n))
+
 
 @dataclass
 class RunCount:
@@ -248,19 +254,27 @@ class Sweep:
                                    dict(params=params, sensor_floor=sensor_floor, action_floor=action_floor)))
         return plans
 
-    def tasks(self) -> Iterator[_Task]:
-        """Every trial of the sweep, in order (configuration, domain, seed), made one at a time."""
+    def _seed_keys(self) -> Iterator[str]:
+        if isinstance(self.seeds, TrialSeeds):
+            return self.seeds.keys()
+        return (seed_key(s) for s in self.seeds)
+
+    def tasks(self, skip=frozenset()) -> Iterator[_Task]:
+        """Every trial of the sweep whose key is not in ``skip``, in order (configuration, domain, seed),
+        made one at a time (a skipped trial's seed is never made)."""
         for plan in self._plans:
-            for s in self.seeds:
-                key = plan.prefix + (seed_key(s), plan.duration)
+            for i, key_of_seed in enumerate(self._seed_keys()):
+                key = plan.prefix + (key_of_seed, plan.duration)
+                if key in skip:
+                    continue
                 trial = dict(zip(KEY_COLUMNS, key), **plan.columns)
-                yield _Task(key, plan.domain, plan.make, s, plan.duration, self.criteria, trial)
+                yield _Task(key, plan.domain, plan.make, self.seeds[i], plan.duration, self.criteria, trial)
 
     def keys(self) -> Iterator[tuple]:
         """The store key of every trial (``KEY_COLUMNS`` order), in sweep order."""
         for plan in self._plans:
-            for s in self.seeds:
-                yield plan.prefix + (seed_key(s), plan.duration)
+            for key_of_seed in self._seed_keys():
+                yield plan.prefix + (key_of_seed, plan.duration)
 
     @property
     def n_trials(self) -> int:
@@ -313,7 +327,7 @@ class Sweep:
             self.last_run = count = RunCount(done=done, to_run=self.n_trials - done)
             if on_start is not None:
                 on_start(count.done, count.to_run)
-            todo = (t for t in self.tasks() if t.key not in stored)
+            todo = self.tasks(skip=stored)
             records: dict = {}
             report, close_bar = progress_reporter(progress, count.to_run)
             try:
