@@ -1,7 +1,8 @@
-"""What every domain simulator promises, checked on the Aibo, the heater block and the cart.
+"""What every domain simulator promises, checked on the Aibo, the heater block, the cart and the tank.
 
-Each new domain is run in both settings: ``state_dependent=False`` (the rate
-depends on the command only, as on the Aibo) and ``True`` (dW/dt = A(c) + D(W)).
+The heater block and the cart are run in both settings: ``state_dependent=False`` (the rate
+depends on the command only, as on the Aibo) and ``True`` (dW/dt = A(c) + D(W)); the tank's
+outflow makes it state-dependent always.
 """
 
 import math
@@ -23,10 +24,11 @@ CASES = [
     ("temperature", True),
     ("throttle", False),
     ("throttle", True),
+    ("tank", False),  # state-dependent by its physics
 ]
 IDS = [f"{name}{'-drift' if drift else ''}" for name, drift in CASES]
 #: The field holding each domain's process-noise standard deviation.
-PROCESS_NOISE = {"aibo": "velocity_noise", "temperature": "rate_noise", "throttle": "accel_noise"}
+PROCESS_NOISE = {"aibo": "velocity_noise", "temperature": "rate_noise", "throttle": "accel_noise", "tank": "rate_noise"}
 
 
 def make(name: str, state_dependent: bool = False):
@@ -49,7 +51,7 @@ def test_every_domain_is_registered_and_a_domain(domain):
     assert domain.trial_duration > 0 and math.isfinite(domain.trial_duration)
     assert isinstance(domain.state_unit, str) and domain.state_unit
     assert isinstance(domain.velocity_unit, str) and domain.velocity_unit
-    assert sorted(DOMAINS) == ["aibo", "temperature", "throttle"]
+    assert sorted(DOMAINS) == ["aibo", "tank", "temperature", "throttle"]
 
 
 def test_same_seed_same_log_bit_for_bit(domain):
@@ -86,8 +88,12 @@ def test_longer_log_begins_with_the_shorter_one(domain):
 #: every point on seeds 0-4: temperature by 0.16-1.35 °C below 10 °C and 0.74-1.41 °C
 #: above 40 °C (with Newton cooling 0.35-0.75 and 0.77-1.12 °C); the cart by
 #: 0.22-0.33 m/s below 4 m/s and 0.24-0.60 m/s above 12 m/s (with drag 0.21-0.59
-#: and 0.40-0.46 m/s).
-SHORTFALL = {"aibo": 100.0, "temperature": 0.0, "throttle": 0.0}
+#: and 0.40-0.46 m/s). The tank's random pump levels do not aim at the ends: on seeds 0-4 its
+#: lowest level was 24-246 mm (150 mm the lowest point) and its highest 941-1175 mm (900 mm).
+SHORTFALL = {"aibo": 100.0, "temperature": 0.0, "throttle": 0.0, "tank": 100.0}
+#: How far beyond the measurement points a trial may go, as a fraction of their range: a fifth,
+#: but the tank, whose level at full pump settles at 1279 mm, 0.6 (1350 mm).
+OVERSHOOT = {"aibo": 0.2, "temperature": 0.2, "throttle": 0.2, "tank": 0.6}
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -97,9 +103,9 @@ def test_a_trial_explores_the_measured_range(domain, seed):
     allowed = SHORTFALL[domain.name]
     assert log.state.min() <= truth.states.min() + allowed
     assert log.state.max() >= truth.states.max() - allowed
-    # and stays near it: no more than a fifth of the range beyond either end
-    assert log.state.min() >= truth.states.min() - 0.2 * truth.state_range
-    assert log.state.max() <= truth.states.max() + 0.2 * truth.state_range
+    # and stays near it: no more than a fifth of the range beyond either end (the tank: OVERSHOOT)
+    assert log.state.min() >= truth.states.min() - OVERSHOOT[domain.name] * truth.state_range
+    assert log.state.max() <= truth.states.max() + OVERSHOOT[domain.name] * truth.state_range
 
 
 def test_mean_reading_is_strictly_monotone_at_the_measurement_points(domain):
@@ -109,7 +115,7 @@ def test_mean_reading_is_strictly_monotone_at_the_measurement_points(domain):
 
 def test_cubic_sensor_and_quartic_action_floors_are_small(domain):
     """Under 3 % of the ranges everywhere (measured: Aibo 2.0 % and 2.8 %,
-    temperature 0.013 % and 0.90 %, throttle 0.69 % and 1.46 %)."""
+    temperature 0.013 % and 0.90 %, throttle 0.69 % and 1.46 %, tank 0.27 % and 2.1 %)."""
     truth = domain.ground_truth()
     f = floors(Polynomial(3), Polynomial(4), truth)
     assert f.sensor < 0.03 * truth.state_range
@@ -123,7 +129,7 @@ def test_ground_truth_velocities_are_the_command_only_part(domain):
     assert truth.state_unit == domain.state_unit and truth.velocity_unit == domain.velocity_unit
     commands = truth.commands
     assert np.allclose(np.diff(commands), commands[1] - commands[0])  # a regular grid
-    assert commands[0] == -commands[-1]  # over the whole command range
+    assert commands[0] in (-commands[-1], 0.0)  # over the whole command range (the tank's pump: 0-100 %)
     if getattr(domain, "state_dependent", False):
         assert truth.drift_states is not None and truth.drift_states.shape == truth.drift_rates.shape
         assert np.array_equal(truth.drift_rates, domain.drift(truth.drift_states))

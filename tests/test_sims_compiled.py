@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from asami_prob.sims import Aibo, BackAndForth, Constant, Temperature, Throttle, compiled
+from asami_prob.sims import Aibo, BackAndForth, Constant, Ramp, RandomLevels, Tank, Temperature, Throttle, compiled
 from asami_prob.sims.temperature import _newton_step
 from asami_prob.sims.throttle import _drag_step
 
@@ -23,6 +23,10 @@ DOMAINS = {
     "temperature-drift": Temperature(state_dependent=True),
     "throttle": Throttle(),
     "throttle-drag": Throttle(state_dependent=True),
+    "tank": Tank(),
+    "temperature-sensor-lag": Temperature(state_dependent=True, sensor_lag=140.0),
+    "throttle-no-lag-sensor-lag": Throttle(lag=0.0, sensor_lag=0.1),
+    "tank-lags": Tank(lag=2.0, sensor_lag=15.0),
 }
 COLUMNS = ("t", "command", "observation", "state")
 #: Durations as fractions of the domain's trial: a single event, a few, a few commands, longer.
@@ -89,8 +93,15 @@ def test_a_longer_log_begins_with_the_shorter_one():
                                  positive_raises_reading=False)),
     Temperature(sample_jitter=0.0),  # readings at whole seconds: command draws fall on readings
     Aibo(velocity_noise_time=0.0, lag=0.0),
+    Temperature(lag=0.0),
+    Throttle(policy=Ramp(low_reading=500.0, high_reading=1480.0, max_command=1.0, hold=0.3, step=0.1,
+                         positive_raises_reading=False)),
+    Temperature(policy=RandomLevels(-100.0, 100.0, hold=60.0), state_dependent=True),
+    Tank(policy=Constant(60.0)),
+    Tank(policy=Ramp(low_reading=400.0, high_reading=700.0, max_command=100.0, hold=10.0, step=5.0)),
 ], ids=["aibo-constant", "aibo-other-thresholds", "throttle-constant", "throttle-other-thresholds",
-        "temperature-no-jitter", "aibo-no-lag"])
+        "temperature-no-jitter", "aibo-no-lag", "temperature-no-lag", "throttle-ramp", "temperature-random-levels",
+        "tank-constant", "tank-ramp"])
 def test_other_settings_are_compiled_too(domain):
     for seed in range(5):
         assert_same_log(*both(domain, 0.1 * domain.trial_duration, lambda: seed))
@@ -106,11 +117,16 @@ class QuietAibo(Aibo):
         return super().read(distance, rng, 0.0)
 
 
+class QuietTank(Tank):
+    pass
+
+
 @pytest.mark.parametrize("domain", [
     Aibo(policy=WiderDraws(low_reading=17.0, high_reading=53.0)),
     Temperature(policy=WiderDraws(low_reading=1442.0, high_reading=2592.0, max_command=100.0, hold=30.0)),
     QuietAibo(),
-], ids=["aibo-policy-subclass", "temperature-policy-subclass", "aibo-subclass"])
+    QuietTank(),
+], ids=["aibo-policy-subclass", "temperature-policy-subclass", "aibo-subclass", "tank-subclass"])
 def test_what_the_kernel_does_not_cover_runs_the_python_loop(domain):
     duration = 0.05 * domain.trial_duration
     assert_same_log(domain.simulate(duration, 4), domain.simulate(duration, 4, engine="python"))
@@ -126,6 +142,8 @@ def test_engine_and_argument_errors():
             Aibo().simulate(-1.0, 0, engine=engine)
         with pytest.raises(ValueError, match="a seed is required"):
             Throttle().simulate(1.0, None, engine=engine)
+        with pytest.raises(ValueError, match="sensor_lag"):
+            Temperature(sensor_lag=-1.0).simulate(1.0, 0, engine=engine)
 
 
 @pytest.mark.parametrize("name", ["temperature", "throttle"])
@@ -183,11 +201,13 @@ def test_throttle_velocity_and_drag_step_match():
 @pytest.mark.parametrize("name", DOMAINS)
 def test_steps_match(name):
     domain = DOMAINS[name]
-    kind = {"aibo": compiled.AIBO, "temperature": compiled.TEMPERATURE, "throttle": compiled.THROTTLE}[domain.name]
+    kind = {"aibo": compiled.AIBO, "temperature": compiled.TEMPERATURE, "throttle": compiled.THROTTLE,
+            "tank": compiled.MACHINE}[domain.name]
     p = {"aibo": compiled.aibo_parameters, "temperature": compiled.temperature_parameters,
-         "throttle": compiled.throttle_parameters}[domain.name](domain)
+         "throttle": compiled.throttle_parameters, "tank": Tank.machine_parameters}[domain.name](domain)
     rng = np.random.default_rng(5)
-    low, high = {"aibo": (1200.0, 3600.0), "temperature": (10.0, 40.0), "throttle": (3.0, 13.0)}[domain.name]
+    low, high = {"aibo": (1200.0, 3600.0), "temperature": (10.0, 40.0), "throttle": (3.0, 13.0),
+                 "tank": (0.0, 1300.0)}[domain.name]
     scale = float(np.max(np.abs(domain.ground_truth().velocities)))
     near = getattr(domain, "ambient", 0.0)  # half the states near the origin of the motion, where no ulp is absorbed
     for i in range(1000):

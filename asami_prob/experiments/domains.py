@@ -3,7 +3,7 @@
 Domains: the simulated Aibo, the temperature block and the throttle cart, the
 last two with the rate depending on the command only (``state_dependent=False``,
 as ASAMI assumes) and with the physics real plants have (Newton cooling, drag:
-dW/dt = A(c) + D(W)). Estimators, each with its defaults: classic ASAMI (the
+dW/dt = A(c) + D(W)), and the water tank (its outflow a drift by nature). Estimators, each with its defaults: classic ASAMI (the
 paper's settings, chosen at 20 Hz), the Kalman estimator, and both with the
 ``drift`` option (a linear D). Trial i of every estimator on one domain sees
 the same log (seed ``SeedSequence(seed).spawn(trials)[i]``), of the domain's
@@ -36,7 +36,7 @@ import numpy as np
 from ..estimators import BatchASAMI, ClassicASAMI, KalmanASAMI
 from ..evaluation import drift_time_constant, floors
 from ..models.bases import Polynomial
-from ..sims import Aibo, Temperature, Throttle
+from ..sims import Aibo, Tank, Temperature, Throttle
 from .protocol import Fresh, build_estimator, write_json
 from .trials import TrialSpec, batches, run_batch, summarise, trial_seeds
 
@@ -49,6 +49,7 @@ DOMAIN_SETTINGS = (
     ("temperature, state-dependent", Temperature(state_dependent=True)),
     ("throttle", Throttle()),
     ("throttle, state-dependent", Throttle(state_dependent=True)),
+    ("tank", Tank()),
 )
 
 #: Fraction of the trial at which learning speed is read.

@@ -3,21 +3,25 @@
 Public names: :class:`Domain` (the protocol), :class:`GroundTruth`,
 :class:`Aibo` (the paper's testbed), :class:`Temperature` (a Peltier-driven
 heater block read by an NTC thermistor), :class:`Throttle` (an electric cart
-read by a wheel encoder's pulse period), :class:`BackAndForth`,
+read by a wheel encoder's pulse period), :class:`Tank` (a pumped water tank
+draining through an outlet, read by a pressure sensor), the policies
+:class:`BackAndForth`, :class:`Constant`, :class:`RandomLevels`, :class:`Ramp`,
 :func:`get_domain`.
 """
 
 from .aibo import Aibo
 from .base import Domain, GroundTruth, as_generator
-from .policy import BackAndForth, Constant, Policy
+from .policy import BackAndForth, Constant, Policy, Ramp, RandomLevels
+from . import plant
+from .tank import Tank
 from .temperature import Temperature
 from .throttle import Throttle
 
-DOMAINS = {"aibo": Aibo, "temperature": Temperature, "throttle": Throttle}
+DOMAINS = {"aibo": Aibo, "temperature": Temperature, "throttle": Throttle, "tank": Tank}
 
 
 def get_domain(name: str) -> Domain:
-    """A domain simulator with its default settings, by name (``"aibo"``, ``"temperature"``, ``"throttle"``)."""
+    """A domain simulator with its default settings, by name (``"aibo"``, ``"temperature"``, ``"throttle"``, ``"tank"``)."""
     try:
         return DOMAINS[name]()
     except KeyError:
@@ -30,8 +34,11 @@ __all__ = [
     "Aibo",
     "Temperature",
     "Throttle",
+    "Tank",
     "BackAndForth",
     "Constant",
+    "RandomLevels",
+    "Ramp",
     "Policy",
     "as_generator",
     "get_domain",

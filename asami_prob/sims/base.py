@@ -9,6 +9,8 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from ..log import Log
+from .plant import sense_step
+from .policy import next_command
 
 __all__ = ["Domain", "GroundTruth", "as_generator", "explore", "measured_truth", "simulate_domain"]
 
@@ -128,6 +130,7 @@ def explore(
     sample_jitter: float,
     noise_std: float,
     noise_time: float,
+    sensor_lag: float = 0.0,
 ) -> Log:
     """The event loop every domain shares: a policy exploring from raw readings, sampled with jitter.
 
@@ -156,6 +159,13 @@ def explore(
     read : callable
         ``read(state, rng) -> reading``.
     sample_interval, sample_jitter, noise_std, noise_time : float
+    sensor_lag : float
+        Seconds: the sensor reads a lagged state W_s, dW_s/dt = (W - W_s) / sensor_lag, starting
+        at the initial state (:func:`~asami_prob.sims.plant.sense_step`); 0 (the default) reads
+        the state itself.
+
+    The policy's commands are :func:`~asami_prob.sims.policy.next_command` (its ``draw``, or
+    ``next_command`` for a policy that follows its last command).
 
     Returns
     -------
@@ -166,40 +176,46 @@ def explore(
     duration = float(duration)
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration must be positive, got {duration!r}")
+    if not (math.isfinite(sensor_lag) and sensor_lag >= 0):
+        raise ValueError(f"sensor_lag must be finite and at least 0, got {sensor_lag!r}")
     rng = as_generator(seed)
     state = rng.uniform(*initial)
+    sensed = state  # the lagged state the sensor reads (sensor_lag > 0)
     direction = 1 if rng.uniform() < 0.5 else -1
     lagged = 0.0  # the lagged rate
     wobble = 0.0  # OU rate noise
-    command = policy.draw(direction, rng)
+    command = next_command(policy, math.nan, direction, rng)
     target = float(velocity(command))
 
     t = 0.0
     next_sample = 0.0
-    next_command = policy.hold
+    next_draw = policy.hold
     times, commands, readings, states = [], [], [], []
     pending_command = command  # issued at t = 0, logged with the first event
     while True:
-        t_next = min(next_sample, next_command)
+        t_next = min(next_sample, next_draw)
         if t_next > duration:
             break
         dt = t_next - t
         if dt > 0:
+            before = state
             state, lagged = step(state, lagged, target, wobble, dt)
+            if sensor_lag > 0:
+                sensed = sense_step(sensed, before, state, dt, sensor_lag)
             rho = math.exp(-dt / noise_time) if noise_time > 0 else 0.0
             wobble = wobble * rho + noise_std * math.sqrt(1.0 - rho * rho) * rng.standard_normal()
         t = t_next
         reading = math.nan
-        if t == next_command:
-            pending_command = command = policy.draw(direction, rng)
-            next_command = t + policy.hold
+        if t == next_draw:
+            pending_command = command = next_command(policy, command, direction, rng)
+            next_draw = t + policy.hold
         if t == next_sample:
-            reading = read(state, rng)
+            reading = read(sensed if sensor_lag > 0 else state, rng)
             turned = policy.turn(direction, reading)
             if turned != direction:
                 direction = turned
-                pending_command = command = policy.draw(direction, rng)
-                next_command = t + policy.hold
+                pending_command = command = next_command(policy, command, direction, rng)
+                next_draw = t + policy.hold
             jitter = sample_jitter * (2.0 * rng.uniform() - 1.0)
             next_sample = t + sample_interval * (1.0 + jitter)
         target = float(velocity(command))
@@ -213,28 +229,30 @@ def explore(
 
 def simulate_domain(
     domain, cls, kind: str, duration: float, seed, engine: str, read, policy, initial, sample_interval,
-    sample_jitter, noise_std, noise_time,
+    sample_jitter, noise_std, noise_time, sensor_lag: float = 0.0, velocity=None, step=None,
 ) -> Log:
     """A domain's ``simulate``: the compiled loop where it covers the domain, else :func:`explore`.
 
     One place for what every domain passes twice, to the readable loop and to the compiled one:
     ``read(state, rng)``, the policy, the initial interval, the sampling and the rate noise (as
-    :func:`explore`). ``cls`` is the domain's own class (a subclass runs the readable loop: it may
+    :func:`explore`), the sensing lag; ``velocity`` and ``step`` the readable loop's scalar
+    functions (default: ``domain.state_velocity`` and ``domain._step``). ``cls`` is the domain's own class (a subclass runs the readable loop: it may
     override ``_step``, ``read`` or ``state_velocity``), ``kind`` its name in
-    :mod:`~asami_prob.sims.compiled` (``"aibo"``, ``"temperature"``, ``"throttle"``). numba is
+    :data:`~asami_prob.sims.compiled.DOMAIN_KERNELS` (``"aibo"``, ``"temperature"``, ``"throttle"``,
+    ``"machine"``). numba is
     imported with the first simulation, not with the package.
     """
     from . import compiled
 
     def python(duration: float, seed) -> Log:  # the readable reference loop
-        return explore(duration, seed, policy, initial, domain.state_velocity, domain._step, read,
-                       sample_interval, sample_jitter, noise_std, noise_time)
+        return explore(duration, seed, policy, initial, velocity or domain.state_velocity, step or domain._step, read,
+                       sample_interval, sample_jitter, noise_std, noise_time, sensor_lag)
 
     if not compiled.use_compiled(engine, compiled.unsupported(domain, cls, policy)):
         return python(duration, seed)
     code, parameters = compiled.DOMAIN_KERNELS[kind]
     return compiled.run(code, parameters(domain), policy, duration, seed, initial, sample_interval, sample_jitter,
-                        noise_std, noise_time, python)
+                        noise_std, noise_time, python, sensor_lag)
 
 
 def measured_truth(domain, commands, states) -> GroundTruth:

@@ -40,9 +40,12 @@ import math
 import numpy as np
 from numba import njit
 
+import types
+
 from ..log import Log
+from . import plant
 from .base import as_generator
-from .policy import BackAndForth, Constant
+from .policy import BackAndForth, Constant, Ramp, RandomLevels
 
 __all__ = [
     "ENGINES",
@@ -50,8 +53,12 @@ __all__ = [
     "AIBO",
     "TEMPERATURE",
     "THROTTLE",
+    "MACHINE",
     "CONSTANT",
     "BACK_AND_FORTH",
+    "RANDOM_LEVELS",
+    "RAMP",
+    "jit_plant",
     "use_compiled",
     "unsupported",
     "policy_unsupported",
@@ -66,10 +73,10 @@ __all__ = [
 #: The values of ``simulate``'s ``engine``.
 ENGINES = ("auto", "compiled", "python")
 
-#: Domain codes (the kernel's ``kind``).
-AIBO, TEMPERATURE, THROTTLE = 0, 1, 2
+#: Domain codes (the kernel's ``kind``): MACHINE is :mod:`.plant`'s generic machine (the tank, random machines).
+AIBO, TEMPERATURE, THROTTLE, MACHINE = 0, 1, 2, 3
 #: Policy codes.
-CONSTANT, BACK_AND_FORTH = 0, 1
+CONSTANT, BACK_AND_FORTH, RANDOM_LEVELS, RAMP = 0, 1, 2, 3
 
 #: Kernel status codes.
 OK, FULL, NOT_FINITE = 0, 1, 2
@@ -91,13 +98,38 @@ MAX_CAPACITY = 50_000_000
 (V_DEAD_BAND, V_SHAPE, V_TANH_SHAPE, V_DRIVE, V_BRAKE, V_BRAKE_EXPONENT, V_LAG, V_DRAG_ON,
  V_ROLLING, V_DRAG, V_MAX_STEP, V_PITCH, V_FREQUENCY, V_OVERFLOW, V_NOISE) = range(15)
 # Policies
-(P_COMMAND, P_HOLD, P_LOW, P_HIGH, P_MAX_COMMAND, P_RAISE) = range(6)
+(P_COMMAND, P_HOLD, P_LOW, P_HIGH, P_MAX_COMMAND, P_RAISE, P_LOW_COMMAND, P_HIGH_COMMAND, P_STEP) = range(9)
 
 #: Constants of the domains' modules, repeated here so that the kernel needs no import of them.
 ZERO_CELSIUS_K = 273.15
 ADC_FULL_SCALE = 4096
 ADC_MAX = 4095.0
 TIMER_MAX_TICKS = 65535.0
+
+
+# ---- the generic machine: plant.py's own functions, compiled ------------------------------
+#: The functions of :mod:`.plant` the kernel calls, compiled in one namespace so that they call each other compiled.
+PLANT_FUNCTIONS = ("clip01", "shape", "machine_velocity", "machine_drift", "_rate", "machine_step", "response",
+                   "machine_mean_raw", "quantise", "machine_read", "sense_step")
+
+
+def jit_plant(names=PLANT_FUNCTIONS) -> dict:
+    """numba-compiled versions of :mod:`.plant`'s functions, from their own code (one source).
+
+    Each is the plant function's code object bound to a copy of the plant module's globals in
+    which every listed function is replaced by its compiled version, so compiled functions call
+    compiled functions; the readable engine calls the originals.
+    """
+    namespace = dict(vars(plant))
+    for name in names:
+        f = getattr(plant, name)
+        namespace[name] = njit(cache=True)(types.FunctionType(f.__code__, namespace, name, f.__defaults__, f.__closure__))
+    return {name: namespace[name] for name in names}
+
+
+_PLANT = jit_plant()
+machine_velocity, machine_step, machine_read = _PLANT["machine_velocity"], _PLANT["machine_step"], _PLANT["machine_read"]
+sense_step = _PLANT["sense_step"]
 
 
 # ---- choosing the engine --------------------------------------------------------------
@@ -145,22 +177,29 @@ def policy_unsupported(policy) -> str | None:
 
     A subclass may override ``draw`` or ``turn``, so only the classes themselves are covered.
     """
-    if type(policy) is BackAndForth:
+    if type(policy) in (BackAndForth, RandomLevels, Ramp):
         return None
     if type(policy) is Constant:
         return None if policy.hold > 0 else "a Constant policy with hold <= 0"
-    return f"the policy {type(policy).__name__} (only BackAndForth and Constant are compiled)"
+    return f"the policy {type(policy).__name__} (only BackAndForth, Constant, RandomLevels and Ramp are compiled)"
 
 
 def policy_parameters(policy) -> tuple[int, np.ndarray]:
-    """The kernel's policy code and parameter array for a :class:`BackAndForth` or :class:`Constant`."""
-    q = np.zeros(6)
+    """The kernel's policy code and parameter array for a :class:`BackAndForth`, :class:`Constant`,
+    :class:`RandomLevels` or :class:`Ramp`."""
+    q = np.zeros(9)
     q[P_HOLD] = policy.hold
     if type(policy) is Constant:
         q[P_COMMAND] = float(policy.command)
         return CONSTANT, q
+    if type(policy) is RandomLevels:
+        q[P_LOW_COMMAND], q[P_HIGH_COMMAND] = policy.low_command, policy.high_command
+        return RANDOM_LEVELS, q
     q[P_LOW], q[P_HIGH], q[P_MAX_COMMAND] = policy.low_reading, policy.high_reading, policy.max_command
     q[P_RAISE] = 1.0 if policy.positive_raises_reading else -1.0
+    if type(policy) is Ramp:
+        q[P_STEP] = policy.step
+        return RAMP, q
     return BACK_AND_FORTH, q
 
 
@@ -226,6 +265,7 @@ def run(
     noise_std: float,
     noise_time: float,
     python,
+    sensor_lag: float = 0.0,
 ) -> Log:
     """One log from the kernel, or from ``python()`` (the reference loop) where the kernel cannot give it.
 
@@ -243,6 +283,8 @@ def run(
         and Generator state) for an invalid duration or seed (it raises the reference's error),
         a sampling that cannot be bounded, a reading that is not finite, or a ledger that does
         not settle.
+    sensor_lag : float
+        As :func:`.base.explore`.
 
     Returns
     -------
@@ -254,6 +296,8 @@ def run(
         rng = as_generator(seed)
     except (TypeError, ValueError):
         return python(duration, seed)
+    if not (math.isfinite(sensor_lag) and sensor_lag >= 0):
+        return python(duration, rng)  # the reference raises its error
     capacity = _capacity(duration, sample_interval, sample_jitter, policy.hold)
     if capacity is None:
         return python(duration, rng)
@@ -265,7 +309,7 @@ def run(
     for _ in range(MAX_LEDGER_RUNS):
         t, command, observation, state, status, seen_x, used_f = explore_kernel(
             kind, p, policy_kind, q, duration, float(low), float(high), float(sample_interval), float(sample_jitter),
-            float(noise_std), float(noise_time), rng, capacity, known_x, known_f,
+            float(noise_std), float(noise_time), float(sensor_lag), rng, capacity, known_x, known_f,
         )
         if status != OK:
             break
@@ -304,7 +348,7 @@ def _capacity(duration: float, sample_interval: float, sample_jitter: float, hol
 # ---- the event loop ---------------------------------------------------------------------
 @njit(cache=True)
 def explore_kernel(kind, p, policy_kind, q, duration, low, high, sample_interval, sample_jitter, noise_std,
-                   noise_time, rng, capacity, known_x, known_f):
+                   noise_time, sensor_lag, rng, capacity, known_x, known_f):
     """:func:`.base.explore`, compiled: the same events, the same draws in the same order.
 
     Parameters
@@ -313,7 +357,7 @@ def explore_kernel(kind, p, policy_kind, q, duration, low, high, sample_interval
         The domain code; ``p`` its parameter array.
     policy_kind : int
         The policy code; ``q`` its parameter array.
-    duration, sample_interval, sample_jitter, noise_std, noise_time : float
+    duration, sample_interval, sample_jitter, noise_std, noise_time, sensor_lag : float
         As :func:`.base.explore`; ``low, high`` the interval of the initial state.
     rng : numpy.random.Generator
         Advanced in place.
@@ -342,10 +386,11 @@ def explore_kernel(kind, p, policy_kind, q, duration, low, high, sample_interval
     status = OK
 
     state = rng.uniform(low, high)
+    sensed = state  # the lagged state the sensor reads (sensor_lag > 0)
     direction = 1 if rng.uniform() < 0.5 else -1
     lagged = 0.0  # the lagged rate
     wobble = 0.0  # OU rate noise
-    command = _draw(policy_kind, q, direction, rng)
+    command = _draw(policy_kind, q, direction, rng, math.nan)
     target = _velocity(kind, p, command, ledger)
 
     t = 0.0
@@ -362,25 +407,28 @@ def explore_kernel(kind, p, policy_kind, q, duration, low, high, sample_interval
             break
         dt = t_next - t
         if dt > 0:
+            before = state
             state, lagged = _step(kind, p, state, lagged, target, wobble, dt)
+            if sensor_lag > 0:
+                sensed = sense_step(sensed, before, state, dt, sensor_lag)
             rho = math.exp(-dt / noise_time) if noise_time > 0 else 0.0
             wobble = wobble * rho + noise_std * math.sqrt(1.0 - rho * rho) * rng.standard_normal()
         t = t_next
         reading = math.nan
         drew = False
         if t == next_command:
-            pending_command = command = _draw(policy_kind, q, direction, rng)
+            pending_command = command = _draw(policy_kind, q, direction, rng, command)
             next_command = t + hold
             drew = True
         if t == next_sample:
-            reading = _read(kind, p, state, rng, ledger)
+            reading = _read(kind, p, sensed if sensor_lag > 0 else state, rng, ledger)
             if not math.isfinite(reading):
                 status = NOT_FINITE
                 break
             turned = _turn(policy_kind, q, direction, reading)
             if turned != direction:
                 direction = turned
-                pending_command = command = _draw(policy_kind, q, direction, rng)
+                pending_command = command = _draw(policy_kind, q, direction, rng, command)
                 next_command = t + hold
                 drew = True
             jitter = sample_jitter * (2.0 * rng.uniform() - 1.0)
@@ -421,6 +469,8 @@ def _velocity(kind, p, command, ledger):
     if kind == TEMPERATURE:
         return temperature_velocity(command, p[T_FULL_COMMAND], p[T_FULL_CURRENT], p[T_DEAD_BAND], p[T_ALPHA],
                                     p[T_RESISTANCE], p[T_REFERENCE], p[T_CAPACITY])
+    if kind == MACHINE:
+        return machine_velocity(command, p)
     # THROTTLE: the torque curve's np.tanh(k u) from the ledger
     u = _clip01((abs(command) - p[V_DEAD_BAND]) / (1.0 - p[V_DEAD_BAND]))
     x = p[V_SHAPE] * u
@@ -436,6 +486,8 @@ def _step(kind, p, state, lagged, target, wobble, dt):
     if kind == TEMPERATURE:
         x, rate = newton_step(state - p[T_AMBIENT], lagged, target, wobble, dt, p[T_LAG], p[T_COOLING])
         return x + p[T_AMBIENT], rate
+    if kind == MACHINE:
+        return machine_step(state, lagged, target, wobble, dt, p)
     return throttle_step(state, lagged, target, wobble, dt, p[V_LAG], p[V_DRAG_ON] != 0.0, p[V_ROLLING], p[V_DRAG],
                          p[V_MAX_STEP])
 
@@ -445,6 +497,8 @@ def _read(kind, p, state, rng, ledger):
     """The domain's ``read``: one raw reading at ``state``."""
     if kind == AIBO:
         return aibo_read(state, rng, p[A_TOP], p[A_BOTTOM], p[A_FOCAL], p[A_ROW_OFFSET], p[A_NOISE])
+    if kind == MACHINE:
+        return machine_read(state, rng, p)
     if kind == TEMPERATURE:
         # ntc_resistance's np.exp(beta (1/T - 1/T25)) from the ledger
         t = state + ZERO_CELSIUS_K
@@ -455,17 +509,24 @@ def _read(kind, p, state, rng, ledger):
 
 
 @njit(cache=True)
-def _draw(policy_kind, q, direction, rng):
-    """The policy's ``draw``: :meth:`BackAndForth.draw` or :meth:`Constant.draw`."""
+def _draw(policy_kind, q, direction, rng, previous):
+    """The policy's next command (:func:`~asami_prob.sims.policy.next_command`): the ``draw`` of
+    :class:`BackAndForth`, :class:`Constant` or :class:`RandomLevels`, :meth:`Ramp.next_command`."""
     if policy_kind == CONSTANT:
         return q[P_COMMAND]
+    if policy_kind == RANDOM_LEVELS:
+        return q[P_LOW_COMMAND] + (q[P_HIGH_COMMAND] - q[P_LOW_COMMAND]) * rng.uniform()
+    if policy_kind == RAMP:
+        if previous * direction > 0.0:
+            return direction * min(abs(previous) + q[P_STEP], q[P_MAX_COMMAND])
+        return direction * min(q[P_STEP], q[P_MAX_COMMAND])
     return direction * q[P_MAX_COMMAND] * rng.uniform()
 
 
 @njit(cache=True)
 def _turn(policy_kind, q, direction, reading):
-    """The policy's ``turn``: :meth:`BackAndForth.turn` or :meth:`Constant.turn`."""
-    if policy_kind == CONSTANT or math.isnan(reading):
+    """The policy's ``turn``: :meth:`BackAndForth.turn` (and :meth:`Ramp.turn`), or no turn."""
+    if policy_kind == CONSTANT or policy_kind == RANDOM_LEVELS or math.isnan(reading):
         return direction
     raise_dir = 1 if q[P_RAISE] > 0 else -1
     if direction == raise_dir and reading >= q[P_HIGH]:
@@ -664,4 +725,5 @@ DOMAIN_KERNELS = {
     "aibo": (AIBO, aibo_parameters),
     "temperature": (TEMPERATURE, temperature_parameters),
     "throttle": (THROTTLE, throttle_parameters),
+    "machine": (MACHINE, lambda machine: machine.machine_parameters()),
 }

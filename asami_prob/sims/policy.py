@@ -8,7 +8,7 @@ from typing import Protocol
 
 import numpy as np
 
-__all__ = ["BackAndForth", "Constant", "Policy"]
+__all__ = ["BackAndForth", "Constant", "Policy", "RandomLevels", "Ramp", "next_command"]
 
 
 class Policy(Protocol):
@@ -114,3 +114,96 @@ class BackAndForth:
         if direction == -raise_dir and reading <= self.low_reading:
             return raise_dir
         return direction
+
+
+@dataclass(frozen=True)
+class RandomLevels:
+    """Random command levels held ``hold`` seconds each, uniform in ``[low_command, high_command]``; never turns.
+
+    For a plant that holds itself in range (a tank draining through an outlet, a block cooling
+    to the room): the commands alone explore the states, as a pump driven by a random staircase
+    does. The direction is ignored.
+
+    Examples
+    --------
+    >>> policy = RandomLevels(0.0, 100.0, hold=180.0)
+    >>> 0.0 <= policy.draw(+1, np.random.default_rng(0)) <= 100.0, policy.turn(1, 900.0)
+    (True, 1)
+    """
+
+    low_command: float
+    high_command: float
+    hold: float = 180.0
+
+    def __post_init__(self):
+        if not (math.isfinite(self.low_command) and math.isfinite(self.high_command)
+                and self.low_command < self.high_command):
+            raise ValueError("RandomLevels needs finite low_command < high_command")
+        if not self.hold > 0:
+            raise ValueError(f"hold must be positive, got {self.hold!r}")
+
+    def draw(self, direction: int, rng: np.random.Generator) -> float:
+        """A level uniform in [low_command, high_command] (one uniform draw)."""
+        return self.low_command + (self.high_command - self.low_command) * rng.uniform()
+
+    def turn(self, direction: int, reading: float) -> int:
+        return direction
+
+
+@dataclass(frozen=True)
+class Ramp:
+    """Ramps between two reading thresholds: the command steps by ``step`` every ``hold`` seconds.
+
+    Going in one direction, the command grows in that direction from 0 by ``step`` at each
+    draw, up to ``max_command``; at a threshold (as :class:`BackAndForth`) the direction turns
+    and the ramp starts again from 0 the other way. No random draws.
+
+    Examples
+    --------
+    >>> ramp = Ramp(low_reading=100.0, high_reading=900.0, max_command=1.0, hold=0.5, step=0.25)
+    >>> [ramp.next_command(c, +1, None) for c in (math.nan, 0.25, 0.75, 1.0, -0.5)]
+    [0.25, 0.5, 1.0, 1.0, 0.25]
+    """
+
+    low_reading: float
+    high_reading: float
+    max_command: float = 1.0
+    hold: float = 0.5
+    step: float = 0.05
+    positive_raises_reading: bool = True
+
+    def __post_init__(self):
+        if not self.low_reading < self.high_reading:
+            raise ValueError("need low_reading < high_reading")
+        if not (self.max_command > 0 and self.hold > 0 and self.step > 0):
+            raise ValueError("max_command, hold and step must be positive")
+
+    def draw(self, direction: int, rng: np.random.Generator) -> float:
+        """The ramp's first command in ``direction``."""
+        return self.next_command(math.nan, direction, rng)
+
+    def next_command(self, previous: float, direction: int, rng) -> float:
+        """The command after ``previous`` going ``direction``: one step further, or the first step after a turn."""
+        if previous * direction > 0.0:
+            return direction * min(abs(previous) + self.step, self.max_command)
+        return direction * min(self.step, self.max_command)
+
+    def turn(self, direction: int, reading: float) -> int:
+        """As :meth:`BackAndForth.turn`."""
+        if math.isnan(reading):
+            return direction
+        raise_dir = 1 if self.positive_raises_reading else -1
+        if direction == raise_dir and reading >= self.high_reading:
+            return -raise_dir
+        if direction == -raise_dir and reading <= self.low_reading:
+            return raise_dir
+        return direction
+
+
+def next_command(policy, previous: float, direction: int, rng: np.random.Generator) -> float:
+    """The policy's next command: ``policy.next_command(previous, direction, rng)`` where it has one
+    (a policy that follows its last command, :class:`Ramp`), else ``policy.draw(direction, rng)``."""
+    follow = getattr(policy, "next_command", None)
+    if follow is not None:
+        return float(follow(previous, direction, rng))
+    return policy.draw(direction, rng)

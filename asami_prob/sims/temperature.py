@@ -207,6 +207,10 @@ class Temperature:
         Exploration policy; None (default) for the
         :class:`~asami_prob.sims.policy.BackAndForth` tuned for the setting
         (see :attr:`exploration_policy`).
+    sensor_lag : float
+        Time constant of the sensor's first-order lag behind the state, s (the thermistor's own thermal mass and its mounting):
+        the reading is taken of W_s, dW_s/dt = (W - W_s) / sensor_lag. 0 (the default): none, the
+        logs of earlier versions bit for bit. With ``lag=0`` too the plant has no lag at all.
 
     Examples
     --------
@@ -245,6 +249,7 @@ class Temperature:
     sample_jitter: float = 0.05
     initial_temperature: tuple[float, float] = (17.5, 32.5)
     policy: Policy | None = None
+    sensor_lag: float = 0.0
 
     state_unit = "°C"
     velocity_unit = "°C/s"
@@ -345,7 +350,7 @@ class Temperature:
         """
         return simulate_domain(
             self, Temperature, "temperature", duration, seed, engine, self.read, self.exploration_policy,
-            self.initial_temperature, self.sample_interval, self.sample_jitter, self.rate_noise, self.rate_noise_time,
+            self.initial_temperature, self.sample_interval, self.sample_jitter, self.rate_noise, self.rate_noise_time, self.sensor_lag,
         )
 
     def _step(self, temperature: float, rate: float, target: float, wobble: float, dt: float) -> tuple[float, float]:

@@ -180,6 +180,10 @@ class Throttle:
         Exploration policy; None (default) for the
         :class:`~asami_prob.sims.policy.BackAndForth` tuned for the setting
         (see :attr:`exploration_policy`).
+    sensor_lag : float
+        Time constant of the sensor's first-order lag behind the state, s (the firmware's averaging of periods):
+        the reading is taken of W_s, dW_s/dt = (W - W_s) / sensor_lag. 0 (the default): none, the
+        logs of earlier versions bit for bit. With ``lag=0`` too the plant has no lag at all.
 
     Examples
     --------
@@ -220,6 +224,7 @@ class Throttle:
     initial_speed: tuple[float, float] = (6.0, 10.0)
     max_step: float = 0.01
     policy: Policy | None = None
+    sensor_lag: float = 0.0
 
     state_unit = "m/s"
     velocity_unit = "m/s^2"
@@ -328,7 +333,7 @@ class Throttle:
         """
         return simulate_domain(
             self, Throttle, "throttle", duration, seed, engine, self.read, self.exploration_policy,
-            self.initial_speed, self.sample_interval, self.sample_jitter, self.accel_noise, self.accel_noise_time,
+            self.initial_speed, self.sample_interval, self.sample_jitter, self.accel_noise, self.accel_noise_time, self.sensor_lag,
         )
 
     def _step(self, speed: float, accel: float, target: float, wobble: float, dt: float) -> tuple[float, float]:
