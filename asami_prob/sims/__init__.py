@@ -6,6 +6,7 @@ heater block read by an NTC thermistor), :class:`Throttle` (an electric cart
 read by a wheel encoder's pulse period), :class:`Tank` (a pumped water tank
 draining through an outlet, read by a pressure sensor), the policies
 :class:`BackAndForth`, :class:`Constant`, :class:`RandomLevels`, :class:`Ramp`,
+:class:`RandomMachine` and :func:`random_machine` (a whole random 1-D plant from a seed),
 :func:`get_domain`.
 """
 
@@ -13,6 +14,7 @@ from .aibo import Aibo
 from .base import Domain, GroundTruth, as_generator
 from .policy import BackAndForth, Constant, Policy, Ramp, RandomLevels
 from . import plant
+from .random_machine import RandomMachine, random_machine
 from .tank import Tank
 from .temperature import Temperature
 from .throttle import Throttle
@@ -35,6 +37,8 @@ __all__ = [
     "Temperature",
     "Throttle",
     "Tank",
+    "RandomMachine",
+    "random_machine",
     "BackAndForth",
     "Constant",
     "RandomLevels",
