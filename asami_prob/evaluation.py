@@ -25,6 +25,16 @@ errors. They were fixed before any trial was run and are not tuned.
 Floors are the best errors a basis can reach, computed the same way: the
 least-squares fit of the basis (plus a constant) to the true points.
 
+The *oracle* is what the log itself allows: the same bases fitted by least
+squares to the same log with the true state known (:func:`oracle_fit`): the
+sensor model regresses the true state on the readings' features, the action
+model the true state's increments on the integrated features (Eq. 3, the
+paper's action regression, with a drift basis's integral beside it where the
+learned model has one). Its errors, computed as above, are the denominators of
+the *oracle ratios* :func:`evaluate` returns when given the oracle: 1 when the
+data, not the estimator, limit the fit, on every domain alike (a floor ratio
+also counts the noise and the exploration against the estimator).
+
 Only this module, and the experiments that call it, read the ground truth.
 """
 
@@ -36,6 +46,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .models.bases import Basis, Polynomial, resolve_domain
+from .models.regressions import LinearModel, integrated_features
 from .sims.base import Domain, GroundTruth
 
 __all__ = [
@@ -50,6 +61,8 @@ __all__ = [
     "calibration_figures",
     "drift_time_constant",
     "action_map",
+    "Oracle",
+    "oracle_fit",
 ]
 
 
@@ -169,6 +182,12 @@ class Evaluation:
     success : bool
     reason : str
         Why the trial diverged ('' on success).
+    sensor_oracle_error, action_oracle_error : float
+        The oracle's errors (:func:`oracle_fit`), computed as the learned models' are; NaN when
+        :func:`evaluate` was given no oracle.
+    sensor_oracle_ratio, action_oracle_ratio : float
+        The learned model's error over the oracle's (NaN without an oracle; inf for a learned
+        model that is not finite or an oracle error of 0 under a positive learned error).
     """
 
     sensor_error: float
@@ -179,15 +198,29 @@ class Evaluation:
     scale_consistency: float
     success: bool
     reason: str = ""
+    sensor_oracle_error: float = math.nan
+    action_oracle_error: float = math.nan
+    sensor_oracle_ratio: float = math.nan
+    action_oracle_ratio: float = math.nan
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
 def evaluate(
-    sensor_model, action_model, truth: GroundTruth, criteria: SuccessCriteria = SuccessCriteria()
+    sensor_model, action_model, truth: GroundTruth, criteria: SuccessCriteria = SuccessCriteria(), oracle=None
 ) -> Evaluation:
     """Evaluate a learned sensor and action model against the ground truth.
+
+    Parameters
+    ----------
+    sensor_model, action_model : callable
+        The learned models, in the estimator's own units.
+    truth : GroundTruth
+    criteria : SuccessCriteria
+    oracle : Oracle, optional
+        The same bases fitted with the true state known (:func:`oracle_fit`): the oracle
+        errors and ratios are filled in; without it they are NaN.
 
     Examples
     --------
@@ -215,6 +248,16 @@ def evaluate(
             reasons.append("the action and sensor scales have opposite signs")
         if consistency > criteria.max_scale_inconsistency:
             reasons.append(f"scale consistency {consistency:.3g} above {criteria.max_scale_inconsistency:g}")
+    oracle_figures = {}
+    if oracle is not None:
+        s_oracle, _, _ = sensor_error(oracle.sensor_model, truth)
+        a_oracle, _ = action_error(oracle.action_model, truth)
+        oracle_figures = dict(
+            sensor_oracle_error=s_oracle,
+            action_oracle_error=a_oracle,
+            sensor_oracle_ratio=_ratio(s_err, s_oracle),
+            action_oracle_ratio=_ratio(a_err, a_oracle),
+        )
     return Evaluation(
         sensor_error=s_err,
         action_error=a_err,
@@ -224,7 +267,114 @@ def evaluate(
         scale_consistency=consistency,
         success=not reasons,
         reason="; ".join(reasons),
+        **oracle_figures,
     )
+
+
+def _ratio(learned: float, oracle: float) -> float:
+    """learned / oracle: inf for a learned error that is not finite, NaN for an oracle that is not."""
+    if not math.isfinite(oracle):
+        return math.nan
+    if not math.isfinite(learned):
+        return math.inf
+    if oracle == 0.0:
+        return 1.0 if learned == 0.0 else math.inf
+    return learned / oracle
+
+
+@dataclass(frozen=True)
+class Oracle:
+    """The same bases fitted by least squares to a log with the true state known (:func:`oracle_fit`).
+
+    Attributes
+    ----------
+    sensor_model : LinearModel
+        Observation -> true state.
+    action_model : LinearModel
+        Command -> true rate A(c) (true state units per time unit of the log).
+    drift_model : LinearModel or None
+        State -> D(W), fitted beside the action model where a drift basis was given (without a
+        constant: A's constant stands for it).
+    n_sensor_rows, n_action_rows : int
+        The rows of the two regressions.
+    """
+
+    sensor_model: LinearModel
+    action_model: LinearModel
+    drift_model: LinearModel | None
+    n_sensor_rows: int
+    n_action_rows: int
+
+
+def oracle_fit(log, sensor_basis: Basis, action_basis: Basis, drift_basis: Basis | None = None) -> Oracle:
+    """Fit the bases by least squares to ``log`` with its true state: what the data allow.
+
+    Sensor: the true state W at each reading regressed on [1, phi(o)] (Section 3.2's direct
+    regression, the state known). Action: the true state's increment between consecutive events
+    (Delta t > 0), W(t_{k+1}) - W(t_k), regressed on the increments of the integrated features
+    [t, int phi(C)] of Eq. 3 (the command held between events); with ``drift_basis`` also on
+    int psi(W) dt, the trapezoid of psi over the true states at the two events.
+
+    Parameters
+    ----------
+    log : Log
+        With ``state`` (a simulated log).
+    sensor_basis, action_basis, drift_basis : Basis
+        The learned model's bases (``estimator.sensor_model.basis`` and so on); a basis
+        without a domain takes the log's range of its input, as the estimators' ``fit`` does
+        (observations, commands, true states).
+
+    Returns
+    -------
+    Oracle
+
+    Raises
+    ------
+    ValueError
+        For a log without a state, or too few rows for a basis.
+
+    Examples
+    --------
+    >>> from asami_prob.sims import Aibo
+    >>> truth, log = Aibo().ground_truth(), Aibo().simulate(60.0, seed=1)
+    >>> oracle = oracle_fit(log, Polynomial(3), Polynomial(4))
+    >>> e = evaluate(oracle.sensor_model, oracle.action_model, truth, oracle=oracle)
+    >>> e.sensor_oracle_ratio, e.action_oracle_ratio
+    (1.0, 1.0)
+    """
+    if not getattr(log, "has_state", False):
+        raise ValueError("oracle_fit needs a log with the true state (a simulated log)")
+    t, command, observation, state = log.t, log.command, log.observation, log.state
+    # sensor: W on [1, phi(o)] at the readings
+    seen = np.isfinite(observation)
+    sensor_basis = resolve_domain(sensor_basis, observation[seen], "observation")
+    design = np.column_stack([np.ones(int(seen.sum())), sensor_basis.features(observation[seen])])
+    _enough(design, "sensor")
+    coef, *_ = np.linalg.lstsq(design, state[seen], rcond=None)
+    sensor_model = LinearModel(sensor_basis, coef[0], coef[1:])
+    # action: increments of W on increments of [t, int phi(C)] (and int psi(W) dt)
+    action_basis = resolve_domain(action_basis, command, "command")
+    first = int(np.flatnonzero(np.isfinite(command))[0])
+    t, command, state = t[first:], command[first:], state[first:]
+    features = integrated_features(action_basis, t, command, t)
+    step = np.diff(t) > 0
+    blocks = [np.diff(features, axis=0)[step]]
+    if drift_basis is not None:
+        drift_basis = resolve_domain(drift_basis, state, "state")
+        psi = drift_basis.features(state)
+        blocks.append((0.5 * (psi[1:] + psi[:-1]) * np.diff(t)[:, None])[step])
+    design = np.hstack(blocks)
+    _enough(design, "action")
+    coef, *_ = np.linalg.lstsq(design, np.diff(state)[step], rcond=None)
+    p = action_basis.n_features + 1
+    action_model = LinearModel(action_basis, coef[0], coef[1:p])
+    drift_model = None if drift_basis is None else LinearModel(drift_basis, 0.0, coef[p:])
+    return Oracle(sensor_model, action_model, drift_model, int(seen.sum()), design.shape[0])
+
+
+def _enough(design: np.ndarray, what: str) -> None:
+    if design.shape[0] < design.shape[1]:
+        raise ValueError(f"the {what} oracle needs at least {design.shape[1]} rows, the log gives {design.shape[0]}")
 
 
 @dataclass(frozen=True)
