@@ -154,3 +154,29 @@ def test_calibrate_prints_the_domains_own_figures(capsys):
     for text in ("0.004866", "0.003848", "quartic", "cubic", "10 to 40 °C", "range 30 °C", "-0.2207 to 0.3193"):
         assert text in out, text
     assert "paper" not in out
+
+
+def test_without_the_heater_lag_the_rate_is_the_command_s_at_once():
+    block = Temperature(lag=0.0, rate_noise=0.0, policy=Constant(60.0))
+    log = block.simulate(120.0, 1)
+    slope = np.diff(log.state) / np.diff(log.t)
+    np.testing.assert_allclose(slope, block.heating_rate(60.0), rtol=1e-9)
+
+
+def test_sensing_lag_reads_the_lagged_temperature():
+    """Noise off, no heater lag, a held command: T(t) = T0 + A t, and the sensor reads
+    T(t) - A tau (1 - exp(-t / tau)), the exact lag of a ramp (rounded to counts)."""
+    tau = 140.0
+    block = Temperature(lag=0.0, rate_noise=0.0, adc_noise=0.0, sensor_lag=tau, policy=Constant(40.0))
+    log = block.simulate(600.0, 2)
+    seen = np.isfinite(log.observation)
+    rate = float(block.heating_rate(40.0))
+    sensed = log.state[seen] - rate * tau * (1.0 - np.exp(-log.t[seen] / tau))
+    expected = np.floor(block.adc_value(sensed) + 0.5)
+    assert np.max(np.abs(log.observation[seen] - expected)) <= 1.0  # a count where the lag's rounding differs
+    assert np.mean(log.observation[seen] == expected) > 0.99
+    # the unlagged reading runs ahead: after 600 s by A tau (1 - e^-600/140) = 13 °C, hundreds of counts
+    assert block.adc_value(log.state[-1]) - log.observation[seen][-1] > 100
+    # the default reads the state itself: the same log as before the setting existed
+    plain = replace(block, sensor_lag=0.0).simulate(600.0, 2)
+    np.testing.assert_array_equal(plain.observation[seen], np.floor(block.adc_value(log.state[seen]) + 0.5))

@@ -138,3 +138,20 @@ def test_calibrate_prints_the_domains_own_figures(capsys):
     for text in ("0.05105", "0.05553", "quartic", "cubic", "4 to 12 m/s", "range 8 m/s", "-2.5 to 1 m/s^2"):
         assert text in out, text
     assert "paper" not in out
+
+
+def test_sensing_lag_and_no_actuation_lag():
+    """Noise off, no lag, a held throttle: v(t) = v0 + A t; with a 0.2 s sensing lag the encoder reads
+    the period of v(t) - A tau (1 - exp(-t / tau))."""
+    tau = 0.2
+    cart = Throttle(lag=0.0, accel_noise=0.0, period_noise=0.0, sensor_lag=tau, policy=Constant(0.5),
+                    initial_speed=(5.0, 5.0))
+    log = cart.simulate(3.0, 4)
+    slope = np.diff(log.state) / np.diff(log.t)
+    np.testing.assert_allclose(slope, cart.acceleration(0.5), rtol=1e-9)
+    seen = np.isfinite(log.observation)
+    rate = float(cart.acceleration(0.5))
+    sensed = log.state[seen] - rate * tau * (1.0 - np.exp(-log.t[seen] / tau))
+    expected = np.floor(cart.period_ticks(sensed) + 0.5)
+    assert np.max(np.abs(log.observation[seen] - expected)) <= 1.0
+    assert np.mean(log.observation[seen] == expected) > 0.95

@@ -40,7 +40,7 @@ from ..sims import Aibo, Tank, Temperature, Throttle
 from .protocol import Fresh, build_estimator, write_json
 from .trials import TrialSpec, batches, run_batch, summarise, trial_seeds
 
-__all__ = ["DOMAIN_SETTINGS", "default_domain_estimators", "run_domains", "format_domains", "write_domains_json"]
+__all__ = ["DOMAIN_SETTINGS", "LAG_SETTINGS", "default_domain_estimators", "run_domains", "format_domains", "write_domains_json"]
 
 #: (label, domain) in table order.
 DOMAIN_SETTINGS = (
@@ -50,6 +50,17 @@ DOMAIN_SETTINGS = (
     ("throttle", Throttle()),
     ("throttle, state-dependent", Throttle(state_dependent=True)),
     ("tank", Tank()),
+)
+
+#: The lag settings of the real-machines issue, not in the default table (``run_domains(settings=LAG_SETTINGS)``):
+#: each domain without its actuation lag, and with a sensing lag (the heater emulator's 140 s; a quarter of a
+#: second of the encoder's averaging; 20 s of a damped pressure sensor).
+LAG_SETTINGS = (
+    ("temperature, no lag", Temperature(lag=0.0)),
+    ("temperature, state-dependent, sensing lag 140 s", Temperature(state_dependent=True, sensor_lag=140.0)),
+    ("throttle, no lag", Throttle(lag=0.0)),
+    ("throttle, sensing lag 0.25 s", Throttle(sensor_lag=0.25)),
+    ("tank, sensing lag 20 s", Tank(sensor_lag=20.0)),
 )
 
 #: Fraction of the trial at which learning speed is read.
