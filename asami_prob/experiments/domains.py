@@ -3,7 +3,7 @@
 Domains: the simulated Aibo, the temperature block and the throttle cart, the
 last two with the rate depending on the command only (``state_dependent=False``,
 as ASAMI assumes) and with the physics real plants have (Newton cooling, drag:
-dW/dt = A(c) + D(W)). Estimators, each with its defaults: classic ASAMI (the
+dW/dt = A(c) + D(W)), and the water tank (its outflow a drift by nature). Estimators, each with its defaults: classic ASAMI (the
 paper's settings, chosen at 20 Hz), the Kalman estimator, and both with the
 ``drift`` option (a linear D). Trial i of every estimator on one domain sees
 the same log (seed ``SeedSequence(seed).spawn(trials)[i]``), of the domain's
@@ -36,11 +36,11 @@ import numpy as np
 from ..estimators import BatchASAMI, ClassicASAMI, KalmanASAMI
 from ..evaluation import drift_time_constant, floors
 from ..models.bases import Polynomial
-from ..sims import Aibo, Temperature, Throttle
+from ..sims import Aibo, Tank, Temperature, Throttle
 from .protocol import Fresh, build_estimator, write_json
 from .trials import MISSING, TrialSpec, batches, format_number, run_batch, summarise, trial_seeds
 
-__all__ = ["DOMAIN_SETTINGS", "default_domain_estimators", "run_domains", "format_domains", "write_domains_json"]
+__all__ = ["DOMAIN_SETTINGS", "LAG_SETTINGS", "default_domain_estimators", "run_domains", "format_domains", "write_domains_json"]
 
 #: (label, domain) in table order.
 DOMAIN_SETTINGS = (
@@ -49,6 +49,18 @@ DOMAIN_SETTINGS = (
     ("temperature, state-dependent", Temperature(state_dependent=True)),
     ("throttle", Throttle()),
     ("throttle, state-dependent", Throttle(state_dependent=True)),
+    ("tank", Tank()),
+)
+
+#: The lag settings of the real-machines issue, not in the default table (``run_domains(settings=LAG_SETTINGS)``):
+#: each domain without its actuation lag, and with a sensing lag (the heater emulator's 140 s; a quarter of a
+#: second of the encoder's averaging; 20 s of a damped pressure sensor).
+LAG_SETTINGS = (
+    ("temperature, no lag", Temperature(lag=0.0)),
+    ("temperature, state-dependent, sensing lag 140 s", Temperature(state_dependent=True, sensor_lag=140.0)),
+    ("throttle, no lag", Throttle(lag=0.0)),
+    ("throttle, sensing lag 0.25 s", Throttle(sensor_lag=0.25)),
+    ("tank, sensing lag 20 s", Tank(sensor_lag=20.0)),
 )
 
 #: Fraction of the trial at which learning speed is read.
