@@ -16,7 +16,7 @@ __version__ = "0.1.0"
 from .diagnostics import Diagnosis, diagnose  # noqa: E402
 from .io import LearnedModels, ModelFileError, load_models, save_models  # noqa: E402
 from .log import Events, Log, LogFormatError, LogFormatWarning, parse_column_mapping, read_log  # noqa: E402
-from .prediction import predict  # noqa: E402  (helper E: the one line added)
+from .validation import predict, validate  # noqa: E402  (helper E: the one line added)
 
 __all__ = [
     "Log",

@@ -15,6 +15,9 @@ domains [--trials 15] [--seed 0] [--json PATH] [--jobs 1]
 fit LOG.csv [--columns t=..,command=..,observation=..] [--estimator kalman|classic|batch] [--sensor poly:3]
     [--action poly:4] [--drift poly:1] [--units R1:S1,R2:S2] [--out models.json] [--plot models.png]
     Fit a log of your own machine: a report with no ground truth in it, the models saved and drawn.
+validate MODELS.json LOG.csv [--columns ..] [--k K] [--train TRAIN.csv] [--time-unit s] [--plot out.png]
+    Free-run and k-step prediction errors of saved models on a log, beside persistence, FOPDT and ARX.
+    (``fit --holdout 0.3`` fits on the first 70 % of a log and validates on the rest.)
 sweep CONFIG.toml --store results.sqlite [--executor serial|process|dask] [--scheduler ADDRESS] [--jobs N]
     Configurations x domains x seeds, each trial stored as it finishes (resumable); the summary table.
 """
@@ -35,6 +38,13 @@ def _positive_float(text: str) -> float:
     value = float(text)
     if not value > 0:
         raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+    return value
+
+
+def _fraction(text: str) -> float:
+    value = float(text)
+    if not 0.0 < value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be a fraction between 0 and 1, got {text}")
     return value
 
 
@@ -248,6 +258,11 @@ def _fit(args) -> int:
         log = read_log(args.log, columns=args.columns)
     for warning in caught:
         print(f"asami-prob fit: warning: {warning.message}", file=sys.stderr)
+    held_out = None
+    if getattr(args, "holdout", None):
+        from .validation import split_log
+
+        full, (log, held_out) = log, split_log(log, args.holdout)
     events = log.events()
     cls = {"classic": ClassicASAMI, "kalman": KalmanASAMI, "batch": BatchASAMI}[args.estimator]
     if cls is BatchASAMI:  # the offline optimum has no drift model
@@ -285,7 +300,60 @@ def _fit(args) -> int:
         figure = plot_diagnosis(estimator, log, diagnosis=diagnosis if diagnosis is not None else False)
         figure.savefig(args.plot, dpi=100, bbox_inches="tight")
         print(f"wrote {args.plot}")
+    if held_out is not None:
+        _holdout_report(estimator, held_out, log, args)
     return 0
+
+
+def _read_for(command: str, path, columns):
+    """read_log with its LogFormatWarnings printed as one-line warnings of ``command``."""
+    import warnings
+
+    from .log import LogFormatWarning, read_log
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", LogFormatWarning)
+        log = read_log(path, columns=columns)
+    for warning in caught:
+        print(f"asami-prob {command}: warning: {warning.message}", file=sys.stderr)
+    return log
+
+
+def _save_validation_plot(validation, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from .plotting import plot_validation
+
+    plot_validation(validation).savefig(path, dpi=100, bbox_inches="tight")
+    print(f"wrote {path}")
+
+
+def _validate(args) -> int:
+    """asami-prob validate MODELS.json LOG.csv: free-run and k-step errors beside the baselines."""
+    from .io import load_models
+    from .validation import validate
+
+    models = load_models(args.models)
+    log = _read_for("validate", args.log, args.columns)
+    train = _read_for("validate", args.train, args.columns) if args.train else None
+    validation = validate(models, log, k=args.k, train=train, time_unit=args.time_unit)
+    print(f"{args.log}: {len(log)} events, {log.n_observations} readings; models from {args.models}")
+    print(validation)
+    if args.plot:
+        _save_validation_plot(validation, args.plot)
+    return 0
+
+
+def _holdout_report(estimator, held_out, train, args) -> None:
+    """asami-prob fit --holdout: validate the fit on the held-out part of the log."""
+    from .validation import validate
+
+    validation = validate(estimator, held_out, train=train, time_unit=getattr(args, "time_unit", "s"))
+    print(f"held out: the last {args.holdout:g} of the log ({held_out.n_observations} readings), not fitted on")
+    print(validation)
+    if getattr(args, "validation_plot", None):
+        _save_validation_plot(validation, args.validation_plot)
 
 
 def _protocol_arguments(p, trials_help: str) -> None:
@@ -367,7 +435,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", metavar="models.json", help="write the models (asami_prob.load_models reads them)")
     p.add_argument("--plot", metavar="models.png", help="draw the models, the state estimate and the innovations")
+    p.add_argument("--holdout", type=_fraction, default=None, metavar="FRACTION",
+                   help="fit on the first 1 - FRACTION of the log (in time), validate on the rest (e.g. 0.3)")
+    p.add_argument("--validation-plot", dest="validation_plot", metavar="validation.png", default=None,
+                   help="with --holdout: draw the held-out predictions")
     p.set_defaults(run=_fit)
+
+    p = sub.add_parser("validate", help="free-run and k-step prediction errors of saved models on a log, beside baselines")
+    p.add_argument("models", metavar="MODELS.json", help="models written by asami-prob fit --out")
+    p.add_argument("log", metavar="LOG.csv", help="a log of the same machine, best one not fitted on")
+    p.add_argument(
+        "--columns", type=_columns, default=None, metavar="t=NAME,command=NAME,observation=NAME",
+        help="the file's names for the log's columns (other columns are ignored)",
+    )
+    p.add_argument("--k", type=_positive_float, default=None,
+                   help="the k-step horizon in the log's time unit (default max(20 reading intervals, 1 %% of the log))")
+    p.add_argument("--train", metavar="TRAIN.csv", default=None,
+                   help="the log the models were fitted on: the baselines are fitted on it (default: on LOG.csv itself)")
+    p.add_argument("--time-unit", dest="time_unit", default="s", help="the log's unit of time, for the messages (default s)")
+    p.add_argument("--plot", metavar="out.png", help="draw predicted against measured readings with the bands")
+    p.set_defaults(run=_validate)
 
     p = sub.add_parser("domains", help="every estimator on every domain, with and without state-dependent rates")
     _protocol_arguments(p, "trials per domain and estimator (default 15)")

@@ -448,8 +448,8 @@ def invert_sensor_on_grid(sensor_model, low: float, high: float, states, near, n
     slope_low, slope_high = ds[0] / step, ds[-1] / step
 
     def extrapolate(wv):
-        use_low = np.abs(wv - s[0]) <= np.abs(wv - s[-1])
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(all="ignore"):  # a state far beyond S's values extrapolates to +-inf, not a warning
+            use_low = np.abs(wv - s[0]) <= np.abs(wv - s[-1])
             out = np.where(use_low, o[0] + (wv - s[0]) / slope_low, o[-1] + (wv - s[-1]) / slope_high)
         return np.where(np.isfinite(out), out, np.where(use_low, o[0], o[-1]))
 

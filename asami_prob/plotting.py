@@ -10,7 +10,7 @@ import numpy as np
 from .evaluation import action_map, sensor_error
 from .sims.base import GroundTruth
 
-__all__ = ["plot_sensor_model", "plot_action_model"]
+__all__ = ["plot_sensor_model", "plot_action_model", "plot_validation"]
 
 
 def _axes(ax):
@@ -368,3 +368,58 @@ def plot_learning_curves(curves, key: str = "sensor_error", ax=None, unit: str =
 
 
 __all__ += ["plot_learning_curves"]
+
+
+def plot_validation(validation, fig=None, baselines: bool = True, time_unit: str | None = None):
+    """Predicted against measured readings over time, with the models' bands: free run above, k ahead below.
+
+    Parameters
+    ----------
+    validation : asami_prob.validation.Validation
+        What :func:`asami_prob.validate` returned.
+    fig : matplotlib.figure.Figure, optional
+        A figure to draw into (two axes are added); default a new one.
+    baselines : bool
+        Also draw the baselines' predictions (thin lines).
+    time_unit : str, optional
+        Default the validation's.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(10, 6.5)) if fig is None else fig
+    axes = fig.subplots(2, 1, sharex=True)
+    p = validation.prediction
+    unit = validation.time_unit if time_unit is None else time_unit
+    scores = {s.name: s for s in validation.scores}
+
+    def fit_text(name, which):
+        value = getattr(scores[name], f"{which}_fit")
+        return "n/a" if not np.isfinite(value) else f"{value:.1f} %"
+
+    rows = (
+        ("free", p.reading, p.reading_low, p.reading_high, 0, "free run from the first readings"),
+        ("k", p.k_reading, p.k_reading_low, p.k_reading_high, 1, f"{validation.k:.3g} {unit} ahead"),
+    )
+    for which, mean, low, high, column, title in rows:
+        ax = axes[column]
+        ax.plot(p.t, p.readings, ".", color="0.35", markersize=2, label="measured")
+        line = ax.plot(p.t, mean, lw=1.5, label=f"models (fit {fit_text('models', which)})")[0]
+        ax.fill_between(p.t, low, high, color=line.get_color(), alpha=0.2, label="≈ 95 % band")
+        if baselines:
+            for name, (free, ahead) in validation.baseline_predictions.items():
+                values = free if which == "free" else ahead
+                ax.plot(p.t, values, lw=0.8, alpha=0.8, label=f"{name} (fit {fit_text(name, which)})")
+        finite = p.readings[np.isfinite(p.readings)]
+        if finite.size:
+            span = float(np.ptp(finite)) or 1.0
+            ax.set_ylim(finite.min() - 0.25 * span, finite.max() + 0.25 * span)
+        ax.set_title(title)
+        ax.set_ylabel("reading")
+        ax.legend(fontsize=7, loc="best")
+    axes[1].set_xlabel(f"time ({unit})")
+    fig.tight_layout()
+    return fig

@@ -36,6 +36,8 @@ __all__ = ["Plant", "Prediction", "predict", "plant_of", "reading_noise_estimate
 INIT_READINGS = 5
 #: Heun substeps per event interval when the plant has a drift model.
 DRIFT_SUBSTEPS = 2
+#: A predicted reading this many learned reading ranges away counts as non-finite (an overflow in all but name).
+RUNAWAY = 1e3
 #: The process-noise grid of the frozen filter: factors of q_0 (see :func:`predict`).
 Q_FACTORS = 10.0 ** np.arange(-4.0, 4.5, 0.5)
 
@@ -151,7 +153,8 @@ class Prediction:
         The frozen filter's mean normalised innovation squared.
     n_nonfinite : int
         Predictions that should have been made (free run from ``start``, k-step
-        where an origin exists) and are not finite numbers (the plant ran away).
+        where an origin exists) and are not finite numbers, or lie more than
+        :data:`RUNAWAY` learned reading ranges away (the plant ran away).
 
     Examples
     --------
@@ -322,6 +325,12 @@ def _reading_band(plant: Plant, w, var, sigma_o, near):
     if not ok.any():
         return reading, lo_band, hi_band
     wv, near = w[ok], np.broadcast_to(near, w.shape)[ok]
+    with np.errstate(all="ignore"):
+        return _band_of(plant, w, ok, wv, near, var, sigma_o, reading, lo_band, hi_band)
+
+
+def _band_of(plant, w, ok, wv, near, var, sigma_o, reading, lo_band, hi_band):
+    low, high = plant.reading_range
     o = invert_sensor_on_grid(plant.sensor_model, low, high, wv, near)
     s_std = _std(plant.sensor_model, o)
     sd = np.sqrt(np.maximum(np.asarray(var, dtype=float)[ok], 0.0) + s_std**2)
@@ -331,6 +340,14 @@ def _reading_band(plant: Plant, w, var, sigma_o, near):
     centre = 0.5 * (a + b)
     reading[ok], lo_band[ok], hi_band[ok] = o, centre - half, centre + half
     return reading, lo_band, hi_band
+
+
+def _runaway(plant: Plant, readings) -> np.ndarray:
+    """Predicted readings that are not finite, or more than :data:`RUNAWAY` reading ranges beyond the learned one."""
+    low, high = plant.reading_range
+    width = max(high - low, 1e-300)
+    with np.errstate(all="ignore"):
+        return ~np.isfinite(readings) | (np.abs(readings - 0.5 * (low + high)) > RUNAWAY * width)
 
 
 def _initial_state(plant: Plant, t_obs, states, n: int):
@@ -569,7 +586,7 @@ def predict(models, log, k: float | None = None, *, reading_noise: float | None 
     reading[np.isnan(state)] = np.nan
     state_std = np.sqrt(np.maximum(var, 0.0))
 
-    n_bad = int(np.count_nonzero(~np.isfinite(reading[start_index:])))
+    n_bad = int(np.count_nonzero(_runaway(plant, reading[start_index:])))
 
     # k steps ahead, from the frozen filter
     k_state = k_reading = k_low = k_high = None
@@ -610,7 +627,7 @@ def predict(models, log, k: float | None = None, *, reading_noise: float | None 
         k_reading, k_low, k_high = _reading_band(plant, k_state, np.nan_to_num(k_var, nan=0.0), sigma_o,
                                                  np.where(has, obs[np.maximum(origin, 0)], obs))
         k_reading[np.isnan(k_state) & ~has] = np.nan
-        n_bad += int(np.count_nonzero(has & ~np.isfinite(k_reading)))
+        n_bad += int(np.count_nonzero(has & _runaway(plant, k_reading)))
     return Prediction(
         t=t_obs, readings=obs, state=state, state_std=state_std, reading=reading,
         reading_low=reading_low, reading_high=reading_high, k=k, k_state=k_state, k_reading=k_reading,

@@ -28,3 +28,23 @@ def test_models_are_drawn_with_their_bands_in_true_units(tmp_path):
     fig.savefig(tmp_path / "models.png")
     assert (tmp_path / "models.png").stat().st_size > 1000
     plt.close(fig)
+
+
+def test_plot_validation_draws_both_predictions_with_bands():
+    import warnings
+
+    from asami_prob.estimators import KalmanASAMI
+    from asami_prob.models import Polynomial
+    from asami_prob.plotting import plot_validation
+    from asami_prob.sims import Aibo
+    from asami_prob.validation import split_log, validate
+
+    train, test = split_log(Aibo().simulate(duration=40.0, seed=6021), 0.3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        est = KalmanASAMI(Polynomial(3), Polynomial(4)).fit(train)
+    fig = plot_validation(validate(est, test, train=train))
+    top, bottom = fig.axes
+    assert "free run" in top.get_title() and "ahead" in bottom.get_title()
+    assert len(top.collections) == 1 and len(bottom.collections) == 1  # the bands
+    assert any("fit" in t.get_text() for t in bottom.get_legend().get_texts())
