@@ -39,6 +39,24 @@ and of the log, is used): a value that is wrong on its own.
   consecutive readings; all but the first are skipped (a sensor that stopped
   updating says nothing about the state; the simulated domains' longest clean
   runs are 12, 5 and 4 readings over 30 seeds, at ``stuck_readings`` = 100).
+  The run must also be impossible for a working sensor of this log
+  (:func:`stuck_runs`): when the readings are quantised more coarsely than
+  their noise (a heater's 0.32 °C ADC step), a long run of one value is a
+  normal steady state, and it is taken as stuck only if the reading jumps by
+  more than ``stuck_steps`` quantisation steps where the run ends, or the run
+  goes on for longer than ``stuck_holds`` median command holds after the
+  command changed, or for longer than ``stuck_ratio`` times the readings took
+  to come its last ``stuck_steps`` steps (the plant's time scale: a working
+  sensor sees a change of command; a moving plant does not stop dead, a
+  settling one slows down first).
+
+Merged (counted, not warned):
+
+* a **repeated command**: a command event equal to the command already held
+  (a heater board that logs its setting in every row). It is one command
+  held, not a new one each row: the value is made absent before the replay,
+  so that the noise estimate (which restarts at each command) and every
+  other per-command step see one command (``merge_repeated_commands``).
 
 Flagged (counted and warned, kept):
 
@@ -61,7 +79,8 @@ import numpy as np
 
 from .log import Events
 
-__all__ = ["Screening", "FitReport", "FitWarning", "screen_events", "screen_for_fit", "SKIPPED", "FLAGGED"]
+__all__ = ["Screening", "FitReport", "FitWarning", "screen_events", "screen_for_fit", "stuck_runs", "quantisation",
+           "SKIPPED", "FLAGGED", "MERGED"]
 
 #: The kinds of skipped values, in the order they are tested (a value counts under the first that hits it).
 SKIPPED = (
@@ -72,6 +91,8 @@ SKIPPED = (
     "reading at a repeated time",
     "stuck sensor",
 )
+#: The kind of merged command events (made absent, not warned about).
+MERGED = "repeated command"
 #: The kinds of flagged (kept) events.
 FLAGGED = ("gap",)
 #: The kinds of skipped values that are commands (the others are readings).
@@ -101,6 +122,19 @@ class Screening:
         An interval longer than this many median intervals is a gap.
     repeated_times : bool
         Skip readings at a repeated time.
+    stuck_steps : float
+        Quantised readings: a run is stuck if the reading jumps by more than
+        this many quantisation steps where it ends.
+    stuck_holds : float or None
+        Quantised readings: a run is stuck if it lasts longer than this many
+        median command holds after a change of command (None: never by this rule).
+    stuck_ratio : float or None
+        Quantised readings: a run is stuck if it lasts longer than this many
+        times the readings took to come its last ``stuck_steps`` steps (a
+        plant that was moving does not stop dead; one settling slows down first).
+    merge_repeated_commands : bool
+        Make absent a command event equal to the command held (counted as
+        ``repeated command``).
 
     Examples
     --------
@@ -115,6 +149,47 @@ class Screening:
     stuck_readings: int | None = 100
     gap: float | None = 100.0
     repeated_times: bool = True
+    stuck_steps: float = 2.0
+    stuck_holds: float | None = 1.0
+    stuck_ratio: float | None = 10.0
+    merge_repeated_commands: bool = True
+
+    @classmethod
+    def from_text(cls, text: str) -> "Screening":
+        """A Screening from ``key=value,key=value`` (the CLI's ``--screening``); ``none`` turns a check off.
+
+        Examples
+        --------
+        >>> Screening.from_text("stuck_readings=200,gap=none,merge_repeated_commands=false")
+        ... # doctest: +NORMALIZE_WHITESPACE
+        Screening(reading_margin=0.5, reading_quantile=0.01, command_margin=2.0, command_quantile=0.1,
+                  stuck_readings=200, gap=None, repeated_times=True, stuck_steps=2.0, stuck_holds=1.0,
+                  stuck_ratio=10.0, merge_repeated_commands=False)
+        """
+        import dataclasses
+
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        values = {}
+        for item in filter(None, (part.strip() for part in text.split(","))):
+            key, sep, value = item.partition("=")
+            key, value = key.strip(), value.strip()
+            if not sep or key not in fields:
+                raise ValueError(f"screening: bad setting {item!r}; known: {', '.join(fields)}")
+            default = fields[key].default
+            if value.lower() in ("none", "off"):
+                values[key] = None
+            elif isinstance(default, bool):
+                if value.lower() not in ("true", "false", "1", "0", "yes", "no"):
+                    raise ValueError(f"screening: {key} must be true or false, got {value!r}")
+                values[key] = value.lower() in ("true", "1", "yes")
+            elif key == "stuck_readings":
+                values[key] = int(value)
+            else:
+                try:
+                    values[key] = float(value)
+                except ValueError:
+                    raise ValueError(f"screening: {key} must be a number, got {value!r}") from None
+        return cls(**values)
 
 
 @dataclass(frozen=True)
@@ -133,6 +208,9 @@ class FitReport:
         that ends it).
     t : ndarray, shape (n_events,)
         The log's times (for messages).
+    merged : ndarray of int
+        Indices of the command events merged into the command held
+        (``repeated command``; not counted in ``n_skipped``).
 
     Examples
     --------
@@ -150,6 +228,11 @@ class FitReport:
     skipped: Mapping[str, np.ndarray]
     flagged: Mapping[str, np.ndarray]
     t: np.ndarray = field(repr=False)
+    merged: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+
+    @property
+    def n_merged(self) -> int:
+        return int(np.asarray(self.merged).size)
 
     @property
     def n_skipped(self) -> int:
@@ -190,12 +273,13 @@ class FitReport:
                 f"these {t.size} events are not the {self.n_events} events this report screened "
                 "(their times differ): apply a report to the log it was made on"
             )
-        if not self.n_skipped:
+        if not self.n_skipped and not self.n_merged:
             return events
         command = np.array(events.command, dtype=float)
         observation = np.array(events.observation, dtype=float)
         for kind, index in self.skipped.items():
             (command if kind in COMMAND_KINDS else observation)[index] = np.nan
+        command[np.asarray(self.merged, dtype=int)] = np.nan
         return Events(t, command, observation)
 
     def counts(self) -> dict[str, int]:
@@ -214,6 +298,8 @@ class FitReport:
             )
 
         parts = []
+        if self.n_merged:
+            parts.append(f"merged {self.n_merged} repeated command{'s' if self.n_merged != 1 else ''} into the command held")
         if self.n_skipped:
             parts.append(f"skipped {self.n_skipped} value{'s' if self.n_skipped != 1 else ''}: {part(self.skipped)}")
         if self.n_flagged:
@@ -254,8 +340,32 @@ def _repeated_time_readings(t: np.ndarray, has_reading: np.ndarray) -> np.ndarra
     return repeat
 
 
-def _stuck_readings(observation: np.ndarray, has_reading: np.ndarray, length: int | None) -> np.ndarray:
-    """All but the first of every run of ``length`` or more identical consecutive readings."""
+def quantisation(values: np.ndarray) -> tuple[float, float]:
+    """(step, noise) of a sequence of readings: the smallest step between distinct values, and a
+    robust noise scale (1.4826 MAD of second differences / sqrt 6; 0 when most are 0)."""
+    values = values[np.isfinite(values)]
+    unique = np.unique(values)
+    steps = np.diff(unique)
+    width = float(unique[-1] - unique[0]) if unique.size else 0.0
+    steps = steps[steps > 1e-9 * max(width, 1e-300)]
+    step = float(steps.min()) if steps.size else 0.0
+    d2 = values[2:] - 2.0 * values[1:-1] + values[:-2]
+    noise = 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) / np.sqrt(6.0) if d2.size >= 3 else 0.0
+    return step, noise
+
+
+def stuck_runs(t, observation, command, has_reading, screening: "Screening") -> np.ndarray:
+    """The stuck-sensor mask: all but the first reading of every run of identical readings that is stuck.
+
+    A run of ``stuck_readings`` or more identical consecutive readings is stuck
+    when the readings are not quantised more coarsely than their noise (then
+    such a run cannot happen by chance); when they are (a steady state sits on one
+    level), only if the reading jumps by more than ``stuck_steps`` steps where
+    the run ends, or the run lasts longer than ``stuck_holds`` median command
+    holds after the command changed during it, or longer than ``stuck_ratio``
+    times the readings took to come its last ``stuck_steps`` steps.
+    """
+    length = screening.stuck_readings
     stuck = np.zeros(observation.shape, dtype=bool)
     idx = np.flatnonzero(has_reading)
     if length is None or idx.size < length:
@@ -263,9 +373,48 @@ def _stuck_readings(observation: np.ndarray, has_reading: np.ndarray, length: in
     values = observation[idx]
     starts = np.flatnonzero(np.r_[True, values[1:] != values[:-1]])
     lengths = np.diff(np.r_[starts, values.size])
-    for start, n in zip(starts[lengths >= length], lengths[lengths >= length]):
+    long = lengths >= length
+    if not long.any():
+        return stuck
+    step, noise = quantisation(values)
+    quantised = step > 0 and noise < step
+    change_times = hold = None
+    if quantised:
+        c = command[~np.isnan(command)]
+        tc = t[~np.isnan(command)]
+        differs = np.r_[True, c[1:] != c[:-1]]
+        change_times = tc[differs]
+        hold = float(np.median(np.diff(change_times))) if change_times.size > 1 else float(t[-1] - t[0])
+    for start, n in zip(starts[long], lengths[long]):
+        if quantised:
+            end = start + n  # the first reading after the run (if any)
+            jump = end < values.size and abs(values[end] - values[start]) > screening.stuck_steps * step
+            t0, t1 = t[idx[start]], t[idx[start + n - 1]]
+            inside = change_times[(change_times > t0) & (change_times < t1)]
+            outlasts = (
+                screening.stuck_holds is not None
+                and inside.size > 0
+                and t1 - inside[0] > screening.stuck_holds * hold
+            )
+            # the time the readings took to come the last stuck_steps steps to this level
+            far = np.flatnonzero(np.abs(values[:start] - values[start]) > screening.stuck_steps * step)
+            travel = t[idx[start]] - t[idx[far[-1]]] if far.size else np.inf
+            sudden = screening.stuck_ratio is not None and (t1 - t0) > screening.stuck_ratio * travel
+            if not (jump or outlasts or sudden):
+                continue  # a steady state on one quantisation level
         stuck[idx[start + 1 : start + n]] = True
     return stuck
+
+
+def _repeated_commands(command: np.ndarray, skipped: np.ndarray) -> np.ndarray:
+    """Command events equal to the command held before them (the skipped ones left out)."""
+    c = np.where(skipped, np.nan, command)
+    known = np.flatnonzero(~np.isnan(c))
+    repeat = np.zeros(command.shape, dtype=bool)
+    if known.size > 1:
+        values = c[known]
+        repeat[known[1:][values[1:] == values[:-1]]] = True
+    return repeat
 
 
 def _gaps(t: np.ndarray, factor: float | None) -> np.ndarray:
@@ -316,10 +465,13 @@ def screen_events(events: Events, screening: Screening | None = None) -> tuple[E
     has_reading = ~np.isnan(observation) & ~masks["infinite reading"] & ~masks["reading out of range"]
     repeated = _repeated_time_readings(t, has_reading) if s.repeated_times else np.zeros(t.size, dtype=bool)
     masks["reading at a repeated time"] = repeated
-    masks["stuck sensor"] = _stuck_readings(observation, has_reading & ~repeated, s.stuck_readings)
+    bad_command = masks["infinite command"] | masks["command out of range"]
+    masks["stuck sensor"] = stuck_runs(t, observation, np.where(bad_command, np.nan, command),
+                                       has_reading & ~repeated, s)
     skipped = {kind: np.flatnonzero(masks[kind]) for kind in SKIPPED}
     flagged = {"gap": _gaps(t, s.gap)}
-    report = FitReport(t.size, MappingProxyType(skipped), MappingProxyType(flagged), t)
+    merged = np.flatnonzero(_repeated_commands(command, bad_command)) if s.merge_repeated_commands else np.zeros(0, int)
+    report = FitReport(t.size, MappingProxyType(skipped), MappingProxyType(flagged), t, merged)
     screened = report.apply(events)
     for kind, values, what in (("command", command, "command"), ("observation", observation, "reading")):
         kept = np.asarray(getattr(screened, kind), dtype=float)

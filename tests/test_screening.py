@@ -163,3 +163,77 @@ def test_out_of_range_faults_are_skipped_in_a_fit():
         before, after = (log.observation, faulty.observation) if "reading" in kind else (log.command, faulty.command)
         hit = np.flatnonzero(~np.isnan(before) & (after != before))
         assert list(est.fit_report_.skipped[kind]) == list(hit)
+
+
+# ---- the stuck-run boundary, quantised readings, repeated commands ---------------------------------
+
+
+def _noisy_events(n=600, seed=6030):
+    rng = np.random.default_rng(seed)
+    t = np.arange(n, dtype=float)
+    command = np.full(n, np.nan)
+    command[::50] = rng.uniform(-1, 1, size=command[::50].size)
+    return t, command, 100.0 + np.cumsum(rng.normal(size=n)) + rng.normal(size=n)
+
+
+@pytest.mark.parametrize("run, skipped", [(100, 99), (99, 0)])
+def test_a_stuck_run_of_exactly_the_limit_is_skipped(run, skipped):
+    from asami_prob.screening import screen_events as screen
+
+    t, command, obs = _noisy_events()
+    obs[200 : 200 + run] = obs[200]
+    _, report = screen(Events(t, command, obs))
+    assert report.counts().get("stuck sensor", 0) == skipped
+
+
+def _heater_like(frozen_from=None, n=1200, step=0.32, seed=6031):
+    """A slow first-order plant read through a quantiser of ``step`` with noise well below it."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n, dtype=float)
+    command = np.where(t < 600, 50.0, 20.0)  # the setting in every row, one change
+    w = np.empty(n)
+    w[0] = 20.0
+    for i in range(1, n):
+        w[i] = w[i - 1] + (20.0 + 0.2 * command[i - 1] - w[i - 1]) / 150.0
+    obs = np.round((w + 0.02 * rng.normal(size=n)) / step) * step
+    if frozen_from is not None:
+        obs[frozen_from:] = obs[frozen_from]
+    return Events(t, command, obs)
+
+
+def test_a_quantised_steady_state_is_not_stuck_but_a_frozen_sensor_is():
+    from asami_prob.screening import screen_events as screen
+
+    events = _heater_like()
+    values = events.observation
+    runs = np.diff(np.flatnonzero(np.r_[True, values[1:] != values[:-1], True]))
+    assert runs.max() >= 100  # the steady state holds one level for 100 readings or more
+    _, report = screen(events)
+    assert report.counts().get("stuck sensor", 0) == 0
+    _, frozen = screen(_heater_like(frozen_from=650))  # frozen through the cooling after the change
+    assert frozen.counts()["stuck sensor"] >= 1200 - 650 - 1  # the run may start a few readings before
+
+
+def test_a_setting_repeated_in_every_row_is_one_command_held():
+    from asami_prob.screening import screen_events as screen
+
+    events = _heater_like()
+    screened, report = screen(events)
+    assert report.n_merged == 1198 and report.clean  # 1200 rows, 2 real commands; merging warns of nothing
+    kept = screened.command[~np.isnan(screened.command)]
+    assert list(kept) == [50.0, 20.0]
+    assert "merged 1198 repeated commands" in report.summary()
+    from asami_prob.screening import Screening
+
+    _, off = screen(events, Screening(merge_repeated_commands=False))
+    assert off.n_merged == 0
+
+
+def test_screening_from_text():
+    from asami_prob.screening import Screening
+
+    s = Screening.from_text("stuck_readings=50, gap=none, merge_repeated_commands=no, reading_margin=1")
+    assert (s.stuck_readings, s.gap, s.merge_repeated_commands, s.reading_margin) == (50, None, False, 1.0)
+    for bad in ("nonsense=1", "gap", "stuck_steps=abc", "repeated_times=maybe"):
+        with pytest.raises(ValueError, match="screening"):
+            Screening.from_text(bad)
