@@ -272,20 +272,27 @@ def _fit(args) -> int:
         estimator = cls(args.sensor, args.action, units=args.units)
     else:
         estimator = cls(args.sensor, args.action, drift=args.drift, units=args.units)
-    estimator.fit(events, progress=_progress(sys.stderr))
+    if getattr(args, "noise", None):
+        if cls is not KalmanASAMI:
+            print("asami-prob fit: --noise is for --estimator kalman", file=sys.stderr)
+            return 2
+        estimator.set_params(**args.noise)
+    estimator.fit(events, progress=_progress(sys.stderr), screening=getattr(args, "screening", None))
     n_commands = int(np.count_nonzero(~np.isnan(events.command)))
     n_readings = int(np.count_nonzero(~np.isnan(events.observation)))
     print(
-        f"{args.log}: {len(log)} events over {log.duration:g} s: {n_commands} commands, {n_readings} readings "
-        f"(every event used; a row with both is the command, then the reading)"
+        f"{args.log}: {len(log)} events over {log.duration:g} {getattr(args, 'time_unit', 's')}: {n_commands} commands, "
+        f"{n_readings} readings (a row with both is the command, then the reading)"
+        + (f"; fitted on the first {1 - args.holdout:g} of the log" if held_out is not None else "")
     )
+    print(_fit_summary(estimator, log))
     print(f"estimator: {estimator!r}")
     # the fit's products first: a diagnosis that cannot be made must not lose them
     if args.out:
         save_models(args.out, estimator, log=log)
         print(f"wrote {args.out}")
     try:
-        diagnosis = diagnose(estimator, log)
+        diagnosis = diagnose(estimator, log, time_unit=getattr(args, "time_unit", "s"))
     except ValueError as exc:
         diagnosis = None
         print(f"asami-prob fit: warning: no diagnosis: {exc}", file=sys.stderr)
@@ -303,6 +310,50 @@ def _fit(args) -> int:
     if held_out is not None:
         _holdout_report(estimator, held_out, log, args)
     return 0
+
+
+def _fit_summary(estimator, log) -> str:
+    """One line: the events, commands, command levels and readings the fit used (after the screening)."""
+    import numpy as np
+
+    from .diagnostics import command_levels, fitted_events
+
+    used = fitted_events(estimator, log)
+    report = getattr(estimator, "fit_report_", None)
+    n_c = int(np.count_nonzero(~np.isnan(used.command)))
+    n_o = int(np.count_nonzero(~np.isnan(used.observation)))
+    n_e = int(np.count_nonzero(~np.isnan(used.command) | ~np.isnan(used.observation)))
+    return (
+        f"fit used {n_e} events: {n_c} commands at {command_levels(used)} held levels, {n_o} readings"
+        + (f" (screening: {report.summary()})" if report is not None else " (no screening)")
+    )
+
+
+def _screening(text: str):
+    from .screening import Screening
+
+    try:
+        return Screening.from_text(text)
+    except (ValueError, TypeError) as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _noise(text: str) -> dict:
+    """``reading_noise=V,measurement_noise=V,process_noise=V`` for the Kalman estimator."""
+    known = ("reading_noise", "measurement_noise", "process_noise")
+    out = {}
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        key, sep, value = item.partition("=")
+        if not sep or key.strip() not in known:
+            raise argparse.ArgumentTypeError(f"bad noise setting {item!r}: use {', '.join(k + '=VALUE' for k in known)}")
+        try:
+            number = float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"bad noise setting {item!r}: not a number") from None
+        if not number > 0:
+            raise argparse.ArgumentTypeError(f"bad noise setting {item!r}: must be positive")
+        out[key.strip()] = number
+    return out
 
 
 def _read_for(command: str, path, columns):
@@ -437,6 +488,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="models.png", help="draw the models, the state estimate and the innovations")
     p.add_argument("--holdout", type=_fraction, default=None, metavar="FRACTION",
                    help="fit on the first 1 - FRACTION of the log (in time), validate on the rest (e.g. 0.3)")
+    p.add_argument("--screening", type=_screening, default=None, metavar="KEY=VALUE,...",
+                   help="screening settings (asami_prob.screening.Screening), e.g. stuck_readings=200,gap=none,"
+                   "merge_repeated_commands=false")
+    p.add_argument("--noise", type=_noise, default=None, metavar="KEY=VALUE,...",
+                   help="Kalman noise settings: reading_noise=, measurement_noise=, process_noise= (default: tuned)")
+    p.add_argument("--time-unit", dest="time_unit", default="s", help="the log's unit of time, for the messages (default s)")
     p.add_argument("--validation-plot", dest="validation_plot", metavar="validation.png", default=None,
                    help="with --holdout: draw the held-out predictions")
     p.set_defaults(run=_fit)

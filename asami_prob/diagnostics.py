@@ -110,6 +110,8 @@ __all__ = [
     "fitted_events",
     "invert_sensor_on_grid",
     "WARNING_CODES",
+    "Thresholds",
+    "command_levels",
 ]
 
 #: The warning codes, in the order they are checked.
@@ -119,6 +121,8 @@ WARNING_CODES = (
     "noise-mismatch",
     "not-monotone",
     "state-dependent-rate",
+    "no-skill",
+    "non-finite-prediction",
 )
 
 #: Commands whose spread is at most this fraction of the command scale count as one level.
@@ -137,6 +141,48 @@ RATE_WINDOWS, RATE_MIN_READINGS = 40, 5
 RATE_HAC_LAGS = 2
 #: Points of the grid over the learned reading range (inversion, ranges, monotonicity).
 GRID = 1001
+#: non-finite-prediction: a predicted reading this many learned reading ranges away counts as non-finite.
+RUNAWAY = 1e3
+#: single-command-level: a command level counts if it was held for a positive time with this many readings.
+LEVEL_MIN_READINGS = 2
+#: no-skill: the skill ratio (prediction RMSE / persistence RMSE) at or above which the models do not predict.
+SKILL_LIMIT = 1.0
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """Every threshold of :func:`diagnose`'s warnings, in one place (defaults: the module constants).
+
+    Attributes
+    ----------
+    command_spread : float
+        single-command-level: commands within this fraction of the command scale are one level.
+    level_min_readings : int
+        single-command-level: a level counts if held for a positive time with at least this many readings.
+    domain_tolerance : float
+        outside-learned-range: a basis's domain may differ from the data's range by this fraction.
+    nis_factor : float
+        noise-mismatch: the mean NIS must lie beyond this factor of 1 (and outside its 95 % band).
+    reversal_tolerance : float
+        not-monotone: the sensor model's reversal, as a fraction of the learned state range.
+    rate_slope_t : float
+        state-dependent-rate: the |t| of the residual rate's slope on the state.
+    skill_limit : float
+        no-skill: the skill ratio at or above which the prediction is no better than persistence.
+
+    Examples
+    --------
+    >>> Thresholds().nis_factor, Thresholds(nis_factor=2.0).nis_factor
+    (3.0, 2.0)
+    """
+
+    command_spread: float = COMMAND_SPREAD
+    level_min_readings: int = LEVEL_MIN_READINGS
+    domain_tolerance: float = DOMAIN_TOLERANCE
+    nis_factor: float = NIS_FACTOR
+    reversal_tolerance: float = REVERSAL_TOLERANCE
+    rate_slope_t: float = RATE_SLOPE_T
+    skill_limit: float = SKILL_LIMIT
 
 
 # ---- the report --------------------------------------------------------------------------------
@@ -225,6 +271,11 @@ class Diagnosis:
         Its t-statistic (Newey-West standard error).
     warnings : tuple of (str, str)
         (code, sentence) pairs; the codes are those of :data:`WARNING_CODES`.
+    time_unit : str
+        The log's unit of time, in which times and rates are given ("s" by the
+        log format's definition; "time units" where unknown).
+    command_levels : int or None
+        Command levels held for a positive time with readings under them (:func:`command_levels`).
 
     Examples
     --------
@@ -259,6 +310,8 @@ class Diagnosis:
     rate_slope: float | None
     rate_slope_t: float | None
     warnings: tuple[tuple[str, str], ...] = field(default=())
+    time_unit: str = "s"
+    command_levels: int | None = None
 
     @property
     def codes(self) -> tuple[str, ...]:
@@ -279,20 +332,28 @@ class Diagnosis:
         def g(x, spec=".3g"):
             return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, spec)
 
+        u = self.time_unit
         lines = [
             f"Diagnosis of {self.estimator} on {self.n_readings} readings (no ground truth used)",
-            f"  {self.horizon:.3g} s ahead, from t = {self.evaluated_from:.4g} s ({self.n_predictions} predictions): "
+            f"  {self.horizon:.3g} {u} ahead, from t = {self.evaluated_from:.4g} {u} ({self.n_predictions} predictions): "
             f"RMSE {g(self.prediction_rmse)} vs persistence {g(self.persistence_rmse)} (reading units), "
             f"skill ratio {g(self.skill_ratio)}"
             + (
                 " (better than persistence)"
                 if self.skill_ratio < 1
                 else " (NOT better than persistence: the models do not predict)"
+                if math.isfinite(self.skill_ratio)
+                else " (the prediction is not a finite number)"
             ),
         ]
         if self.nis_mean is not None:
             lo, hi = self.nis_band
-            lines.append(f"  NIS mean {g(self.nis_mean)}  (consistent filter: {lo:.3f}-{hi:.3f})")
+            inside = lo <= self.nis_mean <= hi
+            lines.append(
+                f"  NIS mean {g(self.nis_mean)}  (consistent filter: {lo:.3f}-{hi:.3f}"
+                + (")" if inside or "noise-mismatch" in self.codes else
+                   "; outside it but within the noise-mismatch factor: tolerated)")
+            )
         if self.disagreement_rms is not None:
             lines.append(
                 f"  W_a vs W_s: RMS {g(self.disagreement_rms)} state units, "
@@ -300,12 +361,14 @@ class Diagnosis:
             )
         lines.append(
             f"  learned on commands {g(self.command_range[0])}..{g(self.command_range[1])} "
-            f"({self.distinct_commands} distinct), readings {g(self.reading_range[0])}..{g(self.reading_range[1])}; "
+            f"({self.distinct_commands} distinct"
+            + (f", {self.command_levels} held levels" if self.command_levels is not None else "")
+            + f"), readings {g(self.reading_range[0])}..{g(self.reading_range[1])}; "
             f"states {g(self.state_range[0])}..{g(self.state_range[1])}, "
-            f"rates {g(self.velocity_range[0])}..{g(self.velocity_range[1])} per s"
+            f"rates {g(self.velocity_range[0])}..{g(self.velocity_range[1])} per {u}"
         )
         if self.rate_slope is not None:
-            lines.append(f"  residual rate vs state: slope {g(self.rate_slope)} 1/s, t = {g(self.rate_slope_t, '.2f')}")
+            lines.append(f"  residual rate vs state: slope {g(self.rate_slope)} 1/{u}, t = {g(self.rate_slope_t, '.2f')}")
         if self.warnings:
             lines.append("  warnings:")
             lines.extend(f"    [{code}] {message}" for code, message in self.warnings)
@@ -733,7 +796,15 @@ def _predict_readings(estimator, events, horizon: float, start: float):
         o_pred = invert_sensor_on_grid(estimator.sensor_model, low, high, w_pred, obs[i])
     else:
         o_pred = np.full(i.size, low)
-    return obs[i], obs[j], o_pred
+    return obs[i], obs[j], o_pred, w_pred
+
+
+def _ran_away(o_pred, w_pred, reading_range) -> np.ndarray:
+    """Predictions whose state or reading is not finite, or whose reading lies more than
+    :data:`RUNAWAY` reading ranges away (an overflow in all but name)."""
+    low, high = reading_range
+    width = max(high - low, 1e-300)
+    return ~np.isfinite(w_pred) | ~np.isfinite(o_pred) | (np.abs(o_pred - 0.5 * (low + high)) > RUNAWAY * width)
 
 
 def _outside(values, low: float, high: float) -> tuple[int, float, float]:
@@ -745,7 +816,13 @@ def _outside(values, low: float, high: float) -> tuple[int, float, float]:
     return int(bad.sum()), float(values.min()), float(values.max())
 
 
-def diagnose(estimator, log, horizon: float | None = None, commands=None, readings=None) -> Diagnosis:
+def diagnose(estimator, log, horizon: float | None = None, commands=None, readings=None, *,
+             time_unit: str | None = "s", thresholds: Thresholds | None = None) -> Diagnosis:
+    with np.errstate(all="ignore"):  # models that overflow give non-finite figures, and a warning says so
+        return _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds)
+
+
+def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds) -> Diagnosis:
     """Judge a fit without ground truth: prediction skill, filter consistency, ranges, warnings.
 
     Call it after ``estimator.fit(log)`` with the same log. It reads only the
@@ -782,6 +859,11 @@ def diagnose(estimator, log, horizon: float | None = None, commands=None, readin
         outside the commands it was learned on.
     readings : array_like, optional
         Readings you intend to use the sensor model at: likewise.
+    time_unit : str or None
+        The log's unit of time, for the figures and messages (default "s", as the
+        log format defines it); None: "time units".
+    thresholds : Thresholds, optional
+        The warnings' thresholds (default ``Thresholds()``).
 
     Returns
     -------
@@ -821,6 +903,7 @@ def diagnose(estimator, log, horizon: float | None = None, commands=None, readin
             f"the estimator's history has {len(history)} rows but the log has {n_readings} readings: "
             "diagnose an estimator on the log it was fitted on"
         )
+    unit = "time units" if time_unit is None else str(time_unit)
     horizon = default_horizon(events) if horizon is None else float(horizon)
     if not (math.isfinite(horizon) and horizon > 0):
         raise ValueError(f"horizon must be a positive number of seconds, got {horizon!r}")
@@ -842,12 +925,16 @@ def diagnose(estimator, log, horizon: float | None = None, commands=None, readin
     reversal = min(rise, fall) / state_width if state_width > 0 else 0.0
 
     # prediction
-    o_now, o_true, o_pred = _predict_readings(estimator, events, horizon, start)
+    with np.errstate(all="ignore"):  # a plant that runs away gives non-finite predictions: a warning below
+        o_now, o_true, o_pred, w_pred = _predict_readings(estimator, events, horizon, start)
     if o_now.size == 0:
         raise ValueError(f"no reading of the second half has a reading {horizon} s later: shorten the horizon")
-    prediction_rmse = float(np.sqrt(np.mean((o_pred - o_true) ** 2)))
+    with np.errstate(all="ignore"):
+        prediction_rmse = float(np.sqrt(np.mean((o_pred - o_true) ** 2)))
     persistence_rmse = float(np.sqrt(np.mean((o_now - o_true) ** 2)))
     skill = prediction_rmse / persistence_rmse if persistence_rmse > 0 else math.inf
+    if not math.isfinite(prediction_rmse):
+        skill = math.nan
 
     # second half of the history
     h_t = history.t + t0
@@ -867,70 +954,33 @@ def diagnose(estimator, log, horizon: float | None = None, commands=None, readin
         disagreement_rms = float(np.sqrt(np.mean((w_a[both] - w_s[both]) ** 2)))
         disagreement_relative = disagreement_rms / state_width if state_width > 0 else math.inf
 
-    # warnings
-    warnings: list[tuple[str, str]] = []
+    # warnings: one function each, in the order of WARNING_CODES
+    th = thresholds if thresholds is not None else Thresholds()
+    levels = command_levels(events, th)
     c_values = command[~np.isnan(command)]
     scale = float(np.max(np.abs(c_values)))
     domain = getattr(getattr(action, "basis", None), "domain", None)
     if domain is not None:
         scale = max(scale, float(domain[1] - domain[0]))
     spread = command_range[1] - command_range[0]
-    single_level = distinct < 2 or spread <= COMMAND_SPREAD * scale
-    drift = _drift_of(estimator)
+    single_level = levels < 2 or spread <= th.command_spread * scale
     slope = None if single_level else rate_slope_test(estimator, events)
     rate_slope, rate_slope_t = (None, None) if slope is None else slope
-    if single_level:
-        warnings.append((
-            "single-command-level",
-            f"the log has {distinct} distinct command value(s), spread {spread:.3g}: the action model is "
-            "not identified (only its value at that command is); log several command levels",
-        ))
-    outside = []
-    for name, values, (low, high) in (("command", commands, command_range), ("reading", readings, reading_range)):
-        if values is None:
-            continue
-        count, vmin, vmax = _outside(values, low, high)
-        if count:
-            outside.append(
-                f"{count} of the {name}s given ({vmin:.4g}..{vmax:.4g}) lie outside the {name}s the models "
-                f"were learned on ({low:.4g}..{high:.4g}): the model extrapolates there"
-            )
-    for name, model, (low, high) in (("sensor", sensor, reading_range), ("action", action, command_range)):
-        dom = getattr(getattr(model, "basis", None), "domain", None)
-        width = high - low
-        if dom is None:
-            continue
-        tolerance = DOMAIN_TOLERANCE * (width if width > 0 else max(abs(low), 1.0))
-        if abs(dom[0] - low) > tolerance or abs(dom[1] - high) > tolerance:
-            outside.append(
-                f"the {name} basis's domain ({dom[0]:.4g}..{dom[1]:.4g}) differs from the "
-                f"{'readings' if name == 'sensor' else 'commands'} of the log ({low:.4g}..{high:.4g}): "
-                "the model is defined where it had no data, or data fell outside it"
-            )
-    warnings.extend(("outside-learned-range", message) for message in outside)
-    if nis_mean is not None:
-        lo, hi = nis_band
-        if (nis_mean < lo and nis_mean < 1.0 / NIS_FACTOR) or (nis_mean > hi and nis_mean > NIS_FACTOR):
-            which = "smaller" if nis_mean < 1 else "larger"
-            warnings.append((
-                "noise-mismatch",
-                f"the mean NIS over the second half is {nis_mean:.3g}, outside {lo:.3f}-{hi:.3f} and beyond a "
-                f"factor {NIS_FACTOR:g} of 1: the innovations are {which} than the filter expects; "
-                "its noise settings do not fit this log",
-            ))
-    if reversal > REVERSAL_TOLERANCE:
-        warnings.append((
-            "not-monotone",
-            f"the learned sensor model turns back over the learned readings (reversal {100 * reversal:.2g} % "
-            "of its state range): it cannot be inverted there, different states give the same reading",
-        ))
-    if drift is None and rate_slope_t is not None and abs(rate_slope_t) > RATE_SLOPE_T:
-        kind = f"a relaxation with time constant {-1.0 / rate_slope:.3g} s" if rate_slope < 0 else "a runaway"
-        warnings.append((
-            "state-dependent-rate",
-            f"the residual rate depends on the state (slope {rate_slope:.3g} 1/s, t = {rate_slope_t:.1f}, "
-            f"threshold {RATE_SLOPE_T:g}; {kind}): try the drift option, e.g. drift=Polynomial(1)",
-        ))
+    figures = dict(
+        unit=unit, levels=levels, distinct=distinct, spread=spread, single_level=single_level,
+        command_range=command_range, reading_range=reading_range, nis_mean=nis_mean, nis_band=nis_band,
+        reversal=reversal, rate_slope=rate_slope, rate_slope_t=rate_slope_t, drift=_drift_of(estimator),
+        skill=skill, prediction_rmse=prediction_rmse, persistence_rmse=persistence_rmse, horizon=horizon,
+        n_nonfinite=int(np.count_nonzero(_ran_away(o_pred, w_pred, reading_range))), n_predictions=int(o_pred.size),
+    )
+    warnings: list[tuple[str, str]] = []
+    warnings += _single_command_level(figures, th)
+    warnings += _outside_learned_range(figures, th, sensor, action, commands, readings)
+    warnings += _noise_mismatch(figures, th)
+    warnings += _not_monotone(figures, th)
+    warnings += _state_dependent_rate(figures, th)
+    warnings += _no_skill(figures, th)
+    warnings += _non_finite_prediction(figures, th)
 
     return Diagnosis(
         estimator=type(estimator).__name__,
@@ -954,4 +1004,168 @@ def diagnose(estimator, log, horizon: float | None = None, commands=None, readin
         rate_slope=rate_slope,
         rate_slope_t=rate_slope_t,
         warnings=tuple(warnings),
+        time_unit=unit,
+        command_levels=levels,
     )
+
+
+diagnose.__doc__, _diagnose.__doc__ = _diagnose.__doc__, None
+
+
+# ---- the warnings: one function each ------------------------------------------------------------
+
+
+def command_levels(events, thresholds: Thresholds | None = None) -> int:
+    """Command levels of a log counted by the time each was held.
+
+    A level (a distinct command value) counts if, over the stretches it was
+    held (from its command event to the next command event, or the log's
+    end), it was held for a positive time with at least ``level_min_readings``
+    readings taken under it: a 0 % command issued and replaced at the same
+    instant is not a level.
+
+    Examples
+    --------
+    >>> from asami_prob import Events
+    >>> t = np.array([0.0, 0.0, 1.0, 800.0])
+    >>> command_levels(Events(t, np.array([0.0, 50.0, np.nan, np.nan]), np.array([np.nan, np.nan, 3.0, 4.0])))
+    1
+    """
+    th = thresholds if thresholds is not None else Thresholds()
+    events = _events(events)
+    t = np.asarray(events.t, dtype=float)
+    command = np.asarray(events.command, dtype=float)
+    has_reading = ~np.isnan(np.asarray(events.observation, dtype=float))
+    known = np.flatnonzero(~np.isnan(command))
+    if known.size == 0:
+        return 0
+    bounds = np.append(known, t.size)  # each command's stretch: its event up to the next command event
+    readings = np.concatenate([[0], np.cumsum(has_reading)])  # readings before each event index
+    held, counted = {}, {}
+    for k, i in enumerate(known.tolist()):
+        j = int(bounds[k + 1])
+        end = t[j] if j < t.size else t[-1]
+        v = float(command[i])
+        held[v] = held.get(v, 0.0) + float(end - t[i])
+        counted[v] = counted.get(v, 0) + int(readings[j] - readings[i])
+    return sum(1 for v in held if held[v] > 0 and counted[v] >= th.level_min_readings)
+
+
+def _single_command_level(f, th: Thresholds):
+    if not f["single_level"]:
+        return []
+    return [(
+        "single-command-level",
+        f"the log holds {f['levels']} command level(s) for a while (with {th.level_min_readings} readings or more) "
+        f"({f['distinct']} distinct value(s), spread {f['spread']:.3g}): the action model is not identified (only "
+        "its value at the command held is; the sensor model is learned along the trajectory, and the rate "
+        "slope cannot be tested); next: log several command levels, each held for a while",
+    )]
+
+
+def _outside_learned_range(f, th: Thresholds, sensor, action, commands, readings):
+    outside = []
+    command_range, reading_range = f["command_range"], f["reading_range"]
+    for name, values, (low, high) in (("command", commands, command_range), ("reading", readings, reading_range)):
+        if values is None:
+            continue
+        count, vmin, vmax = _outside(values, low, high)
+        if count:
+            outside.append(
+                f"{count} of the {name}s given ({vmin:.4g}..{vmax:.4g}) lie outside the {name}s the models "
+                f"were learned on ({low:.4g}..{high:.4g}): the model extrapolates there; next: log those "
+                f"{name}s and fit again, or keep to the learned range"
+            )
+    for name, model, (low, high) in (("sensor", sensor, reading_range), ("action", action, command_range)):
+        dom = getattr(getattr(model, "basis", None), "domain", None)
+        width = high - low
+        if dom is None:
+            continue
+        if name == "action" and low == high:  # one command value: fit pads the domain to c -/+ max(|c|, 1) / 2
+            pad = 0.5 * max(abs(low), 1.0)
+            if np.allclose(dom, (low - pad, high + pad), rtol=1e-12, atol=0.0):
+                continue
+        tolerance = th.domain_tolerance * (width if width > 0 else max(abs(low), 1.0))
+        if abs(dom[0] - low) > tolerance or abs(dom[1] - high) > tolerance:
+            outside.append(
+                f"the {name} basis's domain ({dom[0]:.4g}..{dom[1]:.4g}) differs from the "
+                f"{'readings' if name == 'sensor' else 'commands'} of the log ({low:.4g}..{high:.4g}): "
+                "the model is defined where it had no data, or data fell outside it; next: leave the basis's "
+                "domain unset (fit takes the log's range)"
+            )
+    return [("outside-learned-range", message) for message in outside]
+
+
+def _noise_mismatch(f, th: Thresholds):
+    nis_mean = f["nis_mean"]
+    if nis_mean is None:
+        return []
+    lo, hi = f["nis_band"]
+    if not ((nis_mean < lo and nis_mean < 1.0 / th.nis_factor) or (nis_mean > hi and nis_mean > th.nis_factor)):
+        return []
+    if nis_mean < 1:
+        cause = ("the innovations are smaller than the filter expects: its noise is set too wide. Next: if the "
+                 "log repeats its command in every row, keep the screening's merge_repeated_commands on (the "
+                 "default); else give the reading noise (reading_noise=, or --noise reading_noise=...) or a "
+                 "smaller measurement_noise")
+    else:
+        cause = ("the innovations are larger than the filter expects: the models or the noise do not fit this "
+                 "log. Next: try the drift option (--drift poly:1), a larger process_noise (--noise "
+                 "process_noise=...), or robust=True for outliers")
+    return [(
+        "noise-mismatch",
+        f"the mean NIS over the second half is {nis_mean:.3g}, outside {lo:.3f}-{hi:.3f} and beyond a "
+        f"factor {th.nis_factor:g} of 1: {cause}",
+    )]
+
+
+def _not_monotone(f, th: Thresholds):
+    if not f["reversal"] > th.reversal_tolerance:
+        return []
+    return [(
+        "not-monotone",
+        f"the learned sensor model turns back over the learned readings (reversal {100 * f['reversal']:.2g} % "
+        "of its state range): it cannot be inverted there, different states give the same reading; next: a "
+        "lower-degree sensor basis (--sensor poly:2), or a log that covers the readings more evenly",
+    )]
+
+
+def _state_dependent_rate(f, th: Thresholds):
+    rate_slope, rate_slope_t, unit = f["rate_slope"], f["rate_slope_t"], f["unit"]
+    if f["drift"] is not None or rate_slope_t is None or not abs(rate_slope_t) > th.rate_slope_t:
+        return []
+    kind = f"a relaxation with time constant {-1.0 / rate_slope:.3g} {unit}" if rate_slope < 0 else "a runaway"
+    return [(
+        "state-dependent-rate",
+        f"the residual rate depends on the state (slope {rate_slope:.3g} 1/{unit}, t = {rate_slope_t:.1f}, "
+        f"threshold {th.rate_slope_t:g}; {kind}): next: try the drift option, e.g. drift=Polynomial(1) "
+        "(--drift poly:1)",
+    )]
+
+
+def _no_skill(f, th: Thresholds):
+    skill = f["skill"]
+    if math.isfinite(skill) and skill < th.skill_limit:
+        return []
+    if not math.isfinite(f["prediction_rmse"]) or f["n_nonfinite"]:
+        return []  # non-finite-prediction says it
+    return [(
+        "no-skill",
+        f"{f['horizon']:.3g} {f['unit']} ahead the models predict the readings no better than repeating the "
+        f"current reading (RMSE {f['prediction_rmse']:.3g} against persistence's {f['persistence_rmse']:.3g}, "
+        f"skill ratio {skill:.3g}): the models do not predict. Next: read the other warnings; try the Kalman "
+        "estimator, the drift option (--drift poly:1) or other bases, and check the fit on held-out data "
+        "(asami-prob fit --holdout 0.3)",
+    )]
+
+
+def _non_finite_prediction(f, th: Thresholds):
+    if f["n_nonfinite"] == 0:
+        return []
+    return [(
+        "non-finite-prediction",
+        f"{f['n_nonfinite']} of the {f['n_predictions']} readings predicted {f['horizon']:.3g} {f['unit']} ahead "
+        "are not finite numbers: the learned plant runs away (a drift model that grows the state, or an "
+        "action model far outside its data). Next: refit without --drift or with a lower-degree basis "
+        "(--action poly:2)",
+    )]

@@ -37,3 +37,14 @@ def test_bad_holdout_and_missing_files_fail_cleanly(files, capsys):
         main(["fit", str(files / "log.csv"), "--holdout", "1.5"])
     assert "fraction" in capsys.readouterr().err
     assert main(["validate", str(files / "nothing.json"), str(files / "log.csv")]) == 2
+
+
+def test_fit_takes_screening_noise_and_time_unit(files, capsys):
+    assert main(["fit", str(files / "log.csv"), "--screening", "stuck_readings=50,gap=none",
+                 "--noise", "reading_noise=0.5", "--time-unit", "min"]) == 0
+    out = capsys.readouterr().out
+    assert "fit used" in out and "held levels" in out and " min ahead" in out and "reading_noise=0.5" in out
+    with pytest.raises(SystemExit):
+        main(["fit", str(files / "log.csv"), "--noise", "reading_noise=-1"])
+    with pytest.raises(SystemExit):
+        main(["fit", str(files / "log.csv"), "--screening", "nonsense=1"])

@@ -299,7 +299,7 @@ def test_clean_logs_raise_no_false_warning(clean_diagnoses, domain_name, name):
     for seed in CHECK_SEEDS:
         d, success = clean_diagnoses[domain_name, name, seed]
         for code, message in d.warnings:
-            if code == "not-monotone":
+            if code in ("not-monotone", "no-skill", "non-finite-prediction"):  # true findings on failed fits only
                 assert not success, (seed, message)
             else:
                 pytest.fail(f"{domain_name} {name} seed {seed}: [{code}] {message}")
@@ -391,3 +391,83 @@ def test_the_diagnostic_plots_need_no_truth(tmp_path, aibo_log, name):
     commands, velocities = segment_velocities(est, log)
     assert commands.size > 10 and commands.shape == velocities.shape
     plt.close(fig)
+
+
+# ---- issue 20: held levels, one-level logs, time units, the new codes ------------------------------
+
+
+def _one_step_log(first_row: bool = True):
+    """Heater 0 -> 50 % at t = 0, then held 800 s (1 Hz, the setting in every row, quantised readings)."""
+    rng = np.random.default_rng(6040)
+    t = np.arange(0.0, 800.0)
+    w = 20.0 + 15.0 * (1.0 - np.exp(-t / 150.0))
+    obs = np.round((1643.9 + (w - 15.0) * 39.13 + rng.normal(0.0, 3.0, t.size)) / 12.5) * 12.5
+    command = np.full(t.size, 50.0)
+    if first_row:
+        t, command, obs = np.r_[0.0, t], np.r_[0.0, command], np.r_[np.nan, obs]
+    return Log(t=t, command=command, observation=obs)
+
+
+@pytest.mark.parametrize("first_row", [True, False])
+def test_a_one_step_log_is_one_level_and_fits(first_row):
+    from asami_prob.diagnostics import command_levels
+
+    log = _one_step_log(first_row)
+    assert command_levels(log) == 1
+    est = KalmanASAMI(Polynomial(3), Polynomial(4)).fit(log)  # deleting the 0 % row used to make this raise
+    d = diagnose(est, log)
+    assert "single-command-level" in d.codes and "outside-learned-range" not in d.codes
+    assert "next:" in dict(d.warnings)["single-command-level"]
+
+
+def test_messages_speak_in_the_logs_time_unit():
+    log = constant_command_log(second_level=-1.0)
+    est = ClassicASAMI(Polynomial(3), Polynomial(2)).fit(log)
+    text = str(diagnose(est, log, time_unit="min"))
+    assert " min ahead" in text and "per min" in text and " s ahead" not in text
+    assert " time units ahead" in str(diagnose(est, log, time_unit=None))
+
+
+def test_no_skill_and_non_finite_prediction_fire_on_broken_models(monkeypatch):
+    from asami_prob.models import LinearModel
+
+    log = Aibo().simulate(duration=60.0, seed=6041)
+    est = KalmanASAMI(Polynomial(3), Polynomial(4)).fit(log)
+    a = est.action_model
+    backwards = LinearModel(a.basis, -a.intercept, -np.asarray(a.coefficients))
+    monkeypatch.setattr(type(est), "action_model", property(lambda self: backwards))
+    d = diagnose(est, log)
+    assert "no-skill" in d.codes and d.skill_ratio > 1 and "Next:" in dict(d.warnings)["no-skill"]
+    huge = LinearModel(a.basis, 1e308, np.asarray(a.coefficients))
+    monkeypatch.setattr(type(est), "action_model", property(lambda self: huge))
+    d = diagnose(est, log)
+    assert "non-finite-prediction" in d.codes and "no-skill" not in d.codes
+
+
+def test_every_warning_names_a_next_step():
+    import asami_prob.diagnostics as dg
+
+    f = dict(unit="s", levels=1, distinct=1, spread=0.0, single_level=True, command_range=(0.0, 0.0),
+             reading_range=(0.0, 1.0), nis_mean=0.01, nis_band=(0.9, 1.1), reversal=0.5, rate_slope=-0.01,
+             rate_slope_t=-9.0, drift=None, skill=2.0, prediction_rmse=2.0, persistence_rmse=1.0, horizon=1.0,
+             n_nonfinite=3, n_predictions=10)
+    th = dg.Thresholds()
+    found = (dg._single_command_level(f, th) + dg._noise_mismatch(f, th) + dg._not_monotone(f, th)
+             + dg._state_dependent_rate(f, th) + dg._no_skill({**f, "n_nonfinite": 0}, th) + dg._non_finite_prediction(f, th)
+             + dg._noise_mismatch({**f, "nis_mean": 9.0}, th))
+    assert {code for code, _ in found} == set(dg.WARNING_CODES) - {"outside-learned-range"}
+    for code, message in found:
+        assert "next:" in message.lower(), code
+    with pytest.raises(Exception):
+        th.nis_factor = 2.0  # frozen
+
+
+def test_a_tolerated_nis_outside_its_band_is_said_so():
+    d = Diagnosis(estimator="X", n_readings=10, horizon=1.0, evaluated_from=0.5, n_predictions=3,
+                  prediction_rmse=1.0, persistence_rmse=2.0, skill_ratio=0.5, nis_mean=1.9,
+                  nis_band=(0.9, 1.1), disagreement_rms=None, disagreement_relative=None,
+                  command_range=(-1.0, 1.0), reading_range=(0.0, 9.0), state_range=(0.0, 1.0),
+                  velocity_range=(-1.0, 1.0), distinct_commands=2, sensor_reversal=0.0,
+                  rate_slope=None, rate_slope_t=None)
+    text = str(d)
+    assert "tolerated" in text and "no warnings" in text

@@ -200,7 +200,10 @@ def finite(value, what: str) -> float:
 def data_domains(events: Events) -> tuple[tuple[float, float] | None, tuple[float, float] | None]:
     """The observation and command ranges of a log: the domain rule for bases without one.
 
-    Returns ``None`` for a range that is a single point.
+    Returns ``None`` for an observation range that is a single point. A command
+    range that is a single value c (a log of one command level) becomes
+    c -/+ max(|c|, 1) / 2: the action model is then fitted where it can be, at c
+    (helper E, issue 20: such a log raised "pass command_domain=(low, high) to reset()").
     """
 
     def span(values):
@@ -208,7 +211,14 @@ def data_domains(events: Events) -> tuple[tuple[float, float] | None, tuple[floa
         low, high = float(values.min()), float(values.max())
         return (low, high) if high > low else None
 
-    return span(events.observation), span(events.command)
+    commands = np.asarray(events.command, dtype=float)
+    commands = commands[~np.isnan(commands)]
+    command_domain = span(commands)
+    if command_domain is None and commands.size:
+        c = float(commands[0])
+        pad = 0.5 * max(abs(c), 1.0)
+        command_domain = (c - pad, c + pad)
+    return span(events.observation), command_domain
 
 
 def resolve_bases(
