@@ -52,12 +52,16 @@ _EXPORTS = {
     "Aibo": ".sims",
     "Temperature": ".sims",
     "Throttle": ".sims",
+    "Tank": ".sims",
+    "RandomMachine": ".sims",
     "BackAndForth": ".sims",
     "get_domain": ".sims",
     # judging a fit, screening it
     "evaluate": ".evaluation",
     "Evaluation": ".evaluation",
     "diagnose": ".diagnostics",
+    "predict": ".prediction",
+    "validate": ".validation",
     "Diagnosis": ".diagnostics",
     "Screening": ".screening",
     "FitReport": ".screening",
@@ -115,4 +119,6 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names come from
     from .log import Events, Log, LogFormatError, LogFormatWarning, parse_column_mapping, read_log
     from .models import RBF, AutoPolynomial, Bounds, FixedValue, GaussianLinearModel, LinearModel, Monotone, Polynomial
     from .screening import FitReport, FitWarning, Screening
-    from .sims import Aibo, BackAndForth, Temperature, Throttle, get_domain
+    from .prediction import predict
+    from .sims import Aibo, BackAndForth, RandomMachine, Tank, Temperature, Throttle, get_domain
+    from .validation import validate
