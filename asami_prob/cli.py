@@ -421,6 +421,7 @@ def _fit(args) -> int:
             return 2
         estimator.set_params(**args.noise)
     estimator.fit(events, progress=_progress(sys.stderr), screening=getattr(args, "screening", None))
+    estimator.sensor_model, estimator.action_model  # a fit that learned no models (shorter than t_start) fails here
     n_commands = int(np.count_nonzero(~np.isnan(events.command)))
     n_readings = int(np.count_nonzero(~np.isnan(events.observation)))
     print(
@@ -587,6 +588,11 @@ ABOUT = {
             "the models saved as JSON (asami_prob.load_models reads them) and drawn.",
             "asami-prob fit my_robot.csv --columns t=time,command=pwm,observation=range --out models.json "
             "--plot models.png"),
+    "validate": ("Judge saved models as system identification does, on a log they were not fitted on: the "
+                 "readings predicted free from the log's commands and k time units ahead with the filter's "
+                 "updates, their RMSE, normalised RMSE and fit %, beside persistence, a first-order-plus-dead-time "
+                 "and an ARX model fitted on the raw readings.",
+                 "asami-prob validate models.json held_out.csv --train my_robot.csv --plot validation.png"),
     "domains": ("Every estimator, with and without the drift option, on every simulated domain, with and without "
                 "state-dependent rates.",
                 "asami-prob domains --trials 3 --jobs 2"),
