@@ -38,7 +38,8 @@ decimal comma, other whitespace, and ``nan`` and ``inf`` (leave a cell empty
 for an absent value). A number that underflows to zero (``1e-400``) is
 refused, as one that overflows to infinity is; so is any value beyond
 ``±MAX_MAGNITUDE`` (1e100): the estimators square and sum the values, which
-must stay far inside a float's range (rescale such a column). A bad file raises :class:`LogFormatError` naming its
+must stay far inside a float's range (rescale such a column; a :class:`Log`
+built from arrays is only required to hold finite values). A bad file raises :class:`LogFormatError` naming its
 line and, for a cell, the column.
 
 A file whose last line has no line ending is read with a
@@ -281,11 +282,14 @@ class Log:
                 handle.write(",".join("" if math.isnan(v) else repr(v) for v in row) + "\n")
 
 
-def validate_events(t, command, observation, state=None, line_of=None, path=None, columns=None) -> None:
+def validate_events(t, command, observation, state=None, line_of=None, path=None, columns=None,
+                    max_magnitude: float = math.inf) -> None:
     """Check event arrays.
 
     For messages about a file: ``line_of(i)`` maps an event index to its line, and ``columns``
     maps the project's names to ``(1-based number, header name)`` of the file's columns.
+    ``max_magnitude``: the largest absolute value allowed (:func:`read_log` passes ``MAX_MAGNITUDE``;
+    arrays given to :class:`Log` are only required to be finite).
     """
     line_of = line_of or (lambda i: None)
     columns = columns or {}
@@ -301,12 +305,13 @@ def validate_events(t, command, observation, state=None, line_of=None, path=None
     if bad.size:
         i = int(bad[0])
         raise error(f"time must be finite, got {float(t[i])!r} at event {i}", i, "t")
-    huge = np.flatnonzero(np.abs(t) > MAX_MAGNITUDE)
+    huge = np.flatnonzero(np.abs(t) > max_magnitude)
     if huge.size:
         i = int(huge[0])
-        raise error(f"time {float(t[i])!r} s at event {i} is beyond ±{MAX_MAGNITUDE:g} s: shift the times"
+        raise error(f"time {float(t[i])!r} s at event {i} is beyond ±{max_magnitude:g} s: shift the times"
                     " (start the log near 0)", i, "t")
-    back = np.flatnonzero(np.diff(t) < 0)
+    with np.errstate(over="ignore"):  # times near ±1.8e308: a difference of ±inf keeps its sign
+        back = np.flatnonzero(np.diff(t) < 0)
     if back.size:
         i = int(back[0]) + 1
         before = line_of(i - 1)
@@ -322,10 +327,10 @@ def validate_events(t, command, observation, state=None, line_of=None, path=None
             i = int(inf[0])
             raise error(f"{name} is infinite at event {i}", i, name)
         with np.errstate(invalid="ignore"):
-            huge = np.flatnonzero(np.abs(array) > MAX_MAGNITUDE)  # NaN compares False
+            huge = np.flatnonzero(np.abs(array) > max_magnitude)  # NaN compares False
         if huge.size:
             i = int(huge[0])
-            raise error(f"{name} {float(array[i])!r} at event {i} is beyond ±{MAX_MAGNITUDE:g}: the estimators"
+            raise error(f"{name} {float(array[i])!r} at event {i} is beyond ±{max_magnitude:g}: the estimators"
                         " square and sum the values, so rescale the column (other units)", i, name)
     if np.isnan(command).all():
         raise error("the log has no command at all")
@@ -754,6 +759,7 @@ def read_log(path, columns: Mapping[str, str] | None = None, max_bytes: int | No
         line_of=lambda i: lines[i],
         path=path,
         columns={name: (index + 1, header[index]) for name, index, _ in used},
+        max_magnitude=MAX_MAGNITUDE,
     )
     log = Log(**arrays)
     last_index = len(header) - 1

@@ -845,9 +845,12 @@ def test_the_float_range_is_refused_clearly(tmp_path, row, message):
         assert read_log(path).command[0] == 0.0
 
 
-def test_the_magnitude_limit_holds_for_arrays_too():
+def test_arrays_need_only_be_finite_and_raise_no_numpy_warning():
+    """A Log built from arrays takes any finite values (the estimators name the event they cannot use);
+    times near ±1.8e308 raise no overflow warning (the test run turns RuntimeWarning into an error)."""
     from asami_prob.log import MAX_MAGNITUDE, LogFormatError
 
-    Log([0.0, 1.0], [MAX_MAGNITUDE, np.nan], [-MAX_MAGNITUDE, 1.0])
-    with pytest.raises(LogFormatError, match="observation .* is beyond"):
-        Log([0.0, 1.0], [1.0, np.nan], [1.0, 1e299])
+    Log([0.0, 1.0], [MAX_MAGNITUDE, np.nan], [-MAX_MAGNITUDE, 1e299])
+    Log([-1.7e308, 1.7e308], [1.0, np.nan], [1.0, 2.0])
+    with pytest.raises(LogFormatError, match="time goes backwards"):
+        Log([1.7e308, -1.7e308], [1.0, np.nan], [1.0, 2.0])
