@@ -217,3 +217,33 @@ def test_trial_seed_keys_without_making_the_seeds():
     start = time.perf_counter()
     assert sum(1 for _ in TrialSeeds(0, 1_000_000).keys()) == 1_000_000
     assert time.perf_counter() - start < 10.0
+
+
+def test_bad_seeds_in_python_are_refused_before_any_trial():
+    make = functools.partial(ClassicASAMI, S, A)
+    with pytest.raises(ValueError, match=r"seeds\[0\]: a seed is a non-negative integer, got -1"):
+        Sweep([("c", make)], ["aibo"], seeds=[-1])
+    with pytest.raises(ValueError, match="seed: a seed is a non-negative integer"):
+        Sweep([("c", make)], ["aibo"], seeds=3, seed=-2)
+    with pytest.raises(TypeError, match="seeds must be a count or a sequence"):
+        Sweep([("c", make)], ["aibo"], seeds="many")
+
+
+def test_a_store_that_cannot_be_opened_is_a_store_error(tmp_path, monkeypatch):
+    import sqlite3
+
+    import asami_prob.experiments.store as store_module
+    from asami_prob.experiments.store import StoreError
+
+    path = tmp_path / "corrupt.sqlite"
+    path.write_bytes(b"SQLite format 3\x00" + bytes(range(256)) * 16)
+    with pytest.raises(StoreError, match="not a results store, or a damaged one") as caught:
+        ResultStore(path)
+    assert isinstance(caught.value, sqlite3.DatabaseError) and isinstance(caught.value, ValueError)
+
+    def read_only(*args, **kwargs):
+        raise sqlite3.OperationalError("attempt to write a readonly database")
+
+    monkeypatch.setattr(store_module.sqlite3, "connect", read_only)
+    with pytest.raises(StoreError, match="cannot write there"):
+        ResultStore(tmp_path / "r.sqlite")
