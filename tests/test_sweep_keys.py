@@ -247,3 +247,29 @@ def test_a_store_that_cannot_be_opened_is_a_store_error(tmp_path, monkeypatch):
     monkeypatch.setattr(store_module.sqlite3, "connect", read_only)
     with pytest.raises(StoreError, match="cannot write there"):
         ResultStore(tmp_path / "r.sqlite")
+
+
+def test_streamed_executors_refill_their_window_and_give_the_serial_numbers(monkeypatch):
+    """More batches than the window holds: each finished batch lets one more in, nothing lost or doubled."""
+    from distributed import Client, LocalCluster
+
+    import asami_prob.experiments.sweep_running as running
+
+    monkeypatch.setattr(running, "IN_FLIGHT_PER_WORKER", 1)
+
+    def sweep():
+        return Sweep([("c", functools.partial(ClassicASAMI, S, A))], ["aibo"], seeds=6, duration=25.0,
+                     snapshots=2, batch_size=1)
+
+    columns = ["configuration", "seed", "snapshot", "sensor_error", "action_error"]
+
+    def numbers(frame):
+        return frame[columns].sort_values(["seed", "snapshot"]).reset_index(drop=True)
+
+    serial = numbers(sweep().run())
+    assert len(serial) == 6 * 3
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        assert numbers(sweep().run(executor=pool)).equals(serial)
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as cluster:
+        with Client(cluster) as client:
+            assert numbers(sweep().run(executor=client)).equals(serial)

@@ -40,6 +40,11 @@ class StoreError(sqlite3.DatabaseError, ValueError):
     """A results store that cannot be opened or used: not an SQLite file, another schema, a read-only place.
 
     A ``sqlite3.DatabaseError`` (as before) and a ``ValueError`` (a bad input), its message naming the file.
+
+    Examples
+    --------
+    >>> issubclass(StoreError, sqlite3.DatabaseError), issubclass(StoreError, ValueError)
+    (True, True)
     """
 
 #: The columns that identify a trial.

@@ -80,7 +80,13 @@ class TrialSeeds(Sequence):
 
 @dataclass
 class RunCount:
-    """How far a :meth:`Sweep.run` got: trials found stored, to run, and written by this run."""
+    """How far a :meth:`Sweep.run` got: trials found stored, to run, and written by this run.
+
+    Examples
+    --------
+    >>> RunCount(done=3, to_run=5, written=2).saved
+    5
+    """
 
     done: int = 0
     to_run: int = 0

@@ -45,7 +45,13 @@ MAX_DEPTH = 30
 
 
 class UnstableKeyError(ValueError):
-    """A configuration value with no stable description (an unnamed lambda, an address-only object)."""
+    """A configuration value with no stable description (an unnamed lambda, an address-only object).
+
+    Examples
+    --------
+    >>> issubclass(UnstableKeyError, ValueError)
+    True
+    """
 
 
 def seed_key(seed) -> str:
