@@ -71,11 +71,13 @@ nav:
       - Table 1 and the simulated Aibo: guide/table1.md
       - The Kalman-fused variant: guide/kalman.md
       - Outliers, faults and divergence: guide/faults.md
+      - Faults real logs have: fault_suite_new_faults.md
       - Model backends and degree selection: guide/backends.md
       - Domains and the drift option: guide/domains.md
       - Constraints and the offline optimum: guide/constraints.md
       - Sweeps: guide/sweeps.md
-      # - The sweep file: sweep_file.md
+      - The sweep file: sweep_file.md
+      - Limits and errors: limits.md
       - Speed: guide/speed.md
       - Notebooks: guide/notebooks.md
       # - Validation: validation.md

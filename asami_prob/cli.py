@@ -420,7 +420,11 @@ def _fit(args) -> int:
             print("asami-prob fit: --noise is for --estimator kalman", file=sys.stderr)
             return 2
         estimator.set_params(**args.noise)
-    estimator.fit(events, progress=_progress(sys.stderr), screening=getattr(args, "screening", None))
+    screening = getattr(args, "screening", None)
+    if screening is not None and cls is BatchASAMI:
+        print("asami-prob fit: --screening is not offered with --estimator batch", file=sys.stderr)
+        return 2
+    estimator.fit(events, progress=_progress(sys.stderr), **({} if screening is None else {"screening": screening}))
     estimator.sensor_model, estimator.action_model  # a fit that learned no models (shorter than t_start) fails here
     n_commands = int(np.count_nonzero(~np.isnan(events.command)))
     n_readings = int(np.count_nonzero(~np.isnan(events.observation)))
