@@ -50,8 +50,17 @@ def run_one(seed: int, name: str) -> dict:
         "frame_rate": spec.frame_rate, "minutes": spec.duration / 60, "time_unit": spec.time_unit,
         "messy": bool(spec.repeat_command or spec.sensor_period > 0),
     }
-    log = machine.simulate(machine.trial_duration, seed=[seed, 1])
-    truth = machine.ground_truth()
+    return _fit(row, machine, machine.simulate(machine.trial_duration, seed=[seed, 1]), name)
+
+
+def run_named(label: str, domain, seed: int, name: str) -> dict:
+    """One trial of a named domain setting (``experiments.domains.DOMAIN_SETTINGS``), the same figures."""
+    row = {"seed": seed, "estimator": name, "family": label}
+    return _fit(row, domain, domain.simulate(domain.trial_duration, seed=[seed, 1]), name)
+
+
+def _fit(row: dict, domain, log, name: str) -> dict:
+    truth = domain.ground_truth()
     start = time.perf_counter()
     try:
         estimator = ESTIMATORS[name]().fit(log)
@@ -80,19 +89,20 @@ def _percentiles(values) -> tuple[float, float]:
 
 def summarise(rows, key: str) -> list[str]:
     """One line per (estimator, group of ``key``) and one over all."""
-    lines = [f"{'estimator':<10}{key:<14}{'n':>4}{'crash':>6}{'success':>9}"
-             f"{'S ratio: med':>14}{'p90':>8}{'A ratio: med':>14}{'p90':>8}"]
     groups = defaultdict(list)
     for row in rows:
         groups[(row["estimator"], str(row[key]))].append(row)
         groups[(row["estimator"], "all")].append(row)
+    width = max(14, 2 + max(len(group) for _, group in groups))
+    lines = [f"{'estimator':<10}{key:<{width}}{'n':>4}{'crash':>6}{'success':>9}"
+             f"{'S ratio: med':>14}{'p90':>9}{'A ratio: med':>14}{'p90':>9}"]
     for (name, group), members in sorted(groups.items()):
         fitted = [r for r in members if not r["crashed"]]
         s_med, s_90 = _percentiles(r["sensor_ratio"] for r in fitted)
         a_med, a_90 = _percentiles(r["action_ratio"] for r in fitted)
         success = sum(r["success"] for r in fitted)
-        lines.append(f"{name:<10}{group:<14}{len(members):>4}{len(members) - len(fitted):>6}"
-                     f"{f'{success}/{len(members)}':>9}{s_med:>14.3g}{s_90:>8.3g}{a_med:>14.3g}{a_90:>8.3g}")
+        lines.append(f"{name:<10}{group:<{width}}{len(members):>4}{len(members) - len(fitted):>6}"
+                     f"{f'{success}/{len(members)}':>9}{s_med:>14.3g}{s_90:>9.3g}{a_med:>14.3g}{a_90:>9.3g}")
     return lines
 
 
@@ -100,6 +110,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=50, help="machines (default 50)")
     parser.add_argument("--start", type=int, default=6000, help="first seed (default 6000: the report set)")
+    parser.add_argument("--named", type=int, default=0,
+                        help="also this many trials of each named domain setting (the domains table's)")
     parser.add_argument("--json", help="write every trial's figures here")
     args = parser.parse_args(argv)
     if args.start < 6000:
@@ -111,17 +123,30 @@ def main(argv=None) -> int:
             rows.append(run_one(seed, name))
     wall = time.perf_counter() - began
     print(f"random machines, seeds {args.start}-{args.start + args.n - 1}: default KalmanASAMI and ClassicASAMI "
-          f"(Polynomial(3) sensor, Polynomial(4) action); ratios = learned error / oracle error; {wall:.0f} s")
-    for key in ("family", "action", "drift", "policy", "actuation_lag", "sensing_lag", "messy"):
+          f"(Polynomial(3) sensor, Polynomial(4) action); ratios = learned error / oracle error; {wall:.0f} s"
+          if rows else "no random machines (--n 0)")
+    for key in ("family", "action", "drift", "policy", "actuation_lag", "sensing_lag", "messy") if rows else ():
         print()
         print("\n".join(summarise(rows, key)))
-    crashes = [r for r in rows if r["crashed"]]
+    named = []
+    if args.named:
+        from asami_prob.experiments.domains import DOMAIN_SETTINGS
+
+        for label, domain in DOMAIN_SETTINGS:
+            for seed in range(args.start, args.start + args.named):
+                for name in ESTIMATORS:
+                    named.append(run_named(label, domain, seed, name))
+        print()
+        print(f"named domains, {args.named} trials each (log seeds [seed, 1], seed {args.start}+):")
+        print("\n".join(summarise(named, "family")))
+    rows_all = rows + named
+    crashes = [r for r in rows_all if r["crashed"]]
     for r in crashes:
         print(f"crash: seed {r['seed']} {r['estimator']}: {r['error']}")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"seeds": [args.start, args.start + args.n - 1], "wall_seconds": wall, "rows": rows}, f,
-                      indent=1, default=float)
+            json.dump({"seeds": [args.start, args.start + args.n - 1], "wall_seconds": wall, "rows": rows,
+                       "named": named}, f, indent=1, default=float)
     return 0
 
 

@@ -233,3 +233,41 @@ def test_reads_match():
         kernel = compiled.throttle_read(v, a, *pv[compiled.V_PITCH:compiled.V_NOISE + 1])
         assert kernel == cart.read(v, b)
     assert a.bit_generator.state == b.bit_generator.state
+
+
+# ---- one source, no circle ------------------------------------------------------------------
+def test_the_kernel_runs_the_readable_physics_own_code():
+    from asami_prob.sims import physics, plant
+
+    for name in physics.FUNCTIONS:
+        assert compiled._PHYSICS[name].py_func.__code__ is getattr(physics, name).__code__, name
+    for name in compiled.PLANT_FUNCTIONS:
+        assert compiled._PLANT[name].py_func.__code__ is getattr(plant, name).__code__, name
+
+
+def test_base_and_compiled_do_not_import_each_other():
+    import ast
+    from pathlib import Path
+
+    import asami_prob.sims as sims
+
+    def imported(module: str) -> set:
+        tree = ast.parse((Path(sims.__file__).parent / f"{module}.py").read_text())
+        names = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.level == 1:
+                names.update([node.module] if node.module else [alias.name for alias in node.names])
+        return names
+
+    assert "compiled" not in imported("base") and "engine" not in imported("base")
+    assert "base" not in imported("compiled") and "engine" not in imported("compiled")
+
+
+class BrokenSensorAibo(Aibo):
+    def read(self, distance, rng, noise):
+        return math.nan if distance < 2000.0 else super().read(distance, rng, noise)
+
+
+def test_a_reading_that_is_not_finite_is_an_error_not_a_gap():
+    with pytest.raises(ValueError, match="not finite"):
+        BrokenSensorAibo(initial_distance=(1900.0, 1900.0)).simulate(1.0, 0)

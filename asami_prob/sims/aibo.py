@@ -47,7 +47,9 @@ import numpy as np
 from scipy.special import ndtr
 
 from ..log import Log
-from .base import GroundTruth, measured_truth, simulate_domain
+from . import physics
+from .base import GroundTruth, measured_truth
+from .engine import simulate_domain
 from .policy import BackAndForth, Policy
 
 __all__ = ["Aibo", "SLOW_COMMANDS"]
@@ -205,34 +207,22 @@ class Aibo:
                              "and creep_exponent > 0")
 
     # ---- the true models -------------------------------------------------
+    def _velocity_parameters(self) -> tuple:
+        return (self.full_command, self.forward_speed, self.backward_speed, self.slow_commands == "creep",
+                self.dead_zone, self.saturation, self.exponent, self.creep_slope, self.creep_knee, self.creep_exponent)
+
     def walking_speed(self, command):
         """v(c): walking speed in mm/s, positive forwards (towards the beacon)."""
-        c = np.asarray(command, dtype=float)
-        u = np.abs(c) / self.full_command
-        if self.slow_commands == "creep":
-            shape = self._creep_shape(u)
-        else:
-            shape = np.clip((u - self.dead_zone) / (self.saturation - self.dead_zone), 0.0, 1.0)
-            shape = shape**self.exponent
-        return np.where(c >= 0, self.forward_speed, self.backward_speed) * shape
-
-    def _creep_shape(self, u):
-        """v / speed of the creep curve at u = |c| / full_command."""
-        knee = self.creep_slope * self.creep_knee  # v / speed at the knee
-        fast = np.clip((u - self.creep_knee) / (self.saturation - self.creep_knee), 0.0, 1.0)
-        fast = knee + (1.0 - knee) * fast**self.creep_exponent
-        return np.where(u <= self.creep_knee, self.creep_slope * u, fast)
+        return -self.state_velocity(command)
 
     def state_velocity(self, command):
-        """dW/dt in mm/s for a held command: the true action model."""
-        return -self.walking_speed(command)
+        """dW/dt = -v(c) in mm/s for a held command: the true action model (:func:`.physics.aibo_velocity`)."""
+        return physics.elementwise(physics.aibo_velocity, command, *self._velocity_parameters())
 
     def edge_rows(self, distance):
-        """Continuous image rows of the beacon's top and bottom edges at ``distance`` mm."""
-        d = np.asarray(distance, dtype=float)
-        top = self.row_offset + self.focal_length * self.beacon_top / d
-        bottom = self.row_offset + self.focal_length * self.beacon_bottom / d
-        return top, bottom
+        """Continuous image rows of the beacon's top and bottom edges at ``distance`` mm (:func:`.physics.aibo_edges`)."""
+        return physics.aibo_edges(np.asarray(distance, dtype=float), self.beacon_top, self.beacon_bottom,
+                                  self.focal_length, self.row_offset)
 
     def mean_reading(self, distance, noise: float | None = None):
         """Expected reading at ``distance`` with Gaussian edge noise (default: standing still).
@@ -252,10 +242,9 @@ class Aibo:
 
     # ---- simulation ------------------------------------------------------
     def read(self, distance: float, rng: np.random.Generator, noise: float) -> float:
-        """One raw reading: each edge noisy and rounded to the pixel grid, then differenced."""
-        top, bottom = self.edge_rows(distance)
-        e_top, e_bottom = rng.standard_normal(2)
-        return float(math.floor(top + noise * e_top + 0.5) - math.floor(bottom + noise * e_bottom + 0.5))
+        """One raw reading: each edge noisy and rounded to the pixel grid, then differenced (:func:`.physics.aibo_read`)."""
+        return float(physics.aibo_read(distance, rng, self.beacon_top, self.beacon_bottom, self.focal_length,
+                                       self.row_offset, noise))
 
     def simulate(self, duration: float, seed, *, engine: str = "auto") -> Log:
         """Simulate ``duration`` seconds of exploration.
@@ -280,18 +269,17 @@ class Aibo:
             change that falls between frames (command only). ``state`` is the
             true distance at each event.
         """
+        parameters = self._velocity_parameters()
         return simulate_domain(
             self, Aibo, "aibo", duration, seed, engine, lambda d, rng: self.read(d, rng, self.walking_noise),
             self.policy, self.initial_distance, self.frame_interval, self.frame_jitter, self.velocity_noise,
             self.velocity_noise_time,
+            velocity=(lambda c: physics.aibo_velocity(c, *parameters)) if type(self) is Aibo else None,
         )
 
     def _step(self, distance: float, speed: float, target: float, wobble: float, dt: float) -> tuple[float, float]:
-        """Exact first-order lag of the speed towards the target over ``dt``, the noise held."""
-        tau = self.lag
-        decay = math.exp(-dt / tau) if tau > 0 else 0.0
-        distance += target * dt + (speed - target) * tau * (1.0 - decay) + wobble * dt
-        return distance, target + (speed - target) * decay
+        """Exact first-order lag of the speed towards the target over ``dt``, the noise held (:func:`.physics.aibo_step`)."""
+        return physics.aibo_step(distance, speed, target, wobble, dt, self.lag)
 
 
 def _expected_round(y, noise: float):

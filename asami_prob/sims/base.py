@@ -1,4 +1,4 @@
-"""The domain-simulator interface and the ground truth it holds for evaluation."""
+"""The domain-simulator interface, the ground truth it holds for evaluation, and the readable event loop."""
 
 from __future__ import annotations
 
@@ -11,8 +11,9 @@ import numpy as np
 from ..log import Log
 from .plant import sense_step
 from .policy import next_command
+from .seeding import as_generator
 
-__all__ = ["Domain", "GroundTruth", "as_generator", "explore", "measured_truth", "simulate_domain"]
+__all__ = ["Domain", "GroundTruth", "as_generator", "explore", "measured_truth"]
 
 
 @dataclass(frozen=True)
@@ -211,6 +212,8 @@ def explore(
             next_draw = t + policy.hold
         if t == next_sample:
             reading = read(sensed if sensor_lag > 0 else state, rng)
+            if not math.isfinite(reading):
+                raise ValueError(f"a reading that is not finite ({reading!r}) at t = {t!r}, state {state!r}")
             turned = policy.turn(direction, reading)
             if turned != direction:
                 direction = turned
@@ -225,34 +228,6 @@ def explore(
         states.append(state)
         pending_command = math.nan
     return Log(t=times, command=commands, observation=readings, state=states)
-
-
-def simulate_domain(
-    domain, cls, kind: str, duration: float, seed, engine: str, read, policy, initial, sample_interval,
-    sample_jitter, noise_std, noise_time, sensor_lag: float = 0.0, velocity=None, step=None,
-) -> Log:
-    """A domain's ``simulate``: the compiled loop where it covers the domain, else :func:`explore`.
-
-    One place for what every domain passes twice, to the readable loop and to the compiled one:
-    ``read(state, rng)``, the policy, the initial interval, the sampling and the rate noise (as
-    :func:`explore`), the sensing lag; ``velocity`` and ``step`` the readable loop's scalar
-    functions (default: ``domain.state_velocity`` and ``domain._step``). ``cls`` is the domain's own class (a subclass runs the readable loop: it may
-    override ``_step``, ``read`` or ``state_velocity``), ``kind`` its name in
-    :data:`~asami_prob.sims.compiled.DOMAIN_KERNELS` (``"aibo"``, ``"temperature"``, ``"throttle"``,
-    ``"machine"``). numba is
-    imported with the first simulation, not with the package.
-    """
-    from . import compiled
-
-    def python(duration: float, seed) -> Log:  # the readable reference loop
-        return explore(duration, seed, policy, initial, velocity or domain.state_velocity, step or domain._step, read,
-                       sample_interval, sample_jitter, noise_std, noise_time, sensor_lag)
-
-    if not compiled.use_compiled(engine, compiled.unsupported(domain, cls, policy)):
-        return python(duration, seed)
-    code, parameters = compiled.DOMAIN_KERNELS[kind]
-    return compiled.run(code, parameters(domain), policy, duration, seed, initial, sample_interval, sample_jitter,
-                        noise_std, noise_time, python, sensor_lag)
 
 
 def measured_truth(domain, commands, states) -> GroundTruth:
@@ -275,15 +250,3 @@ def measured_truth(domain, commands, states) -> GroundTruth:
         drift_states=drift_states,
         drift_rates=drift_rates,
     )
-
-
-def as_generator(seed) -> np.random.Generator:
-    """A ``numpy.random.Generator`` from a seed, a SeedSequence or a Generator.
-
-    Never touches numpy's global random state.
-    """
-    if isinstance(seed, np.random.Generator):
-        return seed
-    if seed is None:
-        raise ValueError("a seed is required: simulations are reproducible by construction")
-    return np.random.default_rng(seed)

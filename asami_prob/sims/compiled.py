@@ -2,14 +2,15 @@
 
 :func:`.base.explore` is the readable reference: a Python loop calling the domain's ``step``,
 ``read`` and ``velocity`` and the policy's ``draw`` and ``turn`` at every event. Here the same
-loop, :func:`explore_kernel`, runs compiled with the physics of the three domains (:class:`Aibo`,
-:class:`Temperature`, :class:`Throttle`) and the two policies (:class:`BackAndForth`,
-:class:`Constant`) as small compiled functions, each the same arithmetic in the same order as
-the Python method it mirrors (its name is given in each docstring), drawing from the same
-``numpy.random.Generator`` in the same order. numba's Generator support calls numpy's own bit
-generator and distribution code, so the draws are numpy's and the caller's Generator advances
-exactly as it would in the Python loop; ``math`` functions here are the C library's, as in
-Python.
+loop, :func:`explore_kernel`, runs compiled. The physics it calls is not a copy: it is the very
+code of :mod:`.physics` (the Aibo, the heater block, the cart) and :mod:`.plant` (the generic
+machine of the tank and the random machines), which the readable domains call, compiled here by
+:func:`jit_functions` (one source). The policies' ``draw`` and ``turn`` (:class:`BackAndForth`,
+:class:`Constant`, :class:`RandomLevels`, :class:`Ramp`) are small compiled functions of their
+own, drawing from the same ``numpy.random.Generator`` in the same order. numba's Generator
+support calls numpy's own bit generator and distribution code, so the draws are numpy's and the
+caller's Generator advances exactly as it would in the Python loop; ``math`` functions are the
+C library's, as in Python.
 
 Two numpy functions are not the C library's: on a CPU with AVX-512 numpy evaluates ``np.exp``
 and ``np.tanh`` with its own SIMD code, which differs from ``math.exp`` and ``math.tanh`` (and so
@@ -28,24 +29,25 @@ Python loop evaluates, is the C library's ``pow`` and needs no ledger.
 The kernel is compiled on first use and cached on disk (numba's ``cache=True``, in
 ``__pycache__`` next to this file); ``benchmarks/bench_simulators.py`` measures both.
 
-Public names: :data:`ENGINES`, :data:`DOMAIN_KERNELS`, :func:`use_compiled`, :func:`run`, :func:`explore_kernel`, the
-domain and policy codes, and the parameter packers :func:`aibo_parameters`,
-:func:`temperature_parameters`, :func:`throttle_parameters`, :func:`policy_parameters`.
+Public names: :data:`ENGINES`, :data:`DOMAIN_KERNELS`, :func:`use_compiled`, :func:`run`, :func:`explore_kernel`,
+:func:`jit_functions`, the domain and policy codes, the parameter packers :func:`aibo_parameters`,
+:func:`temperature_parameters`, :func:`throttle_parameters`, :func:`policy_parameters`, and the compiled
+physics under :mod:`.physics`'s names (``aibo_step``, ``newton_step``, ``drag_step``, ...).
 """
 
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
 from numba import njit
 
-import types
-
 from ..log import Log
-from . import plant
-from .base import as_generator
+from . import physics, plant
+from .physics import ADC_FULL_SCALE, ADC_MAX, TIMER_MAX_TICKS, ZERO_CELSIUS_K  # noqa: F401 (public here too)
 from .policy import BackAndForth, Constant, Ramp, RandomLevels
+from .seeding import as_generator
 
 __all__ = [
     "ENGINES",
@@ -59,6 +61,7 @@ __all__ = [
     "RANDOM_LEVELS",
     "RAMP",
     "jit_plant",
+    "jit_functions",
     "use_compiled",
     "unsupported",
     "policy_unsupported",
@@ -100,36 +103,41 @@ MAX_CAPACITY = 50_000_000
 # Policies
 (P_COMMAND, P_HOLD, P_LOW, P_HIGH, P_MAX_COMMAND, P_RAISE, P_LOW_COMMAND, P_HIGH_COMMAND, P_STEP) = range(9)
 
-#: Constants of the domains' modules, repeated here so that the kernel needs no import of them.
-ZERO_CELSIUS_K = 273.15
-ADC_FULL_SCALE = 4096
-ADC_MAX = 4095.0
-TIMER_MAX_TICKS = 65535.0
-
-
-# ---- the generic machine: plant.py's own functions, compiled ------------------------------
-#: The functions of :mod:`.plant` the kernel calls, compiled in one namespace so that they call each other compiled.
+# ---- the physics: physics.py's and plant.py's own functions, compiled -----------------------
+#: The functions of :mod:`.plant` the kernel calls (callees first).
 PLANT_FUNCTIONS = ("clip01", "shape", "machine_velocity", "machine_drift", "_rate", "machine_step", "response",
                    "machine_mean_raw", "quantise", "machine_read", "sense_step")
 
 
-def jit_plant(names=PLANT_FUNCTIONS) -> dict:
-    """numba-compiled versions of :mod:`.plant`'s functions, from their own code (one source).
+def jit_functions(module, names) -> dict:
+    """numba-compiled versions of a module's functions, from their own code (one source).
 
-    Each is the plant function's code object bound to a copy of the plant module's globals in
-    which every listed function is replaced by its compiled version, so compiled functions call
-    compiled functions; the readable engine calls the originals.
+    Each is the function's code object bound to a copy of its module's globals in which every
+    listed function is replaced by its compiled version, so compiled functions call compiled
+    functions; the readable engine calls the originals.
     """
-    namespace = dict(vars(plant))
+    namespace = dict(vars(module))
     for name in names:
-        f = getattr(plant, name)
+        f = getattr(module, name)
         namespace[name] = njit(cache=True)(types.FunctionType(f.__code__, namespace, name, f.__defaults__, f.__closure__))
     return {name: namespace[name] for name in names}
+
+
+def jit_plant(names=PLANT_FUNCTIONS) -> dict:
+    """:func:`jit_functions` of :mod:`.plant`."""
+    return jit_functions(plant, names)
 
 
 _PLANT = jit_plant()
 machine_velocity, machine_step, machine_read = _PLANT["machine_velocity"], _PLANT["machine_step"], _PLANT["machine_read"]
 sense_step = _PLANT["sense_step"]
+_PHYSICS = jit_functions(physics, physics.FUNCTIONS)
+aibo_velocity, aibo_step, aibo_read = _PHYSICS["aibo_velocity"], _PHYSICS["aibo_step"], _PHYSICS["aibo_read"]
+temperature_velocity, temperature_read = _PHYSICS["temperature_velocity"], _PHYSICS["temperature_read"]
+newton_step, temperature_step, thermistor_exponent = (_PHYSICS["newton_step"], _PHYSICS["temperature_step"],
+                                                      _PHYSICS["thermistor_exponent"])
+pedal, throttle_velocity, throttle_step = _PHYSICS["pedal"], _PHYSICS["throttle_velocity"], _PHYSICS["throttle_step"]
+drag_step, throttle_read = _PHYSICS["drag_step"], _PHYSICS["throttle_read"]
 
 
 # ---- choosing the engine --------------------------------------------------------------
@@ -218,15 +226,15 @@ def aibo_parameters(aibo) -> np.ndarray:
 def temperature_parameters(block) -> np.ndarray:
     """The kernel's parameter array for a :class:`~asami_prob.sims.Temperature` (slots ``T_*``).
 
-    ``T_COOLING`` is Newton cooling's time constant, or inf for the command-only block, as in
-    ``Temperature._step``.
+    ``T_COOLING`` is ``block.cooling_time``: Newton cooling's time constant, or inf for the
+    command-only block.
     """
     p = np.empty(14)
     p[T_FULL_COMMAND], p[T_FULL_CURRENT], p[T_DEAD_BAND] = block.full_command, block.full_current, block.dead_band
     p[T_ALPHA], p[T_RESISTANCE] = block.peltier_alpha, block.peltier_resistance
     p[T_REFERENCE], p[T_CAPACITY], p[T_AMBIENT] = block.reference_temperature, block.heat_capacity, block.ambient
     p[T_LAG] = block.lag
-    p[T_COOLING] = block.time_constant if block.state_dependent else math.inf
+    p[T_COOLING] = block.cooling_time
     p[T_R25], p[T_BETA], p[T_DIVIDER], p[T_NOISE] = block.ntc_r25, block.ntc_beta, block.divider, block.adc_noise
     return p
 
@@ -234,18 +242,18 @@ def temperature_parameters(block) -> np.ndarray:
 def throttle_parameters(cart) -> np.ndarray:
     """The kernel's parameter array for a :class:`~asami_prob.sims.Throttle` (slots ``V_*``).
 
-    Products of fields are formed here exactly as the Python methods form them (the drive's
-    T G / (r m), c_r g, rho CdA / (2 m)), so the kernel sees the same numbers.
+    Products of fields are the cart's own properties (the drive's T G / (r m), c_r g,
+    rho CdA / (2 m)), which its readable methods use too.
     """
     p = np.empty(15)
     p[V_DEAD_BAND], p[V_SHAPE] = cart.dead_band, cart.torque_shape
     p[V_TANH_SHAPE] = math.tanh(cart.torque_shape)
-    p[V_DRIVE] = cart.peak_torque * cart.gear_ratio / (cart.wheel_radius * cart.mass)  # motor_acceleration
+    p[V_DRIVE] = cart.drive  # motor_acceleration
     p[V_BRAKE], p[V_BRAKE_EXPONENT] = cart.brake_deceleration, cart.brake_exponent
     p[V_LAG] = cart.lag
     p[V_DRAG_ON] = 1.0 if cart.state_dependent else 0.0
-    p[V_ROLLING] = cart.rolling_resistance * cart.gravity
-    p[V_DRAG] = 0.5 * cart.air_density * cart.drag_area / cart.mass
+    p[V_ROLLING] = cart.rolling_deceleration
+    p[V_DRAG] = cart.drag_coefficient
     p[V_MAX_STEP] = cart.max_step
     p[V_PITCH], p[V_FREQUENCY], p[V_OVERFLOW] = cart.tooth_pitch, cart.timer_frequency, cart.overflow_speed
     p[V_NOISE] = cart.period_noise
@@ -472,7 +480,7 @@ def _velocity(kind, p, command, ledger):
     if kind == MACHINE:
         return machine_velocity(command, p)
     # THROTTLE: the torque curve's np.tanh(k u) from the ledger
-    u = _clip01((abs(command) - p[V_DEAD_BAND]) / (1.0 - p[V_DEAD_BAND]))
+    u = pedal(command, p[V_DEAD_BAND])
     x = p[V_SHAPE] * u
     tanh_ku = _ledger_value(x, math.tanh(x), ledger)
     return throttle_velocity(command, u, tanh_ku, p[V_TANH_SHAPE], p[V_DRIVE], p[V_BRAKE], p[V_BRAKE_EXPONENT])
@@ -484,8 +492,7 @@ def _step(kind, p, state, lagged, target, wobble, dt):
     if kind == AIBO:
         return aibo_step(state, lagged, target, wobble, dt, p[A_LAG])
     if kind == TEMPERATURE:
-        x, rate = newton_step(state - p[T_AMBIENT], lagged, target, wobble, dt, p[T_LAG], p[T_COOLING])
-        return x + p[T_AMBIENT], rate
+        return temperature_step(state, lagged, target, wobble, dt, p[T_LAG], p[T_COOLING], p[T_AMBIENT])
     if kind == MACHINE:
         return machine_step(state, lagged, target, wobble, dt, p)
     return throttle_step(state, lagged, target, wobble, dt, p[V_LAG], p[V_DRAG_ON] != 0.0, p[V_ROLLING], p[V_DRAG],
@@ -501,8 +508,7 @@ def _read(kind, p, state, rng, ledger):
         return machine_read(state, rng, p)
     if kind == TEMPERATURE:
         # ntc_resistance's np.exp(beta (1/T - 1/T25)) from the ledger
-        t = state + ZERO_CELSIUS_K
-        x = p[T_BETA] * (1.0 / t - 1.0 / (25.0 + ZERO_CELSIUS_K))
+        x = thermistor_exponent(state, p[T_BETA])
         e_x = _ledger_value(x, math.exp(x), ledger)
         return temperature_read(e_x, rng, p[T_R25], p[T_DIVIDER], p[T_NOISE])
     return throttle_read(state, rng, p[V_PITCH], p[V_FREQUENCY], p[V_OVERFLOW], p[V_NOISE])
@@ -536,191 +542,7 @@ def _turn(policy_kind, q, direction, reading):
     return direction
 
 
-# ---- numpy's scalar semantics -------------------------------------------------------------
-@njit(cache=True)
-def _clip01(x):
-    """``np.clip(x, 0.0, 1.0)`` of a scalar: NaN stays NaN, -0.0 stays -0.0."""
-    if x < 0.0:
-        return 0.0
-    if x > 1.0:
-        return 1.0
-    return x
-
-
-@njit(cache=True)
-def _sign(x):
-    """``np.sign(x)`` of a scalar: -1, +1, or +0.0 for either zero (NaN stays NaN)."""
-    if x > 0.0:
-        return 1.0
-    if x < 0.0:
-        return -1.0
-    if x == 0.0:
-        return 0.0
-    return x
-
-
-@njit(cache=True)
-def _round_clip(x, top):
-    """``float(min(max(math.floor(x), 0), top))`` for a finite x: a whole number in [0, top], never -0.0.
-
-    ``np.floor`` keeps the value a float (Python's ``math.floor`` gives an int of any size).
-    """
-    k = np.floor(x)
-    if not k > 0.0:
-        return 0.0
-    return top if k > top else k
-
-
-# ---- Aibo -------------------------------------------------------------------------------------
-@njit(cache=True)
-def aibo_velocity(command, full_command, forward, backward, creep, dead_zone, saturation, exponent, creep_slope,
-                  creep_knee, creep_exponent):
-    """``Aibo.state_velocity``: dW/dt = -v(c), mm/s, for one command."""
-    u = abs(command) / full_command
-    if creep:
-        # Aibo._creep_shape: a straight creep up to the knee, then the fast part
-        knee = creep_slope * creep_knee  # v / speed at the knee
-        fast = _clip01((u - creep_knee) / (saturation - creep_knee))
-        fast = knee + (1.0 - knee) * fast**creep_exponent
-        shape = creep_slope * u if u <= creep_knee else fast
-    else:
-        # v = speed clip((u - dead_zone) / (saturation - dead_zone), 0, 1) ** exponent
-        shape = _clip01((u - dead_zone) / (saturation - dead_zone)) ** exponent
-    speed = forward if command >= 0 else backward
-    return -(speed * shape)
-
-
-@njit(cache=True)
-def aibo_step(distance, speed, target, wobble, dt, lag):
-    """``Aibo._step``: the exact first-order lag of the speed towards the target over ``dt``, the noise held."""
-    decay = math.exp(-dt / lag) if lag > 0 else 0.0
-    distance += target * dt + (speed - target) * lag * (1.0 - decay) + wobble * dt
-    return distance, target + (speed - target) * decay
-
-
-@njit(cache=True)
-def aibo_read(distance, rng, beacon_top, beacon_bottom, focal_length, row_offset, noise):
-    """``Aibo.read``: each edge noisy and rounded to the pixel grid, then differenced (NaN if not finite)."""
-    # Aibo.edge_rows: pinhole projection of the two edges
-    top = row_offset + focal_length * beacon_top / distance
-    bottom = row_offset + focal_length * beacon_bottom / distance
-    e_top = rng.standard_normal()  # rng.standard_normal(2): two draws in order
-    e_bottom = rng.standard_normal()
-    y_top = top + noise * e_top + 0.5
-    y_bottom = bottom + noise * e_bottom + 0.5
-    if not (math.isfinite(y_top) and math.isfinite(y_bottom)):
-        return math.nan
-    # floats here, ints in Python: both the exact difference correctly rounded; + 0.0 makes -0.0 the int's 0
-    return (np.floor(y_top) - np.floor(y_bottom)) + 0.0
-
-
-# ---- Temperature ------------------------------------------------------------------------------
-@njit(cache=True)
-def temperature_velocity(command, full_command, full_current, dead_band, alpha, resistance, reference, capacity):
-    """``Temperature.state_velocity``: A(c) = Q(I(c)) / C, °C/s, for one command."""
-    # Temperature.current: I = I_full sgn(c) clip((|c|/100 - d) / (1 - d), 0, 1)
-    u = _clip01((abs(command) / full_command - dead_band) / (1.0 - dead_band))
-    i = _sign(command) * full_current * u
-    # Temperature.heat_flow: Q = alpha T_ref I + R I^2 / 2
-    t_ref = reference + ZERO_CELSIUS_K
-    q = alpha * t_ref * i + 0.5 * resistance * i * i
-    return q / capacity
-
-
-@njit(cache=True)
-def temperature_read(exp_x, rng, r25, divider, noise):
-    """``Temperature.read``, given ``np.exp(beta (1/T - 1/T25))``: counts plus noise, rounded, clipped (NaN if not finite)."""
-    r = r25 * exp_x  # ntc_resistance
-    counts = ADC_FULL_SCALE * divider / (divider + r) + noise * rng.standard_normal()  # adc_value + noise
-    if not math.isfinite(counts + 0.5):
-        return math.nan
-    return _round_clip(counts + 0.5, ADC_MAX)
-
-
-@njit(cache=True)
-def newton_step(x, rate, target, wobble, dt, lag, cooling):
-    """``temperature._newton_step``: exact solution over ``dt`` of x' = q + wobble - x / cooling, q' = (target - q) / lag."""
-    decay = math.exp(-dt / lag) if lag > 0 else 0.0
-    gap = rate - target  # q(s) = target + gap exp(-s / lag)
-    if math.isinf(cooling):
-        return x + (target + wobble) * dt + gap * lag * (1.0 - decay), target + gap * decay
-    loss = math.exp(-dt / cooling)
-    kappa = (1.0 / cooling - 1.0 / lag) if lag > 0 else -math.inf
-    if lag == 0:
-        lagged = 0.0
-    elif kappa == 0.0:
-        lagged = dt * loss  # lag == cooling: the resonant case
-    else:
-        # int_0^dt exp(-(dt - s) / cooling) exp(-s / lag) ds
-        lagged = (decay - loss) / kappa
-    x_new = x * loss + (target + wobble) * cooling * (1.0 - loss) + gap * lagged
-    return x_new, target + gap * decay
-
-
-# ---- Throttle ---------------------------------------------------------------------------------
-@njit(cache=True)
-def throttle_velocity(command, u, tanh_ku, tanh_k, drive, brake, brake_exponent):
-    """``Throttle.state_velocity``: A(c), m/s^2, given the pedal u and numpy's tanh(k u)."""
-    if command >= 0:
-        return drive * tanh_ku / tanh_k  # motor: T G / (r m) tanh(k u) / tanh(k)
-    return -brake * u**brake_exponent  # brake: progressive, u ** 1.5
-
-
-@njit(cache=True)
-def throttle_step(speed, accel, target, wobble, dt, lag, drag_on, rolling, drag, max_step):
-    """``Throttle._step``: speed and lagged acceleration after ``dt`` s with the noise held at ``wobble``."""
-    decay = math.exp(-dt / lag) if lag > 0 else 0.0
-    gap = accel - target  # a(s) = target + gap exp(-s / lag)
-    if drag_on:
-        speed = drag_step(speed, target + wobble, gap, lag, dt, rolling, drag, max_step)
-    else:
-        speed += (target + wobble) * dt + gap * lag * (1.0 - decay)
-    return _max0(speed), target + gap * decay
-
-
-@njit(cache=True)
-def _max0(v):
-    """Python's ``max(v, 0.0)``: v unless 0.0 is larger (so -0.0 and NaN stay)."""
-    return 0.0 if 0.0 > v else v
-
-
-@njit(cache=True)
-def _drag_rate(s, w, push, gap, lag, rolling, drag):
-    """v' at time ``s`` into the interval and speed ``w``: push, the lagged part, minus resistance when moving."""
-    lagged = gap * math.exp(-s / lag) if lag > 0 else 0.0
-    resist = rolling + drag * w * w if w > 0 else 0.0
-    return push + lagged - resist
-
-
-@njit(cache=True)
-def drag_step(v, push, gap, lag, dt, rolling, drag, max_step):
-    """``throttle._drag_step``: RK4 over ``dt`` of v' = push + gap exp(-s / lag) - (rolling + drag v^2) [v > 0]."""
-    n = max(1, math.ceil(dt / max_step))
-    h = dt / n
-    s = 0.0
-    for _ in range(n):
-        k1 = _drag_rate(s, v, push, gap, lag, rolling, drag)
-        k2 = _drag_rate(s + 0.5 * h, v + 0.5 * h * k1, push, gap, lag, rolling, drag)
-        k3 = _drag_rate(s + 0.5 * h, v + 0.5 * h * k2, push, gap, lag, rolling, drag)
-        k4 = _drag_rate(s + h, v + h * k3, push, gap, lag, rolling, drag)
-        v = _max0(v + h * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0)
-        s += h
-    return v
-
-
-@njit(cache=True)
-def throttle_read(speed, rng, pitch, frequency, overflow_speed, noise):
-    """``Throttle.read``: the period with its jitter, rounded to a tick, 65535 on overflow (NaN if not finite)."""
-    e = rng.standard_normal()
-    if not speed > overflow_speed:
-        return TIMER_MAX_TICKS
-    period = pitch * frequency / speed * (1.0 + noise * e)  # period_ticks (1 + noise e)
-    if not math.isfinite(period + 0.5):
-        return math.nan
-    return _round_clip(period + 0.5, TIMER_MAX_TICKS)
-
-
-#: Each domain's kernel code and parameter packer, by the name :func:`.base.simulate_domain` is given.
+#: Each domain's kernel code and parameter packer, by the name :func:`.engine.simulate_domain` is given.
 DOMAIN_KERNELS = {
     "aibo": (AIBO, aibo_parameters),
     "temperature": (TEMPERATURE, temperature_parameters),

@@ -14,7 +14,7 @@ import numpy as np
 from ..log import Log
 from . import plant
 from .aibo import _expected_round
-from .base import simulate_domain
+from .engine import simulate_domain
 
 __all__ = ["MachineDomain"]
 
@@ -71,6 +71,7 @@ class MachineDomain:
     def _simulate(self, cls, duration: float, seed, engine: str) -> Log:
         """The log in the machine's own time unit (seconds unless the domain says otherwise)."""
         p = self._plain_parameters()
+        own = type(self) is cls  # a subclass's readable loop calls its own methods (it may override them)
 
         def velocity(command):
             return plant.machine_velocity(command, p)
@@ -82,8 +83,8 @@ class MachineDomain:
             return plant.machine_read(state, rng, p)
 
         return simulate_domain(
-            self, cls, "machine", duration, seed, engine, read,
+            self, cls, "machine", duration, seed, engine, read if own else self.read,
             self.exploration_policy, self.initial_state, self.sample_interval, self.sample_jitter,
-            self.rate_noise, self.rate_noise_time, self.sensor_lag, velocity, step,
+            self.rate_noise, self.rate_noise_time, self.sensor_lag, velocity if own else None, step if own else None,
         )
 

@@ -229,11 +229,15 @@ def machine_read(state, rng, p):
     """One raw reading at the (sensed) state: the mean plus noise (constant and proportional), quantised.
 
     The noise's standard deviation is noise_const + noise_prop |mean - raw0|: one standard normal
-    draw per reading.
+    draw per reading. Beyond the response's domain (an infinite mean) the reading is pinned at
+    the ADC's rail, without noise.
     """
     mean = machine_mean_raw(state, p)
+    e = rng.standard_normal()
+    if math.isinf(mean):
+        return quantise(mean, p[M_LSB], p[M_RAW_MAX])
     sigma = p[M_NOISE_CONST] + p[M_NOISE_PROP] * abs(mean - p[M_RAW0])
-    return quantise(mean + sigma * rng.standard_normal(), p[M_LSB], p[M_RAW_MAX])
+    return quantise(mean + sigma * e, p[M_LSB], p[M_RAW_MAX])
 
 
 def sense_step(sensed, start, end, dt, tau):

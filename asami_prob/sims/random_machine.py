@@ -37,9 +37,10 @@ import numpy as np
 
 from ..log import Log
 from . import plant
-from .base import GroundTruth, as_generator, measured_truth
+from .base import GroundTruth, measured_truth
 from .machine import MachineDomain
 from .policy import BackAndForth, Ramp, RandomLevels
+from .seeding import as_generator
 
 __all__ = ["RandomMachine", "random_machine", "MachineSpec", "ACTIONS", "DRIFTS", "RESPONSES", "POLICIES",
            "TIME_UNITS"]

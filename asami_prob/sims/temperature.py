@@ -35,7 +35,7 @@ State dependence
 Integration
     Exact between events: the lagged heat flow relaxes exponentially and the
     noise is held over each interval, and with Newton cooling the whole
-    linear system is solved in closed form (:func:`_newton_step`).
+    linear system is solved in closed form (:func:`.physics.newton_step`).
 Policy
     :class:`~asami_prob.sims.policy.BackAndForth` on the raw ADC counts,
     commands held 30 s, thresholds tuned for each setting so that both
@@ -56,22 +56,22 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..log import Log
+from . import physics
 from .aibo import _expected_round
-from .base import GroundTruth, measured_truth, simulate_domain
+from .base import GroundTruth, measured_truth
+from .engine import simulate_domain
+from .physics import ADC_FULL_SCALE, ADC_MAX, ZERO_CELSIUS_K  # noqa: F401 (the hardware, named here too)
 from .policy import BackAndForth, Policy
 
 __all__ = ["Temperature", "ntc_resistance", "tec_parameters"]
-
-ZERO_CELSIUS_K = 273.15
 
 #: Semitec 103AT-2 NTC thermistor (datasheet): R25 = 10 kΩ, B25/85 = 3435 K.
 NTC_R25_OHM = 10_000.0
 NTC_BETA_K = 3435.0
 #: The divider's fixed resistor: equal to R25, the usual choice (most sensitive at 25 °C).
 DIVIDER_OHM = 10_000.0
-#: A 12-bit ADC read ratiometrically: full scale 4096 counts, readings 0..4095.
-ADC_FULL_SCALE = 4096
-ADC_MAX = 4095
+#: A 12-bit ADC read ratiometrically: full scale 4096 counts, readings 0..4095 (ADC_FULL_SCALE, ADC_MAX, from
+#: :mod:`.physics`).
 
 #: A 127-couple, 6 A class Peltier module (TEC1-12706), ratings at a hot side of
 #: 25 °C as commonly listed for it: I_max 6.4 A, V_max 14.4 V, dT_max 66 K (the
@@ -93,8 +93,7 @@ def ntc_resistance(temperature, r25: float = NTC_R25_OHM, beta: float = NTC_BETA
     >>> round(float(ntc_resistance(25.0)), 6), round(float(ntc_resistance(85.0)), 1)
     (10000.0, 1451.3)
     """
-    t = np.asarray(temperature, dtype=float) + ZERO_CELSIUS_K
-    return r25 * np.exp(beta * (1.0 / t - 1.0 / (25.0 + ZERO_CELSIUS_K)))
+    return r25 * np.exp(physics.thermistor_exponent(np.asarray(temperature, dtype=float), beta))
 
 
 def tec_parameters(i_max: float, v_max: float, dt_max: float, t_hot: float) -> tuple[float, float, float]:
@@ -272,21 +271,23 @@ class Temperature:
         return self.heat_capacity / self.thermal_conductance
 
     # ---- the true models -------------------------------------------------
+    def _velocity_parameters(self) -> tuple:
+        return (self.full_command, self.full_current, self.dead_band, self.peltier_alpha, self.peltier_resistance,
+                self.reference_temperature, self.heat_capacity)
+
     def current(self, command):
-        """Driver current in A (positive heats the block) for a command in %."""
-        c = np.asarray(command, dtype=float)
-        u = np.clip((np.abs(c) / self.full_command - self.dead_band) / (1.0 - self.dead_band), 0.0, 1.0)
-        return np.sign(c) * self.full_current * u
+        """Driver current in A (positive heats the block) for a command in % (:func:`.physics.peltier_current`)."""
+        return physics.elementwise(physics.peltier_current, command, self.full_command, self.full_current,
+                                   self.dead_band)
 
     def heat_flow(self, command):
-        """Q(c), W into the block: Peltier heat plus half the module's Joule heat."""
-        i = self.current(command)
-        t_ref = self.reference_temperature + ZERO_CELSIUS_K
-        return self.peltier_alpha * t_ref * i + 0.5 * self.peltier_resistance * i * i
+        """Q(c), W into the block: Peltier heat plus half the module's Joule heat (:func:`.physics.peltier_heat`)."""
+        return physics.peltier_heat(self.current(command), self.peltier_alpha, self.peltier_resistance,
+                                    self.reference_temperature)
 
     def heating_rate(self, command):
-        """A(c) = Q(c) / C, °C/s: the true action model."""
-        return self.heat_flow(command) / self.heat_capacity
+        """A(c) = Q(c) / C, °C/s: the true action model (:func:`.physics.temperature_velocity`)."""
+        return physics.elementwise(physics.temperature_velocity, command, *self._velocity_parameters())
 
     def state_velocity(self, command):
         """dT/dt in °C/s for a held command, without the state-dependent part: A(c)."""
@@ -301,8 +302,8 @@ class Temperature:
 
     def adc_value(self, temperature):
         """The noise-free, unrounded divider reading in counts at ``temperature`` °C."""
-        r = ntc_resistance(temperature, self.ntc_r25, self.ntc_beta)
-        return ADC_FULL_SCALE * self.divider / (self.divider + r)
+        x = physics.thermistor_exponent(np.asarray(temperature, dtype=float), self.ntc_beta)
+        return physics.divider_counts(np.exp(x), self.ntc_r25, self.divider)
 
     def mean_reading(self, temperature, noise: float | None = None):
         """Expected reading at ``temperature`` °C: E[round(counts + noise e)], exactly.
@@ -321,9 +322,12 @@ class Temperature:
 
     # ---- simulation ------------------------------------------------------
     def read(self, temperature: float, rng: np.random.Generator) -> float:
-        """One raw reading: the divider's counts plus ADC noise, rounded and clipped to 0..4095."""
-        counts = float(self.adc_value(temperature)) + self.adc_noise * rng.standard_normal()
-        return float(min(max(math.floor(counts + 0.5), 0), ADC_MAX))
+        """One raw reading: the divider's counts plus ADC noise, rounded and clipped to 0..4095.
+
+        :func:`.physics.temperature_read`, given numpy's exp of :func:`.physics.thermistor_exponent`.
+        """
+        exp_x = float(np.exp(physics.thermistor_exponent(temperature, self.ntc_beta)))
+        return float(physics.temperature_read(exp_x, rng, self.ntc_r25, self.divider, self.adc_noise))
 
     def simulate(self, duration: float, seed, *, engine: str = "auto") -> Log:
         """Simulate ``duration`` seconds of exploration.
@@ -348,44 +352,24 @@ class Temperature:
             that falls between readings (command only). ``state`` is the true
             temperature at each event, °C.
         """
+        parameters = self._velocity_parameters()
         return simulate_domain(
             self, Temperature, "temperature", duration, seed, engine, self.read, self.exploration_policy,
-            self.initial_temperature, self.sample_interval, self.sample_jitter, self.rate_noise, self.rate_noise_time, self.sensor_lag,
+            self.initial_temperature, self.sample_interval, self.sample_jitter, self.rate_noise, self.rate_noise_time,
+            self.sensor_lag,
+            velocity=(lambda c: physics.temperature_velocity(c, *parameters)) if type(self) is Temperature else None,
         )
 
+    @property
+    def cooling_time(self) -> float:
+        """Newton cooling's time constant in the motion, s: ``time_constant``, or inf for the command-only block."""
+        return self.time_constant if self.state_dependent else math.inf
+
     def _step(self, temperature: float, rate: float, target: float, wobble: float, dt: float) -> tuple[float, float]:
-        """Exact motion over ``dt``: the lagged heating rate, the noise held, Newton cooling if state-dependent."""
-        cooling = self.time_constant if self.state_dependent else math.inf
-        x, rate = _newton_step(temperature - self.ambient, rate, target, wobble, dt, self.lag, cooling)
-        return x + self.ambient, rate
+        """Exact motion over ``dt``: the lagged heating rate, the noise held, Newton cooling if state-dependent
+        (:func:`.physics.temperature_step`)."""
+        return physics.temperature_step(temperature, rate, target, wobble, dt, self.lag, self.cooling_time, self.ambient)
 
 
-def _newton_step(
-    x: float, rate: float, target: float, wobble: float, dt: float, lag: float, cooling: float
-) -> tuple[float, float]:
-    """Exact solution over ``dt`` of x' = q + wobble - x / cooling, q' = (target - q) / lag.
-
-    ``x`` is the temperature above ambient and ``q`` the lagged heating rate;
-    ``wobble`` is held over the interval. ``cooling = inf`` is the
-    command-only block, ``lag = 0`` an instant heat flow.
-
-    Returns
-    -------
-    x, q : float
-        At the end of the interval.
-    """
-    decay = math.exp(-dt / lag) if lag > 0 else 0.0
-    gap = rate - target  # q(s) = target + gap exp(-s / lag)
-    if math.isinf(cooling):
-        return x + (target + wobble) * dt + gap * lag * (1.0 - decay), target + gap * decay
-    loss = math.exp(-dt / cooling)
-    kappa = (1.0 / cooling - 1.0 / lag) if lag > 0 else -math.inf
-    if lag == 0:
-        lagged = 0.0
-    elif kappa == 0.0:
-        lagged = dt * loss  # lag == cooling: the resonant case
-    else:
-        # int_0^dt exp(-(dt - s) / cooling) exp(-s / lag) ds
-        lagged = (decay - loss) / kappa
-    x_new = x * loss + (target + wobble) * cooling * (1.0 - loss) + gap * lagged
-    return x_new, target + gap * decay
+#: The exact step of the block's linear system (:func:`.physics.newton_step`), by its earlier name.
+_newton_step = physics.newton_step

@@ -43,7 +43,7 @@ Integration
     Command only: exact between events, as for the Aibo. With drag: the
     classical fourth-order Runge-Kutta method with substeps of at most
     ``max_step`` = 0.01 s over each inter-event interval, the lagged
-    acceleration being known in closed form (:func:`_drag_step`). The drag's
+    acceleration being known in closed form (:func:`.physics.drag_step`). The drag's
     own time scale, m / (rho CdA v), is over 25 s and the lag's 0.25 s, so
     substeps of 0.01 s are small: over a 150 s trial the speeds differ from
     those with ten times smaller substeps by less than 1e-9 m/s. The speed is kept at or above 0: a brake
@@ -69,8 +69,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..log import Log
+from . import physics
 from .aibo import _expected_round
-from .base import GroundTruth, measured_truth, simulate_domain
+from .base import GroundTruth, measured_truth
+from .engine import simulate_domain
 from .policy import BackAndForth, Policy
 
 __all__ = ["Throttle", "motor_acceleration"]
@@ -80,7 +82,7 @@ STANDARD_GRAVITY = 9.80665
 #: Dry air at 20 °C and 1013.25 hPa, kg/m^3.
 AIR_DENSITY = 1.204
 #: The encoder's timer: 16-bit, so periods of 65535 ticks and longer read 65535.
-TIMER_MAX_TICKS = 65535
+TIMER_MAX_TICKS = int(physics.TIMER_MAX_TICKS)
 
 
 def motor_acceleration(peak_torque: float, gear_ratio: float, wheel_radius: float, mass: float) -> float:
@@ -248,20 +250,35 @@ class Throttle:
         return self.tooth_pitch * self.timer_frequency / TIMER_MAX_TICKS
 
     # ---- the true models -------------------------------------------------
+    @property
+    def drive(self) -> float:
+        """The acceleration at full throttle, m/s^2: :func:`motor_acceleration`."""
+        return motor_acceleration(self.peak_torque, self.gear_ratio, self.wheel_radius, self.mass)
+
+    @property
+    def rolling_deceleration(self) -> float:
+        """c_r g, m/s^2 (with drag)."""
+        return self.rolling_resistance * self.gravity
+
+    @property
+    def drag_coefficient(self) -> float:
+        """rho CdA / (2 m), 1/m (with drag)."""
+        return 0.5 * self.air_density * self.drag_area / self.mass
+
     def pedal(self, command):
-        """u: pedal travel past the dead band, in [0, 1]."""
-        c = np.asarray(command, dtype=float)
-        return np.clip((np.abs(c) - self.dead_band) / (1.0 - self.dead_band), 0.0, 1.0)
+        """u: pedal travel past the dead band, in [0, 1] (:func:`.physics.pedal`)."""
+        return physics.elementwise(physics.pedal, command, self.dead_band)
+
+    def _acceleration_one(self, command: float) -> float:
+        """A(c) of one command, with numpy's tanh of the torque curve (:func:`.physics.throttle_velocity`)."""
+        u = physics.pedal(command, self.dead_band)
+        tanh_ku = float(np.tanh(self.torque_shape * u))
+        return physics.throttle_velocity(command, u, tanh_ku, math.tanh(self.torque_shape), self.drive,
+                                         self.brake_deceleration, self.brake_exponent)
 
     def acceleration(self, command):
         """A(c), m/s^2: motor torque curve for c > 0, brake for c < 0."""
-        c = np.asarray(command, dtype=float)
-        u = self.pedal(c)
-        k = self.torque_shape
-        drive = motor_acceleration(self.peak_torque, self.gear_ratio, self.wheel_radius, self.mass)
-        drive = drive * np.tanh(k * u) / math.tanh(k)
-        brake = -self.brake_deceleration * u**self.brake_exponent
-        return np.where(c >= 0, drive, brake)
+        return physics.elementwise(self._acceleration_one, command)
 
     def state_velocity(self, command):
         """dv/dt in m/s^2 for a held command, without the state-dependent part: A(c)."""
@@ -301,12 +318,9 @@ class Throttle:
 
     # ---- simulation ------------------------------------------------------
     def read(self, speed: float, rng: np.random.Generator) -> float:
-        """One raw reading: the period with its jitter, rounded to a tick, 65535 on overflow."""
-        e = rng.standard_normal()
-        if not speed > self.overflow_speed:
-            return float(TIMER_MAX_TICKS)
-        period = float(self.period_ticks(speed)) * (1.0 + self.period_noise * e)
-        return float(min(max(math.floor(period + 0.5), 0), TIMER_MAX_TICKS))
+        """One raw reading: the period with its jitter, rounded to a tick, 65535 on overflow (:func:`.physics.throttle_read`)."""
+        return float(physics.throttle_read(speed, rng, self.tooth_pitch, self.timer_frequency, self.overflow_speed,
+                                           self.period_noise))
 
     def simulate(self, duration: float, seed, *, engine: str = "auto") -> Log:
         """Simulate ``duration`` seconds of exploration.
@@ -333,52 +347,15 @@ class Throttle:
         """
         return simulate_domain(
             self, Throttle, "throttle", duration, seed, engine, self.read, self.exploration_policy,
-            self.initial_speed, self.sample_interval, self.sample_jitter, self.accel_noise, self.accel_noise_time, self.sensor_lag,
+            self.initial_speed, self.sample_interval, self.sample_jitter, self.accel_noise, self.accel_noise_time,
+            self.sensor_lag, velocity=self._acceleration_one if type(self) is Throttle else None,
         )
 
     def _step(self, speed: float, accel: float, target: float, wobble: float, dt: float) -> tuple[float, float]:
-        """Speed and lagged acceleration after ``dt`` s with the noise held at ``wobble``."""
-        decay = math.exp(-dt / self.lag) if self.lag > 0 else 0.0
-        gap = accel - target  # a(s) = target + gap exp(-s / lag)
-        if self.state_dependent:
-            speed = _drag_step(
-                speed,
-                target + wobble,
-                gap,
-                self.lag,
-                dt,
-                self.rolling_resistance * self.gravity,
-                0.5 * self.air_density * self.drag_area / self.mass,
-                self.max_step,
-            )
-        else:
-            speed += (target + wobble) * dt + gap * self.lag * (1.0 - decay)
-        return max(speed, 0.0), target + gap * decay
+        """Speed and lagged acceleration after ``dt`` s with the noise held at ``wobble`` (:func:`.physics.throttle_step`)."""
+        return physics.throttle_step(speed, accel, target, wobble, dt, self.lag, self.state_dependent,
+                                     self.rolling_deceleration, self.drag_coefficient, self.max_step)
 
 
-def _drag_step(
-    v: float, push: float, gap: float, lag: float, dt: float, rolling: float, drag: float, max_step: float
-) -> float:
-    """RK4 over ``dt`` of v' = push + gap exp(-s / lag) - (rolling + drag v^2) [v > 0].
-
-    ``rolling`` is c_r g (m/s^2) and ``drag`` rho CdA / (2 m) (1/m). The
-    interval is cut into equal substeps of at most ``max_step`` s; the speed
-    is kept at or above 0 after each (the brake holds a stopped cart).
-    """
-    n = max(1, math.ceil(dt / max_step))
-    h = dt / n
-
-    def rate(s: float, w: float) -> float:
-        lagged = gap * math.exp(-s / lag) if lag > 0 else 0.0
-        resist = rolling + drag * w * w if w > 0 else 0.0
-        return push + lagged - resist
-
-    s = 0.0
-    for _ in range(n):
-        k1 = rate(s, v)
-        k2 = rate(s + 0.5 * h, v + 0.5 * h * k1)
-        k3 = rate(s + 0.5 * h, v + 0.5 * h * k2)
-        k4 = rate(s + h, v + h * k3)
-        v = max(v + h * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0, 0.0)
-        s += h
-    return v
+#: The Runge-Kutta step with drag (:func:`.physics.drag_step`), by its earlier name.
+_drag_step = physics.drag_step
