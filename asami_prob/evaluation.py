@@ -297,6 +297,13 @@ class Oracle:
         constant: A's constant stands for it).
     n_sensor_rows, n_action_rows : int
         The rows of the two regressions.
+
+    Examples
+    --------
+    >>> from asami_prob.sims import Tank
+    >>> oracle = oracle_fit(Tank().simulate(600.0, seed=2), Polynomial(3), Polynomial(2), drift_basis=Polynomial(1))
+    >>> oracle.n_sensor_rows > 500, oracle.drift_model is not None
+    (True, True)
     """
 
     sensor_model: LinearModel

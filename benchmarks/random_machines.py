@@ -14,6 +14,7 @@ Run::
 
     python benchmarks/random_machines.py --n 50                 # report seeds 6000-6049
     python benchmarks/random_machines.py --n 50 --json out.json # and every trial's figures
+    python benchmarks/random_machines.py --summarise out.json   # the tables again, from a saved run
 
 Percentiles are over every non-crashed fit of a family (a diverged fit's ratio included, inf
 where its model is not finite); success is the evaluation's (``asami_prob.evaluation``).
@@ -106,6 +107,45 @@ def summarise(rows, key: str) -> list[str]:
     return lines
 
 
+def _reason(part: str) -> str:
+    """The kind of one of an evaluation's reasons, without its numbers."""
+    for kind in ("sensor error", "action error", "scale consistency"):
+        if part.startswith(kind):
+            return kind
+    return "opposite scales" if part.startswith("the action and sensor scales") else part
+
+
+def report(rows, named) -> None:
+    """Every table of a run: per family and per part, the drift-free machines apart, the failures' reasons."""
+    for row in rows:
+        row.setdefault("rate_band", "< 5 Hz" if row["frame_rate"] < 5 else ">= 5 Hz")
+    for key in ("family", "action", "drift", "policy", "actuation_lag", "sensing_lag", "messy", "rate_band"):
+        print()
+        print("\n".join(summarise(rows, key)))
+    free = [r for r in rows if r["drift"] == "none"]
+    for key in ("sensing_lag", "actuation_lag", "policy", "messy", "rate_band") if free else ():
+        print()
+        print("drift-free machines only:")
+        print("\n".join(summarise(free, key)))
+    for name in ESTIMATORS:
+        reasons = defaultdict(int)
+        failed = [r for r in rows if r["estimator"] == name and not r["crashed"] and not r["success"]]
+        for r in failed:
+            for part in r["reason"].split("; "):
+                reasons[_reason(part)] += 1
+        if failed:
+            tally = ", ".join(f"{k}: {v}" for k, v in sorted(reasons.items(), key=lambda kv: -kv[1]))
+            print(f"\n{name}: {len(failed)} failures; their reasons (a failure may have several): {tally}")
+    if named:
+        print()
+        print("named domains (log seeds [seed, 1]):")
+        print("\n".join(summarise(named, "family")))
+    for r in rows + named:
+        if r["crashed"]:
+            print(f"crash: seed {r['seed']} {r['estimator']} ({r.get('time_unit', '')}, "
+                  f"{r.get('minutes', math.nan):.3g} min): {r['error']}")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=50, help="machines (default 50)")
@@ -113,7 +153,14 @@ def main(argv=None) -> int:
     parser.add_argument("--named", type=int, default=0,
                         help="also this many trials of each named domain setting (the domains table's)")
     parser.add_argument("--json", help="write every trial's figures here")
+    parser.add_argument("--summarise", metavar="PATH", help="print the tables of a saved run (its --json) and stop")
     args = parser.parse_args(argv)
+    if args.summarise:
+        with open(args.summarise) as f:
+            saved = json.load(f)
+        print(f"saved run: seeds {saved['seeds'][0]}-{saved['seeds'][1]}, {saved['wall_seconds']:.0f} s")
+        report(saved["rows"], saved.get("named", []))
+        return 0
     if args.start < 6000:
         print(f"note: seeds from {args.start} include tuning seeds (5000-5999), not the report set")
     began = time.perf_counter()
@@ -125,9 +172,6 @@ def main(argv=None) -> int:
     print(f"random machines, seeds {args.start}-{args.start + args.n - 1}: default KalmanASAMI and ClassicASAMI "
           f"(Polynomial(3) sensor, Polynomial(4) action); ratios = learned error / oracle error; {wall:.0f} s"
           if rows else "no random machines (--n 0)")
-    for key in ("family", "action", "drift", "policy", "actuation_lag", "sensing_lag", "messy") if rows else ():
-        print()
-        print("\n".join(summarise(rows, key)))
     named = []
     if args.named:
         from asami_prob.experiments.domains import DOMAIN_SETTINGS
@@ -136,13 +180,7 @@ def main(argv=None) -> int:
             for seed in range(args.start, args.start + args.named):
                 for name in ESTIMATORS:
                     named.append(run_named(label, domain, seed, name))
-        print()
-        print(f"named domains, {args.named} trials each (log seeds [seed, 1], seed {args.start}+):")
-        print("\n".join(summarise(named, "family")))
-    rows_all = rows + named
-    crashes = [r for r in rows_all if r["crashed"]]
-    for r in crashes:
-        print(f"crash: seed {r['seed']} {r['estimator']}: {r['error']}")
+    report(rows, named)
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"seeds": [args.start, args.start + args.n - 1], "wall_seconds": wall, "rows": rows,

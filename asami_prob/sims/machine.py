@@ -20,7 +20,15 @@ __all__ = ["MachineDomain"]
 
 
 class MachineDomain:
-    """The true models and ``simulate`` of a domain made of :mod:`.plant`'s machine (a mixin)."""
+    """The true models and ``simulate`` of a domain made of :mod:`.plant`'s machine (a mixin).
+
+    Examples
+    --------
+    >>> from asami_prob.sims import Tank
+    >>> tank = Tank()
+    >>> isinstance(tank, MachineDomain), tank.state_dependent, float(tank.state_velocity(0.0))
+    (True, True, 0.0)
+    """
 
     #: The drift is part of the plant (``measured_truth`` gives D at the measured states).
     @property

@@ -57,7 +57,14 @@ FULL_COMMANDS = (1.0, 10.0, 100.0, 255.0, 300.0, 1000.0, 4095.0)
 
 @dataclass(frozen=True)
 class MachineSpec:
-    """Everything drawn for one machine: plain numbers and names, times in seconds (see :func:`random_machine`)."""
+    """Everything drawn for one machine: plain numbers and names, times in seconds (see :func:`random_machine`).
+
+    Examples
+    --------
+    >>> spec = RandomMachine(3).spec
+    >>> spec.response in RESPONSES and spec.action in ACTIONS and 1.0 <= spec.frame_rate <= 50.0
+    True
+    """
 
     time_unit: str
     state_unit: str
