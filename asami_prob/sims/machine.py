@@ -14,13 +14,21 @@ import numpy as np
 from ..log import Log
 from . import plant
 from .aibo import _expected_round
-from .base import simulate_domain
+from .engine import simulate_domain
 
 __all__ = ["MachineDomain"]
 
 
 class MachineDomain:
-    """The true models and ``simulate`` of a domain made of :mod:`.plant`'s machine (a mixin)."""
+    """The true models and ``simulate`` of a domain made of :mod:`.plant`'s machine (a mixin).
+
+    Examples
+    --------
+    >>> from asami_prob.sims import Tank
+    >>> tank = Tank()
+    >>> isinstance(tank, MachineDomain), tank.state_dependent, float(tank.state_velocity(0.0))
+    (True, True, 0.0)
+    """
 
     #: The drift is part of the plant (``measured_truth`` gives D at the measured states).
     @property
@@ -71,6 +79,7 @@ class MachineDomain:
     def _simulate(self, cls, duration: float, seed, engine: str) -> Log:
         """The log in the machine's own time unit (seconds unless the domain says otherwise)."""
         p = self._plain_parameters()
+        own = type(self) is cls  # a subclass's readable loop calls its own methods (it may override them)
 
         def velocity(command):
             return plant.machine_velocity(command, p)
@@ -82,8 +91,8 @@ class MachineDomain:
             return plant.machine_read(state, rng, p)
 
         return simulate_domain(
-            self, cls, "machine", duration, seed, engine, read,
+            self, cls, "machine", duration, seed, engine, read if own else self.read,
             self.exploration_policy, self.initial_state, self.sample_interval, self.sample_jitter,
-            self.rate_noise, self.rate_noise_time, self.sensor_lag, velocity, step,
+            self.rate_noise, self.rate_noise_time, self.sensor_lag, velocity if own else None, step if own else None,
         )
 

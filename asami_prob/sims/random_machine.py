@@ -37,9 +37,10 @@ import numpy as np
 
 from ..log import Log
 from . import plant
-from .base import GroundTruth, as_generator, measured_truth
+from .base import GroundTruth, measured_truth
 from .machine import MachineDomain
 from .policy import BackAndForth, Ramp, RandomLevels
+from .seeding import as_generator
 
 __all__ = ["RandomMachine", "random_machine", "MachineSpec", "ACTIONS", "DRIFTS", "RESPONSES", "POLICIES",
            "TIME_UNITS"]
@@ -56,7 +57,14 @@ FULL_COMMANDS = (1.0, 10.0, 100.0, 255.0, 300.0, 1000.0, 4095.0)
 
 @dataclass(frozen=True)
 class MachineSpec:
-    """Everything drawn for one machine: plain numbers and names, times in seconds (see :func:`random_machine`)."""
+    """Everything drawn for one machine: plain numbers and names, times in seconds (see :func:`random_machine`).
+
+    Examples
+    --------
+    >>> spec = RandomMachine(3).spec
+    >>> spec.response in RESPONSES and spec.action in ACTIONS and 1.0 <= spec.frame_rate <= 50.0
+    True
+    """
 
     time_unit: str
     state_unit: str
