@@ -81,7 +81,7 @@ nav:
       - Speed: guide/speed.md
       - Notebooks: guide/notebooks.md
       # - Validation: validation.md
-      # - Random machines: random_machines.md
+      - Random machines: random_machines.md
   - Design:
       - Architecture: architecture.md
       - Design notes and tests: guide/design.md
