@@ -26,6 +26,8 @@ import math
 
 import numpy as np
 
+from .physics import clip01  # noqa: F401  (compiled with this module's functions: compiled.PLANT_FUNCTIONS)
+
 __all__ = [
     "MACHINE_SLOTS",
     "DRIFTS",
@@ -90,14 +92,6 @@ def parameters(**values) -> np.ndarray:
 
 
 # ---- the action curve ---------------------------------------------------------------------
-def clip01(x):
-    """``np.clip(x, 0, 1)`` of a scalar (NaN stays NaN)."""
-    if x < 0.0:
-        return 0.0
-    if x > 1.0:
-        return 1.0
-    return x
-
 
 def shape(u, dead, saturation, exponent, creep, soft):
     """The action curve's shape in [0, 1] at u = |c| / full_command (one side of the command).

@@ -188,16 +188,7 @@ class Ramp:
             return direction * min(abs(previous) + self.step, self.max_command)
         return direction * min(self.step, self.max_command)
 
-    def turn(self, direction: int, reading: float) -> int:
-        """As :meth:`BackAndForth.turn`."""
-        if math.isnan(reading):
-            return direction
-        raise_dir = 1 if self.positive_raises_reading else -1
-        if direction == raise_dir and reading >= self.high_reading:
-            return -raise_dir
-        if direction == -raise_dir and reading <= self.low_reading:
-            return raise_dir
-        return direction
+    turn = BackAndForth.turn  # the same thresholds, the same rule
 
 
 def next_command(policy, previous: float, direction: int, rng: np.random.Generator) -> float:
