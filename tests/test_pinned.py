@@ -20,7 +20,8 @@ run (classic, A0 = sgn(c)). They are held to ``KERNEL_RTOL`` = 1e-5 here, and to
 code over many logs in ``tests/test_kernels.py``.
 
 The reported compare run in full (15 trials of every estimator and condition, once on each
-engine) is the slow tier (``pytest -m slow``): it was 45 % of the default run. The default run
+engine) is the slow tier (``pytest -m slow``): its two runs took 44 % of the default run's wall
+time (210 of 478 s, measured at commit 3170e2a). The default run
 pins its first ``HEAD_TRIALS`` trials on both engines (``SeedSequence.spawn`` gives the first k
 of n trials the same seeds as a run of k), trial by trial against the same JSON.
 """
