@@ -68,3 +68,15 @@ def test_page_python_runs(page, tmp_path, monkeypatch, capsys):
     for block in _python_blocks(page):
         exec(compile(block, str(page), "exec"), namespace)
     capsys.readouterr()
+
+
+def test_every_script_and_file_the_docs_name_exists():
+    """A number is quoted with the command that measured it: that script, test or notebook must exist."""
+    texts = [p.read_text(encoding="utf-8") for p in PAGES]
+    texts += [(ROOT / name).read_text(encoding="utf-8") for name in ("README.md", "ARCHITECTURE.md")]
+    named = set()
+    for text in texts:
+        named |= set(re.findall(r"\b((?:benchmarks|tests|notebooks|asami_prob)/[\w/]+\.(?:py|ipynb|toml|json|csv))", text))
+    assert len(named) > 30
+    missing = sorted(name for name in named if not (ROOT / name).exists())
+    assert not missing, missing

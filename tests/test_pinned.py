@@ -236,7 +236,7 @@ def test_table1_within_the_papers_bands(table1):
             assert abs(by[a0][key].mean - mean) <= 2 * std, (a0, key)
     assert by["identity"]["successes"] >= 14
     assert by["constant"]["successes"] < by["identity"]["successes"]
-    # the one target missed (README): sgn(c) reaches 13/15, not 14/15
+    # the one target missed (docs/guide/table1.md): sgn(c) reaches 13/15, not 14/15
     assert by["sign"]["successes"] >= 13
 
 
