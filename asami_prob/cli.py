@@ -655,7 +655,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_compare)
 
     p = sub.add_parser("fit", help="fit sensor and action models to a log of your own machine")
-    p.add_argument("log", help="CSV log (see the README's log format)")
+    p.add_argument("log", help="CSV log (the format: docs/guide/log-format.md)")
     p.add_argument(
         "--columns", type=_columns, default=None, metavar="t=NAME,command=NAME,observation=NAME",
         help="the file's names for the log's columns (other columns are ignored)",

@@ -8,7 +8,7 @@ Prints, per master seed, the successes of each and how many trials the detector 
 Seeds: the detector's settings (``estimators.divergence.CLASSIC_SETTINGS``) were chosen on master
 seeds 100, 101 and 102 (20 trials each: no alarm in the 50 successful trials, alarms in 6 of the
 10 failed ones, with the plain estimator). They are shown with ``--tuning``; the reported seeds are
-200, 201, 202 (20 trials each) and 0 (the README's Table 1 seed, 15 trials).
+200, 201, 202 (20 trials each) and 0 (the Table 1 seed of docs/guide/table1.md, 15 trials).
 Usage: ``python benchmarks/divergence_restart.py [--jobs 2] [--tuning]``.
 """
 
