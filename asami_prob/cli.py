@@ -277,7 +277,13 @@ def _fit(args) -> int:
             print("asami-prob fit: --noise is for --estimator kalman", file=sys.stderr)
             return 2
         estimator.set_params(**args.noise)
-    estimator.fit(events, progress=_progress(sys.stderr), screening=getattr(args, "screening", None))
+    if getattr(args, "screening", None) is not None:
+        if cls is BatchASAMI:
+            print("asami-prob fit: --screening is not offered with --estimator batch", file=sys.stderr)
+            return 2
+        estimator.fit(events, progress=_progress(sys.stderr), screening=args.screening)
+    else:
+        estimator.fit(events, progress=_progress(sys.stderr))
     n_commands = int(np.count_nonzero(~np.isnan(events.command)))
     n_readings = int(np.count_nonzero(~np.isnan(events.observation)))
     print(

@@ -222,7 +222,9 @@ def test_fit_refuses_a_log_whose_range_is_one_value(estimator):
     with pytest.raises(ValueError, match="observation basis .* has no domain"):
         make(Polynomial(3), Polynomial(4)).fit(flat)
     one_command = Log([0.0, 0.1, 0.2], [50.0, np.nan, np.nan], [30.0, 31.0, 32.0])
-    with pytest.raises(ValueError, match="command basis .* has no domain"):
-        make(Polynomial(3), Polynomial(4)).fit(one_command)
+    # one command level fits what it can (issue 20): the command domain is padded to 50 -/+ 25
+    est = make(Polynomial(3), Polynomial(4)).fit(one_command)  # no longer raises
+    if estimator == "kalman":  # (classic ASAMI has no action model before t_start = 20 s)
+        assert tuple(est.action_model.basis.domain) == (25.0, 75.0)
     # with domains given, the same log is accepted
     make(Polynomial(3, (0.0, 60.0)), Polynomial(4, (-300.0, 300.0))).fit(one_command)
