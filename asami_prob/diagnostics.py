@@ -9,13 +9,20 @@ warnings with a fixed code each. Nothing in it reads the true state: only the
 log's :class:`~asami_prob.Events` (times, commands, readings) and what the
 estimator recorded (its models and its :class:`~asami_prob.estimators.History`).
 
-The warnings and their thresholds (each a module constant):
+The warnings and their thresholds (each a module constant, and a field of
+the frozen :class:`Thresholds` that ``diagnose(..., thresholds=)`` takes);
+each warning is one small function (``_single_command_level``, ...), and
+each message names the next step to try:
 
 ``single-command-level``
-    Fewer than two distinct commands, or every command within
-    :data:`COMMAND_SPREAD` (0.1 %) of the command scale (the larger of the
-    largest |command| and the width of the action basis's domain): the
-    action model is not identified, only its value at that command.
+    Fewer than two command levels held (:func:`command_levels`: a level
+    counts if held for a positive time with :data:`LEVEL_MIN_READINGS` (2)
+    readings under it, so a 0 % command replaced at the same instant is not
+    one), or every command within :data:`COMMAND_SPREAD` (0.1 %) of the
+    command scale (the larger of the largest |command| and the width of the
+    action basis's domain): the action model is not identified, only its
+    value at that command. Such a log is still fitted (the sensor model
+    along the trajectory).
 ``outside-learned-range``
     A command or reading the user means to use (``commands=``,
     ``readings=``) lies outside the range the models were learned on; or a
@@ -24,7 +31,9 @@ The warnings and their thresholds (each a module constant):
     model is defined where there were no data, or data fell outside it).
 ``noise-mismatch``
     The mean NIS (normalised innovation squared, y**2 / S, over the second
-    half of the run) lies outside its 95 % band for a consistent filter,
+    half of the run; over its readings with the reading measurement in use
+    when there are :data:`MIN_READING_UPDATES` (30) or more, since the
+    pseudo-measurement's NIS is below 1 by design) lies outside its 95 % band for a consistent filter,
     1 ± 1.96 sqrt(2 / n) (chi-square with one degree of freedom), *and*
     beyond a factor :data:`NIS_FACTOR` (3) of 1: the innovations are several
     times smaller or larger than the filter believes. Only for estimators
@@ -34,7 +43,7 @@ The warnings and their thresholds (each a module constant):
     at 1.0-2.3 on clean logs.
 ``not-monotone``
     The learned sensor model turns back over the learned reading range by
-    more than :data:`REVERSAL_TOLERANCE` (2 %) of the learned state range
+    more than :data:`REVERSAL_TOLERANCE` (10 %; 2 % before issue 20, see below) of the learned state range
     (the smaller of its total rise and its total fall over a grid of 1001
     readings): its derivative changes sign, so it cannot be inverted there
     and different states give the same reading. (A slight flattening at one
@@ -44,6 +53,20 @@ The warnings and their thresholds (each a module constant):
     state (:func:`rate_slope_test`), on an estimator without a drift model
     (with one, the slope is still reported). The remedy is the ``drift``
     option (dW/dt = A(c) + D(W)).
+
+``no-skill``
+    The prediction ``horizon`` ahead is no better than persistence: skill
+    ratio at or above :data:`SKILL_LIMIT` (1), judged on at least
+    :data:`MIN_SKILL_PREDICTIONS` (30) predictions. (:func:`asami_prob.validate`
+    also compares the models with FOPDT and ARX baselines on held-out data.)
+``non-finite-prediction``
+    A predicted state or reading is not a finite number, or lies more than
+    :data:`RUNAWAY` (1000) reading ranges away: the learned plant runs away.
+
+Messages give times and rates in the log's unit of time (``time_unit``,
+"s" by default as the log format defines it; "time units" for None).
+A mean NIS outside its 95 % band but within the factor is printed as
+tolerated, so that "no warnings" never contradicts the NIS line.
 
 How the thresholds were chosen
 ------------------------------
@@ -69,8 +92,14 @@ Throttle       Kalman     0.26-0.46   1.01-1.64   0                      -2.0..0
 (Temperature, Kalman with the fixed noise: NIS 0.02-0.04, below.) The W_a -
 W_s disagreement was 0.6-4.2 % of the learned state range on every clean
 configuration except the failed classic fits on the heater (up to 27 %).
+Issue 20 (``benchmarks/warning_corpus.py``, tuning seeds 5000-5004): on
+Aibo logs with each fault of :data:`asami_prob.sims.faults.FAULTS`, fits
+the ground truth calls successful had reversals up to 5.3 % (5 % outliers),
+so the tolerance was raised from 2 % to 10 %, still far below the failed
+fits' 28-95 %.
+
 Hence a factor 3 for the NIS (clean maximum 2.29: the heater with the tuned
-noise; 2.48 on the check seeds), 2 % for the reversal (clean maximum on a
+noise; 2.48 on the check seeds), 2 % (now 10 %) for the reversal (clean maximum on a
 successful fit 0.5 %; the failed heater fits 28-95 %) and |t| 5 for the rate
 slope (clean maximum 4.3).
 
@@ -132,7 +161,7 @@ DOMAIN_TOLERANCE = 0.01
 #: noise-mismatch: the mean NIS must also lie beyond this factor of 1 (and outside its 95 % band).
 NIS_FACTOR = 3.0
 #: not-monotone: the sensor model's reversal, as a fraction of the learned state range.
-REVERSAL_TOLERANCE = 0.02
+REVERSAL_TOLERANCE = 0.1
 #: state-dependent-rate: the |t| of the residual rate's slope on the state.
 RATE_SLOPE_T = 5.0
 #: The rate-slope test: number of windows the readings are cut into, and the fewest readings in one.
@@ -147,6 +176,10 @@ RUNAWAY = 1e3
 LEVEL_MIN_READINGS = 2
 #: no-skill: the skill ratio (prediction RMSE / persistence RMSE) at or above which the models do not predict.
 SKILL_LIMIT = 1.0
+#: noise-mismatch: the NIS is the reading measurement's when it was in use for this many readings of the second half.
+MIN_READING_UPDATES = 30
+#: no-skill: the fewest predictions the skill ratio is judged on (a sensor that died leaves a handful).
+MIN_SKILL_PREDICTIONS = 30
 
 
 @dataclass(frozen=True)
@@ -169,6 +202,8 @@ class Thresholds:
         state-dependent-rate: the |t| of the residual rate's slope on the state.
     skill_limit : float
         no-skill: the skill ratio at or above which the prediction is no better than persistence.
+    min_skill_predictions : int
+        no-skill: the fewest predictions the skill ratio is judged on.
 
     Examples
     --------
@@ -183,6 +218,7 @@ class Thresholds:
     reversal_tolerance: float = REVERSAL_TOLERANCE
     rate_slope_t: float = RATE_SLOPE_T
     skill_limit: float = SKILL_LIMIT
+    min_skill_predictions: int = MIN_SKILL_PREDICTIONS
 
 
 # ---- the report --------------------------------------------------------------------------------
@@ -339,7 +375,9 @@ class Diagnosis:
             f"RMSE {g(self.prediction_rmse)} vs persistence {g(self.persistence_rmse)} (reading units), "
             f"skill ratio {g(self.skill_ratio)}"
             + (
-                " (better than persistence)"
+                f" (only {self.n_predictions} predictions: too few to judge the skill)"
+                if self.n_predictions < MIN_SKILL_PREDICTIONS
+                else " (better than persistence)"
                 if self.skill_ratio < 1
                 else " (NOT better than persistence: the models do not predict)"
                 if math.isfinite(self.skill_ratio)
@@ -940,8 +978,15 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
     h_t = history.t + t0
     second = h_t >= start
     nis_mean = nis_band = None
+    reading_phase = None  # whether the NIS is that of the reading measurement (None: no such column)
     if "innovation" in history.columns and "innovation_variance" in history.columns:
         nis = history.normalised_innovation_squared()[second]
+        if "reading_update" in history.columns:
+            # the reading measurement's NIS where it was in use: the pseudo-measurement's is below 1 by design
+            used = np.asarray(history.reading_update, dtype=bool)[second]
+            reading_phase = bool(np.count_nonzero(used) >= MIN_READING_UPDATES)
+            if reading_phase:
+                nis = nis[used]
         nis = nis[np.isfinite(nis)]
         if nis.size:
             nis_mean = float(nis.mean())
@@ -967,7 +1012,7 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
     slope = None if single_level else rate_slope_test(estimator, events)
     rate_slope, rate_slope_t = (None, None) if slope is None else slope
     figures = dict(
-        unit=unit, levels=levels, distinct=distinct, spread=spread, single_level=single_level,
+        unit=unit, levels=levels, reading_phase=reading_phase, distinct=distinct, spread=spread, single_level=single_level,
         command_range=command_range, reading_range=reading_range, nis_mean=nis_mean, nis_band=nis_band,
         reversal=reversal, rate_slope=rate_slope, rate_slope_t=rate_slope_t, drift=_drift_of(estimator),
         skill=skill, prediction_rmse=prediction_rmse, persistence_rmse=persistence_rmse, horizon=horizon,
@@ -1103,7 +1148,13 @@ def _noise_mismatch(f, th: Thresholds):
     lo, hi = f["nis_band"]
     if not ((nis_mean < lo and nis_mean < 1.0 / th.nis_factor) or (nis_mean > hi and nis_mean > th.nis_factor)):
         return []
-    if nis_mean < 1:
+    if nis_mean < 1 and f.get("reading_phase") is False:
+        cause = ("the filter never switched to the reading measurement over the second half (this is the "
+                 "pseudo-measurement's NIS): its noise is set too wide, or the log is too short for the filter "
+                 "to settle. Next: if the log repeats its command in every row, keep the screening's "
+                 "merge_repeated_commands on (the default); give the reading noise (--noise reading_noise=...) "
+                 "or a smaller measurement_noise; or log longer")
+    elif nis_mean < 1:
         cause = ("the innovations are smaller than the filter expects: its noise is set too wide. Next: if the "
                  "log repeats its command in every row, keep the screening's merge_repeated_commands on (the "
                  "default); else give the reading noise (reading_noise=, or --noise reading_noise=...) or a "
@@ -1149,6 +1200,8 @@ def _no_skill(f, th: Thresholds):
         return []
     if not math.isfinite(f["prediction_rmse"]) or f["n_nonfinite"]:
         return []  # non-finite-prediction says it
+    if f["n_predictions"] < th.min_skill_predictions:
+        return []  # too few to judge (the report's skill line says so)
     return [(
         "no-skill",
         f"{f['horizon']:.3g} {f['unit']} ahead the models predict the readings no better than repeating the "

@@ -9,20 +9,33 @@ fire. Log kinds (each for every seed):
   1 Hz, the setting repeated in every row, readings quantised to 0.32 °C steps
   (12.5 ADC counts); also measured: the Kalman fit's NIS (second half) and its
   sensor/action errors with the repeated rows merged (the default) and kept;
-* ``one-step``: the heater block at 0 % for no time and then 50 % held
-  (``single-command-level`` due);
-* ``single-level``: the Aibo at one command (``single-command-level`` due);
+* ``one-step``: the heater block (with Newton cooling), heater-board shaped, at
+  0 % for no time and then 50 % held for 800 s (``single-command-level`` due);
+* ``single-level``: the Aibo at one command for 30 s (``single-command-level`` due);
 * ``cooling``: the heater block with Newton cooling, no drift option
   (``state-dependent-rate`` due);
 * ``minutes``: an Aibo log with its times in minutes (as ``aibo``);
-* ``fault:<name>``: the Aibo with each fault of :data:`asami_prob.sims.faults.FAULTS`
-  (crashes counted; ``no-skill`` due where the fit failed).
+* ``aibo <fault>``: the Aibo with each fault of :data:`asami_prob.sims.faults.FAULTS`,
+  ``throttle <fault>`` with three of them.
 
-Each log is fitted (Kalman, defaults), diagnosed and validated (70 / 30 %
-split); a crash of any is counted. ``no-skill``'s right answer is the ground
-truth's verdict on the fit (``evaluate(...).success`` is False).
-``noise-mismatch`` and ``not-monotone`` have no log kind here that is known
-to need them; they are scored only for false alarms (precision).
+Also ``heater, repeats kept`` (the heater log fitted with
+``merge_repeated_commands=False``: ``noise-mismatch`` due, the issue's
+finding) and ``noise 20x too wide`` (the Aibo with 20 times the tuned
+pseudo-measurement noise: ``noise-mismatch`` due).
+
+Each log is fitted (Kalman, defaults unless said), diagnosed and validated
+(70 / 30 % split, ``non-finite-prediction`` from validate); a crash of any is
+counted (a ValueError naming the problem is counted apart, as refused).
+Right answers of the fit-failure codes: ``no-skill`` is due where the ground
+truth says the fit failed (``evaluate(...).success`` is False);
+``not-monotone`` is right on a failed fit and a false alarm on a successful
+one; neither is scored on logs without ground truth (one-step, single-level,
+minutes). ``noise-mismatch`` is not scored on the fault logs (a sensor that
+dies leaves the filter's NIS over a few readings before the reading
+measurement took over), on the 30 s single-level log (shorter than the
+filter's switch to the reading measurement) and on ``cooling`` (models that
+miss the cooling make the innovations larger than the filter expects: true too). ``non-finite-prediction`` has no log kind here that
+needs it (no simulated plant overflows): only false alarms are measured.
 
 Run: ``python benchmarks/warning_corpus.py --seeds 5000 5001`` (tuning) or
 ``--seeds 6000 6001 6002`` (report).
@@ -63,26 +76,65 @@ def heater_shaped(log: Log) -> Log:
     return Log(t=t, command=command, observation=obs)
 
 
+#: Codes whose right answer is the ground truth's verdict on the fit (see the module docstring).
+FIT_FAILURE = ("no-skill", "not-monotone")
+
+
+class Case:
+    """One log of the corpus: how to fit it, its ground truth, and the right answers.
+
+    ``due``: codes that must fire; ``dont_care``: codes not scored on this log;
+    every other code must not fire, except the FIT_FAILURE codes, judged by the
+    ground truth where there is one (not scored where there is none).
+    """
+
+    def __init__(self, kind, log, truth=None, due=(), dont_care=(), make=None, screening=None, unit="s"):
+        self.kind, self.log, self.truth = kind, log, truth
+        self.due, self.dont_care = set(due), set(dont_care)
+        self.make = make or (lambda: KalmanASAMI(Polynomial(3), Polynomial(4)))
+        self.screening, self.unit = screening, unit
+
+
 def corpus(seed: int):
-    """(kind, log, truth or None, expected codes) for one seed."""
+    """The corpus's cases for one seed."""
     out = []
     for name, domain in (("aibo", Aibo()), ("temperature", Temperature()), ("throttle", Throttle())):
-        out.append((name, domain.simulate(domain.trial_duration, seed), domain.ground_truth(), set()))
+        out.append(Case(name, domain.simulate(domain.trial_duration, seed), domain.ground_truth()))
     block = Temperature()
-    out.append(("heater", heater_shaped(block.simulate(1800.0, seed)), block.ground_truth(), set()))
-    step = Temperature(policy=Constant(50.0))
+    heater = heater_shaped(block.simulate(1800.0, seed))
+    out.append(Case("heater", heater, block.ground_truth()))
+    out.append(Case("heater, repeats kept", heater, block.ground_truth(), due={"noise-mismatch"},
+                    screening=Screening(merge_repeated_commands=False)))
+    step = Temperature(state_dependent=True, policy=Constant(50.0))
     log = heater_shaped(step.simulate(800.0, seed))
     log = Log(t=np.r_[0.0, log.t], command=np.r_[0.0, log.command], observation=np.r_[np.nan, log.observation])
-    out.append(("one-step", log, None, {"single-command-level"}))
-    single = Aibo(policy=Constant(250.0))
-    out.append(("single-level", single.simulate(60.0, seed), None, {"single-command-level"}))
+    out.append(Case("one-step", log, due={"single-command-level"}))
+    single = Aibo(policy=Constant(100.0))
+    # 30 s: shorter than the filter takes to switch to the reading measurement (about 100 s on the Aibo), which
+    # noise-mismatch then says: not scored here
+    out.append(Case("single-level", single.simulate(30.0, seed), due={"single-command-level"},
+                    dont_care={"noise-mismatch"}))
     cooling = Temperature(state_dependent=True)
-    out.append(("cooling", cooling.simulate(1800.0, seed), cooling.ground_truth(), {"state-dependent-rate"}))
+    # without the drift option the models miss the cooling: an NIS above 3 is then a true finding too
+    out.append(Case("cooling", cooling.simulate(1800.0, seed), cooling.ground_truth(), due={"state-dependent-rate"},
+                    dont_care={"noise-mismatch"}))
     aibo = Aibo()
     base = aibo.simulate(aibo.trial_duration, seed)
-    out.append(("minutes", Log(t=base.t / 60.0, command=base.command, observation=base.observation), None, set()))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        tuned = KalmanASAMI(Polynomial(3), Polynomial(4)).fit(base)
+    r, q = tuned.noise_.r, tuned.noise_.q
+    out.append(Case("noise 20x too wide", base, aibo.ground_truth(), due={"noise-mismatch"},
+                    make=lambda: KalmanASAMI(Polynomial(3), Polynomial(4), measurement_noise=20.0 * r, process_noise=q)))
+    out.append(Case("minutes", Log(t=base.t / 60.0, command=base.command, observation=base.observation), unit="min"))
+    # faults: the filter's NIS over few readings of a sensor that died is not scored (noise-mismatch)
     for fault_name, fault in FAULTS.items():
-        out.append((f"fault:{fault_name}", fault(base, seed=seed), aibo.ground_truth(), set()))
+        out.append(Case(f"aibo {fault_name}", fault(base, seed=seed), aibo.ground_truth(), dont_care={"noise-mismatch"}))
+    cart = Throttle()
+    cart_log = cart.simulate(cart.trial_duration, seed)
+    for fault_name in ("frozen sensor", "1 % outliers", "30 % dropouts"):
+        out.append(Case(f"throttle {fault_name}", FAULTS[fault_name](cart_log, seed=seed), cart.ground_truth(),
+                        dont_care={"noise-mismatch"}))
     return out
 
 
@@ -90,13 +142,13 @@ def run(seeds):
     rows, crashes, heater = [], {"fit": 0, "diagnose": 0, "validate": 0}, []
     refused = {"fit": 0, "diagnose": 0, "validate": 0}  # a clean ValueError naming the problem: not a crash
     for seed in seeds:
-        for kind, log, truth, expected in corpus(seed):
-            unit = "min" if kind == "minutes" else "s"
+        for case in corpus(seed):
+            kind, log, unit = case.kind, case.log, case.unit
             codes = set()
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 try:
-                    est = KalmanASAMI(Polynomial(3), Polynomial(4)).fit(log)
+                    est = case.make().fit(log, screening=case.screening)
                 except ValueError as exc:
                     refused["fit"] += 1
                     print(f"refused fit {kind} {seed}: {exc}", file=sys.stderr)
@@ -106,8 +158,8 @@ def run(seeds):
                     print(f"CRASH fit {kind} {seed}: {traceback.format_exc(limit=2)}", file=sys.stderr)
                     continue
                 success = None
-                if truth is not None and kind not in ("minutes",):
-                    success = bool(evaluate(est.sensor_model, est.action_model, truth).success)
+                if case.truth is not None:
+                    success = bool(evaluate(est.sensor_model, est.action_model, case.truth).success)
                 try:
                     d = diagnose(est, log, time_unit=unit)
                     codes |= set(d.codes)
@@ -119,21 +171,25 @@ def run(seeds):
                     print(f"CRASH diagnose {kind} {seed}: {traceback.format_exc(limit=2)}", file=sys.stderr)
                 try:
                     train, test = split_log(log, 0.3)
-                    held = KalmanASAMI(Polynomial(3), Polynomial(4)).fit(train)
+                    held = case.make().fit(train, screening=case.screening)
                     v = validate(held, test, train=train, time_unit=unit)
-                    codes |= {c for c in v.codes if c in ("non-finite-prediction",)}
+                    codes |= {c for c in v.codes if c == "non-finite-prediction"}
                 except ValueError as exc:
                     refused["validate"] += 1
                     print(f"refused validate {kind} {seed}: {exc}", file=sys.stderr)
                 except Exception:
                     crashes["validate"] += 1
                     print(f"CRASH validate {kind} {seed}: {traceback.format_exc(limit=2)}", file=sys.stderr)
-                due = set(expected)
-                if success is False:
-                    due.add("no-skill")
-                rows.append((kind, seed, due, codes, success))
-                if kind == "heater":
-                    heater.append(_heater_measure(log, truth, seed))
+            due, dont_care = set(case.due), set(case.dont_care) | {"outside-learned-range"}
+            if success is None:
+                dont_care |= set(FIT_FAILURE)
+            elif not success:
+                due.add("no-skill")
+                if "not-monotone" in codes:
+                    due.add("not-monotone")  # a true finding on a failed fit (a failed fit need not reverse)
+            rows.append((kind, seed, due, codes, dont_care))
+            if kind == "heater":
+                heater.append(_heater_measure(log, case.truth, seed))
     crashes["refused with a ValueError (not crashes)"] = refused
     return rows, crashes, heater
 
@@ -158,16 +214,17 @@ def report(rows, crashes, heater):
     for code in WARNING_CODES:
         if code == "outside-learned-range":
             continue  # needs commands=/readings= given by the user: not part of this corpus
-        tp = sum(1 for _, _, due, got, _ in rows if code in due and code in got)
-        fp = sum(1 for _, _, due, got, _ in rows if code not in due and code in got)
-        fn = sum(1 for _, _, due, got, _ in rows if code in due and code not in got)
+        scored = [(due, got) for _, _, due, got, dont in rows if code not in dont]
+        tp = sum(1 for due, got in scored if code in due and code in got)
+        fp = sum(1 for due, got in scored if code not in due and code in got)
+        fn = sum(1 for due, got in scored if code in due and code not in got)
         prec = tp / (tp + fp) if tp + fp else float("nan")
         rec = tp / (tp + fn) if tp + fn else float("nan")
         print(f"{code:<24}{tp:>4}{fp:>4}{fn:>4}{prec:>11.2f}{rec:>8.2f}")
-    wrong = [(k, s, sorted(due), sorted(got)) for k, s, due, got, _ in rows
-             if (due ^ got) - {"outside-learned-range"}]
-    for k, s, due, got in wrong:
-        print(f"  {k} seed {s}: due {due}, fired {got}")
+    for k, s, due, got, dont in rows:
+        wrong = (due ^ got) - dont
+        if wrong:
+            print(f"  {k} seed {s}: due {sorted(due)}, fired {sorted(got)} (not scored: {sorted(dont - {'outside-learned-range'})})")
     if heater:
         print("heater-shaped logs (Kalman): NIS mean (2nd half), sensor error, action error")
         for h in heater:

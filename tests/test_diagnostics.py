@@ -136,8 +136,9 @@ def test_exact_models_predict_the_readings_exactly(tau):
 def test_a_sensor_model_that_turns_back_is_not_monotone():
     t, command, readings, states = exact_plant()
     low, high = float(readings.min()), float(readings.max())
-    # S(o) = z + 0.8 z**2 - 4/15 (P_2 = (3 z**2 - 1) / 2) on z in [-1, 1]: S' = 1 + 1.6 z < 0 for z < -0.625
-    bent = LinearModel(Polynomial(2, domain=(low, high)), 0.0, np.array([1.0, 0.8 * 2.0 / 3.0]))
+    # S(o) = z + 1.5 z**2 - 1/2 (P_2 = (3 z**2 - 1) / 2) on z in [-1, 1]: S' = 1 + 3 z < 0 for z < -1/3,
+    # a fall of 2/3 over a state range of 8/3: a reversal of 25 %, beyond the tolerance of 10 %
+    bent = LinearModel(Polynomial(2, domain=(low, high)), 0.0, np.array([1.0, 1.0]))
     _, action, _ = exact_models(readings)
     d = diagnose(Frozen(bent, action, t, states), Log(t=t, command=command, observation=readings))
     assert "not-monotone" in d.codes
@@ -450,7 +451,7 @@ def test_every_warning_names_a_next_step():
     f = dict(unit="s", levels=1, distinct=1, spread=0.0, single_level=True, command_range=(0.0, 0.0),
              reading_range=(0.0, 1.0), nis_mean=0.01, nis_band=(0.9, 1.1), reversal=0.5, rate_slope=-0.01,
              rate_slope_t=-9.0, drift=None, skill=2.0, prediction_rmse=2.0, persistence_rmse=1.0, horizon=1.0,
-             n_nonfinite=3, n_predictions=10)
+             n_nonfinite=3, n_predictions=100)
     th = dg.Thresholds()
     found = (dg._single_command_level(f, th) + dg._noise_mismatch(f, th) + dg._not_monotone(f, th)
              + dg._state_dependent_rate(f, th) + dg._no_skill({**f, "n_nonfinite": 0}, th) + dg._non_finite_prediction(f, th)
@@ -471,3 +472,12 @@ def test_a_tolerated_nis_outside_its_band_is_said_so():
                   rate_slope=None, rate_slope_t=None)
     text = str(d)
     assert "tolerated" in text and "no warnings" in text
+
+
+def test_no_skill_is_not_judged_on_a_handful_of_predictions():
+    import asami_prob.diagnostics as dg
+
+    f = dict(unit="s", skill=2.0, prediction_rmse=2.0, persistence_rmse=1.0, horizon=1.0, n_nonfinite=0,
+             n_predictions=dg.MIN_SKILL_PREDICTIONS - 1)
+    assert dg._no_skill(f, dg.Thresholds()) == []
+    assert dg._no_skill({**f, "n_predictions": dg.MIN_SKILL_PREDICTIONS}, dg.Thresholds())[0][0] == "no-skill"
