@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from .diagnostics import _events, _held
+from .prediction import _events, _held
 
 __all__ = ["Persistence", "FOPDT", "ARX", "fit_baselines", "BASELINES"]
 

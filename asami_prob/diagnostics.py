@@ -57,7 +57,10 @@ each message names the next step to try:
 ``no-skill``
     The prediction ``horizon`` ahead is no better than persistence: skill
     ratio at or above :data:`SKILL_LIMIT` (1), judged on at least
-    :data:`MIN_SKILL_PREDICTIONS` (30) predictions. (:func:`asami_prob.validate`
+    :data:`MIN_SKILL_PREDICTIONS` (30) predictions, and the models run in a
+    fresh frozen-model filter (:func:`asami_prob.predict`) no better either
+    (on the tuning seeds, classic ASAMI fits whose models the ground truth
+    accepts predicted worse than persistence from its own state estimate). (:func:`asami_prob.validate`
     also compares the models with FOPDT and ARX baselines on held-out data.)
 ``non-finite-prediction``
     A predicted state or reading is not a finite number, or lies more than
@@ -128,6 +131,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .log import Events
+from .prediction import _events, _held, invert_sensor_on_grid, predict  # noqa: F401 (invert_sensor_on_grid: public here too)
 
 __all__ = [
     "Diagnosis",
@@ -169,7 +173,7 @@ RATE_WINDOWS, RATE_MIN_READINGS = 40, 5
 #: Newey-West lags (windows) for the slope's standard error.
 RATE_HAC_LAGS = 2
 #: Points of the grid over the learned reading range (inversion, ranges, monotonicity).
-GRID = 1001
+from .prediction import GRID  # noqa: E402
 #: non-finite-prediction: a predicted reading this many learned reading ranges away counts as non-finite.
 RUNAWAY = 1e3
 #: single-command-level: a command level counts if it was held for a positive time with this many readings.
@@ -312,6 +316,11 @@ class Diagnosis:
         log format's definition; "time units" where unknown).
     command_levels : int or None
         Command levels held for a positive time with readings under them (:func:`command_levels`).
+    filter_skill_ratio : float or None
+        Computed only when ``skill_ratio`` is not below the no-skill limit: the same
+        ratio with the models run in a fresh filter (:func:`asami_prob.predict`, k =
+        ``horizon``) instead of the estimator's own state estimate. Below 1, the
+        models predict and the estimator's state estimate is what fails (no ``no-skill``).
 
     Examples
     --------
@@ -348,6 +357,7 @@ class Diagnosis:
     warnings: tuple[tuple[str, str], ...] = field(default=())
     time_unit: str = "s"
     command_levels: int | None = None
+    filter_skill_ratio: float | None = None
 
     @property
     def codes(self) -> tuple[str, ...]:
@@ -380,6 +390,10 @@ class Diagnosis:
                 else " (better than persistence)"
                 if self.skill_ratio < 1
                 else " (NOT better than persistence: the models do not predict)"
+                if math.isfinite(self.skill_ratio)
+                and (self.filter_skill_ratio is None or not self.filter_skill_ratio < 1)
+                else f" (NOT better than persistence from this estimator's state; the models in a fresh filter: "
+                f"ratio {self.filter_skill_ratio:.3g})"
                 if math.isfinite(self.skill_ratio)
                 else " (the prediction is not a finite number)"
             ),
@@ -418,17 +432,6 @@ class Diagnosis:
 # ---- pieces ------------------------------------------------------------------------------------
 
 
-def _events(log) -> Events:
-    """The events of a Log (or anything with ``events()``), or Events as given (never its ``state``).
-
-    :func:`asami_prob.estimators.base.as_events`, imported when called: ``import asami_prob``
-    stays free of the estimators (and of scipy and filterpy).
-    """
-    from .estimators.base import as_events as events_of
-
-    return events_of(log)
-
-
 def fitted_events(estimator, log) -> Events:
     """The events ``estimator.fit(log)`` replayed: the log's, less the values its screening skipped.
 
@@ -457,20 +460,6 @@ def fitted_events(estimator, log) -> Events:
     if report is None or not np.array_equal(np.asarray(events.t, dtype=float), report.t):
         return events
     return report.apply(events)
-
-
-def _held(command: np.ndarray) -> np.ndarray:
-    """The command held at each event (NaN = unchanged, forward-filled); NaN before the first."""
-    held = np.array(command, dtype=float)
-    known = ~np.isnan(held)
-    if not known.any():
-        return held
-    index = np.where(known, np.arange(held.size), -1)
-    index = np.maximum.accumulate(index)
-    out = np.full(held.size, np.nan)
-    ok = index >= 0
-    out[ok] = held[index[ok]]
-    return out
 
 
 def _cumulative(t: np.ndarray, rate_at_event: np.ndarray) -> np.ndarray:
@@ -511,72 +500,6 @@ def default_horizon(events) -> float:
     t_obs = t[~np.isnan(events.observation)]
     interval = float(np.median(np.diff(t_obs))) if t_obs.size > 1 else 0.0
     return max(20.0 * interval, 0.01 * float(t[-1] - t[0]))
-
-
-def invert_sensor_on_grid(sensor_model, low: float, high: float, states, near, n: int = GRID) -> np.ndarray:
-    """Readings o with S(o) = w, found on a grid of ``n`` readings over [low, high].
-
-    Between grid points S is taken linear. Where S is not monotone, the
-    crossing nearest ``near`` (the current reading) is taken; where w lies
-    beyond S's values on the grid, the inverse is extrapolated linearly
-    from the end whose value is nearer.
-
-    Parameters
-    ----------
-    sensor_model : callable
-        Readings, shape (n,), to states, shape (n,).
-    low, high : float
-        The reading range.
-    states : array_like, shape (m,)
-    near : array_like, shape (m,)
-        A reading near each wanted one (used where S is not monotone).
-
-    Returns
-    -------
-    ndarray, shape (m,)
-
-    Examples
-    --------
-    >>> invert_sensor_on_grid(lambda o: 2.0 * o, 0.0, 10.0, [4.0, 30.0], near=[0.0, 0.0])
-    array([ 2., 15.])
-    """
-    o = np.linspace(low, high, n)
-    s = np.asarray(sensor_model(o), dtype=float)
-    w = np.atleast_1d(np.asarray(states, dtype=float))
-    near = np.broadcast_to(np.asarray(near, dtype=float), w.shape)
-    ds = np.diff(s)
-    step = o[1] - o[0]
-    slope_low, slope_high = ds[0] / step, ds[-1] / step
-
-    def extrapolate(wv):
-        with np.errstate(all="ignore"):  # a state far beyond S's values extrapolates to +-inf, not a warning
-            use_low = np.abs(wv - s[0]) <= np.abs(wv - s[-1])
-            out = np.where(use_low, o[0] + (wv - s[0]) / slope_low, o[-1] + (wv - s[-1]) / slope_high)
-        return np.where(np.isfinite(out), out, np.where(use_low, o[0], o[-1]))
-
-    if np.all(ds > 0) or np.all(ds < 0):
-        order = slice(None) if ds[0] > 0 else slice(None, None, -1)
-        out = np.interp(w, s[order], o[order])
-        beyond = (w < s.min()) | (w > s.max())
-        out[beyond] = extrapolate(w[beyond])
-        return out
-    out = np.empty(w.size)
-    for start in range(0, w.size, 256):  # chunks keep the (chunk, n) arrays small
-        part = slice(start, start + 256)
-        d = s[None, :] - w[part, None]
-        d0, d1 = d[:, :-1], d[:, 1:]
-        cross = (d0 == 0) | (np.sign(d0) != np.sign(d1))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            frac = np.where(d0 == d1, 0.0, d0 / (d0 - d1))
-        pos = o[None, :-1] + frac * step
-        dist = np.where(cross, np.abs(pos - near[part, None]), np.inf)
-        best = np.argmin(dist, axis=1)
-        rows = np.arange(best.size)
-        found = np.isfinite(dist[rows, best])
-        chunk = pos[rows, best]
-        chunk[~found] = extrapolate(w[part][~found])
-        out[part] = chunk
-    return out
 
 
 def history_states(estimator, name: str = "state") -> np.ndarray:
@@ -973,6 +896,10 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
     skill = prediction_rmse / persistence_rmse if persistence_rmse > 0 else math.inf
     if not math.isfinite(prediction_rmse):
         skill = math.nan
+    th = thresholds if thresholds is not None else Thresholds()
+    filter_skill = None
+    if math.isfinite(prediction_rmse) and not skill < th.skill_limit:
+        filter_skill = _filter_skill(estimator, events, horizon, start)
 
     # second half of the history
     h_t = history.t + t0
@@ -1000,7 +927,6 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
         disagreement_relative = disagreement_rms / state_width if state_width > 0 else math.inf
 
     # warnings: one function each, in the order of WARNING_CODES
-    th = thresholds if thresholds is not None else Thresholds()
     levels = command_levels(events, th)
     c_values = command[~np.isnan(command)]
     scale = float(np.max(np.abs(c_values)))
@@ -1016,7 +942,7 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
         command_range=command_range, reading_range=reading_range, nis_mean=nis_mean, nis_band=nis_band,
         reversal=reversal, rate_slope=rate_slope, rate_slope_t=rate_slope_t, drift=_drift_of(estimator),
         skill=skill, prediction_rmse=prediction_rmse, persistence_rmse=persistence_rmse, horizon=horizon,
-        n_nonfinite=int(np.count_nonzero(_ran_away(o_pred, w_pred, reading_range))), n_predictions=int(o_pred.size),
+        filter_skill=filter_skill, n_nonfinite=int(np.count_nonzero(_ran_away(o_pred, w_pred, reading_range))), n_predictions=int(o_pred.size),
     )
     warnings: list[tuple[str, str]] = []
     warnings += _single_command_level(figures, th)
@@ -1051,7 +977,23 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
         warnings=tuple(warnings),
         time_unit=unit,
         command_levels=levels,
+        filter_skill_ratio=filter_skill,
     )
+
+
+def _filter_skill(estimator, events, horizon: float, start: float) -> float | None:
+    """The skill ratio of the models in a fresh frozen-model filter (:func:`asami_prob.predict`), second half."""
+    try:
+        p = predict(estimator, events, k=horizon)
+    except (ValueError, TypeError):
+        return None
+    origin = np.searchsorted(p.t, p.t - horizon, side="right") - 1
+    made = (p.t >= start) & (origin >= 0) & np.isfinite(p.k_reading)
+    if not made.any():
+        return None
+    model = float(np.sqrt(np.mean((p.k_reading[made] - p.readings[made]) ** 2)))
+    persistence = float(np.sqrt(np.mean((p.readings[origin[made]] - p.readings[made]) ** 2)))
+    return model / persistence if persistence > 0 else None
 
 
 diagnose.__doc__, _diagnose.__doc__ = _diagnose.__doc__, None
@@ -1202,6 +1144,8 @@ def _no_skill(f, th: Thresholds):
         return []  # non-finite-prediction says it
     if f["n_predictions"] < th.min_skill_predictions:
         return []  # too few to judge (the report's skill line says so)
+    if f.get("filter_skill") is not None and f["filter_skill"] < th.skill_limit:
+        return []  # the models predict in a fresh filter: the estimator's state estimate is what fails
     return [(
         "no-skill",
         f"{f['horizon']:.3g} {f['unit']} ahead the models predict the readings no better than repeating the "

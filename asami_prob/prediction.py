@@ -28,10 +28,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .diagnostics import _events, _held, invert_sensor_on_grid
+from .log import Events
 
-__all__ = ["Plant", "Prediction", "predict", "plant_of", "reading_noise_estimate", "INIT_READINGS"]
+__all__ = ["Plant", "Prediction", "predict", "plant_of", "reading_noise_estimate", "invert_sensor_on_grid", "INIT_READINGS"]
 
+#: Points of the grid the sensor model is inverted on.
+GRID = 1001
 #: Readings whose line in time gives the free run's initial state.
 INIT_READINGS = 5
 #: Heun substeps per event interval when the plant has a drift model.
@@ -197,6 +199,99 @@ class Prediction:
 
 
 # ---- pieces -------------------------------------------------------------------------------------
+
+
+def _events(log) -> Events:
+    """The events of a Log (or anything with ``events()``), or Events as given (never its ``state``).
+
+    :func:`asami_prob.estimators.base.as_events`, imported when called: ``import asami_prob``
+    stays free of the estimators (and of scipy and filterpy).
+    """
+    from .estimators.base import as_events as events_of
+
+    return events_of(log)
+
+
+def _held(command: np.ndarray) -> np.ndarray:
+    """The command held at each event (NaN = unchanged, forward-filled); NaN before the first."""
+    held = np.array(command, dtype=float)
+    known = ~np.isnan(held)
+    if not known.any():
+        return held
+    index = np.where(known, np.arange(held.size), -1)
+    index = np.maximum.accumulate(index)
+    out = np.full(held.size, np.nan)
+    ok = index >= 0
+    out[ok] = held[index[ok]]
+    return out
+
+
+def invert_sensor_on_grid(sensor_model, low: float, high: float, states, near, n: int = GRID) -> np.ndarray:
+    """Readings o with S(o) = w, found on a grid of ``n`` readings over [low, high].
+
+    Between grid points S is taken linear. Where S is not monotone, the
+    crossing nearest ``near`` (the current reading) is taken; where w lies
+    beyond S's values on the grid, the inverse is extrapolated linearly
+    from the end whose value is nearer.
+
+    Parameters
+    ----------
+    sensor_model : callable
+        Readings, shape (n,), to states, shape (n,).
+    low, high : float
+        The reading range.
+    states : array_like, shape (m,)
+    near : array_like, shape (m,)
+        A reading near each wanted one (used where S is not monotone).
+
+    Returns
+    -------
+    ndarray, shape (m,)
+
+    Examples
+    --------
+    >>> invert_sensor_on_grid(lambda o: 2.0 * o, 0.0, 10.0, [4.0, 30.0], near=[0.0, 0.0])
+    array([ 2., 15.])
+    """
+    o = np.linspace(low, high, n)
+    s = np.asarray(sensor_model(o), dtype=float)
+    w = np.atleast_1d(np.asarray(states, dtype=float))
+    near = np.broadcast_to(np.asarray(near, dtype=float), w.shape)
+    ds = np.diff(s)
+    step = o[1] - o[0]
+    slope_low, slope_high = ds[0] / step, ds[-1] / step
+
+    def extrapolate(wv):
+        with np.errstate(all="ignore"):  # a state far beyond S's values extrapolates to +-inf, not a warning
+            use_low = np.abs(wv - s[0]) <= np.abs(wv - s[-1])
+            out = np.where(use_low, o[0] + (wv - s[0]) / slope_low, o[-1] + (wv - s[-1]) / slope_high)
+        return np.where(np.isfinite(out), out, np.where(use_low, o[0], o[-1]))
+
+    if np.all(ds > 0) or np.all(ds < 0):
+        order = slice(None) if ds[0] > 0 else slice(None, None, -1)
+        out = np.interp(w, s[order], o[order])
+        beyond = (w < s.min()) | (w > s.max())
+        out[beyond] = extrapolate(w[beyond])
+        return out
+    out = np.empty(w.size)
+    for start in range(0, w.size, 256):  # chunks keep the (chunk, n) arrays small
+        part = slice(start, start + 256)
+        d = s[None, :] - w[part, None]
+        d0, d1 = d[:, :-1], d[:, 1:]
+        cross = (d0 == 0) | (np.sign(d0) != np.sign(d1))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            frac = np.where(d0 == d1, 0.0, d0 / (d0 - d1))
+        pos = o[None, :-1] + frac * step
+        dist = np.where(cross, np.abs(pos - near[part, None]), np.inf)
+        best = np.argmin(dist, axis=1)
+        rows = np.arange(best.size)
+        found = np.isfinite(dist[rows, best])
+        chunk = pos[rows, best]
+        chunk[~found] = extrapolate(w[part][~found])
+        out[part] = chunk
+    return out
+
+
 
 
 def _std(model, x: np.ndarray) -> np.ndarray:

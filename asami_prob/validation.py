@@ -26,7 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .baselines import BASELINES, fit_baselines
-from .diagnostics import _events, default_horizon
+from .diagnostics import default_horizon
+from .prediction import _events
 from .prediction import Prediction, predict
 
 __all__ = ["Score", "Validation", "validate", "score", "NO_SKILL_MARGIN", "split_log", "predict"]

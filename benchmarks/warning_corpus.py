@@ -4,7 +4,9 @@ Every log is simulated, so the right answer is known: which warnings should
 fire. Log kinds (each for every seed):
 
 * ``aibo``, ``temperature``, ``throttle``: clean logs of each domain (no warning
-  due, but ``no-skill`` where the ground truth says the fit failed);
+  due, but ``no-skill`` where the ground truth says the fit failed); ``aibo,
+  classic`` and ``temperature, classic``: the same fitted by classic ASAMI, which
+  fails on some (its gamma and t_start were chosen at 20 Hz);
 * ``heater``: temperature-block logs made heater-board shaped: resampled to
   1 Hz, the setting repeated in every row, readings quantised to 0.32 °C steps
   (12.5 ADC counts); also measured: the Kalman fit's NIS (second half) and its
@@ -52,7 +54,7 @@ import warnings
 import numpy as np
 
 from asami_prob.diagnostics import WARNING_CODES, diagnose
-from asami_prob.estimators import KalmanASAMI
+from asami_prob.estimators import ClassicASAMI, KalmanASAMI
 from asami_prob.evaluation import evaluate
 from asami_prob.log import Log
 from asami_prob.models import Polynomial
@@ -100,6 +102,9 @@ def corpus(seed: int):
     out = []
     for name, domain in (("aibo", Aibo()), ("temperature", Temperature()), ("throttle", Throttle())):
         out.append(Case(name, domain.simulate(domain.trial_duration, seed), domain.ground_truth()))
+    classic = lambda: ClassicASAMI(Polynomial(3), Polynomial(4))  # noqa: E731 - fails on some heater logs
+    for name, domain in (("aibo, classic", Aibo()), ("temperature, classic", Temperature())):
+        out.append(Case(name, domain.simulate(domain.trial_duration, seed), domain.ground_truth(), make=classic))
     block = Temperature()
     heater = heater_shaped(block.simulate(1800.0, seed))
     out.append(Case("heater", heater, block.ground_truth()))
