@@ -83,7 +83,7 @@ nav:
       - Limits and errors: limits.md
       - Speed: guide/speed.md
       - Notebooks: guide/notebooks.md
-      # - Validation: validation.md
+      - Is my model any good? (validation): validation.md
       - Random machines: random_machines.md
   - Design:
       - Architecture: architecture.md

@@ -9,13 +9,20 @@ warnings with a fixed code each. Nothing in it reads the true state: only the
 log's :class:`~asami_prob.Events` (times, commands, readings) and what the
 estimator recorded (its models and its :class:`~asami_prob.estimators.History`).
 
-The warnings and their thresholds (each a module constant):
+The warnings and their thresholds (each a module constant, and a field of
+the frozen :class:`Thresholds` that ``diagnose(..., thresholds=)`` takes);
+each warning is one small function (``_single_command_level``, ...), and
+each message names the next step to try:
 
 ``single-command-level``
-    Fewer than two distinct commands, or every command within
-    :data:`COMMAND_SPREAD` (0.1 %) of the command scale (the larger of the
-    largest |command| and the width of the action basis's domain): the
-    action model is not identified, only its value at that command.
+    Fewer than two command levels held (:func:`command_levels`: a level
+    counts if held for a positive time with :data:`LEVEL_MIN_READINGS` (2)
+    readings under it, so a 0 % command replaced at the same instant is not
+    one), or every command within :data:`COMMAND_SPREAD` (0.1 %) of the
+    command scale (the larger of the largest |command| and the width of the
+    action basis's domain): the action model is not identified, only its
+    value at that command. Such a log is still fitted (the sensor model
+    along the trajectory).
 ``outside-learned-range``
     A command or reading the user means to use (``commands=``,
     ``readings=``) lies outside the range the models were learned on; or a
@@ -24,7 +31,9 @@ The warnings and their thresholds (each a module constant):
     model is defined where there were no data, or data fell outside it).
 ``noise-mismatch``
     The mean NIS (normalised innovation squared, y**2 / S, over the second
-    half of the run) lies outside its 95 % band for a consistent filter,
+    half of the run; over its readings with the reading measurement in use
+    when there are :data:`MIN_READING_UPDATES` (30) or more, since the
+    pseudo-measurement's NIS is below 1 by design) lies outside its 95 % band for a consistent filter,
     1 ± 1.96 sqrt(2 / n) (chi-square with one degree of freedom), *and*
     beyond a factor :data:`NIS_FACTOR` (3) of 1: the innovations are several
     times smaller or larger than the filter believes. Only for estimators
@@ -34,7 +43,7 @@ The warnings and their thresholds (each a module constant):
     at 1.0-2.3 on clean logs.
 ``not-monotone``
     The learned sensor model turns back over the learned reading range by
-    more than :data:`REVERSAL_TOLERANCE` (2 %) of the learned state range
+    more than :data:`REVERSAL_TOLERANCE` (10 %; 2 % before issue 20, see below) of the learned state range
     (the smaller of its total rise and its total fall over a grid of 1001
     readings): its derivative changes sign, so it cannot be inverted there
     and different states give the same reading. (A slight flattening at one
@@ -44,6 +53,23 @@ The warnings and their thresholds (each a module constant):
     state (:func:`rate_slope_test`), on an estimator without a drift model
     (with one, the slope is still reported). The remedy is the ``drift``
     option (dW/dt = A(c) + D(W)).
+
+``no-skill``
+    The prediction ``horizon`` ahead is no better than persistence: skill
+    ratio at or above :data:`SKILL_LIMIT` (1), judged on at least
+    :data:`MIN_SKILL_PREDICTIONS` (30) predictions, and the models run in a
+    fresh frozen-model filter (:func:`asami_prob.predict`) no better either
+    (on the tuning seeds, classic ASAMI fits whose models the ground truth
+    accepts predicted worse than persistence from its own state estimate). (:func:`asami_prob.validate`
+    also compares the models with FOPDT and ARX baselines on held-out data.)
+``non-finite-prediction``
+    A predicted state or reading is not a finite number, or lies more than
+    :data:`RUNAWAY` (1000) reading ranges away: the learned plant runs away.
+
+Messages give times and rates in the log's unit of time (``time_unit``,
+"s" by default as the log format defines it; "time units" for None).
+A mean NIS outside its 95 % band but within the factor is printed as
+tolerated, so that "no warnings" never contradicts the NIS line.
 
 How the thresholds were chosen
 ------------------------------
@@ -69,8 +95,14 @@ Throttle       Kalman     0.26-0.46   1.01-1.64   0                      -2.0..0
 (Temperature, Kalman with the fixed noise: NIS 0.02-0.04, below.) The W_a -
 W_s disagreement was 0.6-4.2 % of the learned state range on every clean
 configuration except the failed classic fits on the heater (up to 27 %).
+Issue 20 (``benchmarks/warning_corpus.py``, tuning seeds 5000-5004): on
+Aibo logs with each fault of :data:`asami_prob.sims.faults.FAULTS`, fits
+the ground truth calls successful had reversals up to 5.3 % (5 % outliers),
+so the tolerance was raised from 2 % to 10 %, still far below the failed
+fits' 28-95 %.
+
 Hence a factor 3 for the NIS (clean maximum 2.29: the heater with the tuned
-noise; 2.48 on the check seeds), 2 % for the reversal (clean maximum on a
+noise; 2.48 on the check seeds), 2 % (now 10 %) for the reversal (clean maximum on a
 successful fit 0.5 %; the failed heater fits 28-95 %) and |t| 5 for the rate
 slope (clean maximum 4.3).
 
@@ -99,6 +131,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .log import Events
+from .prediction import _events, _held, invert_sensor_on_grid, predict  # noqa: F401 (invert_sensor_on_grid: public here too)
 
 __all__ = [
     "Diagnosis",
@@ -132,7 +165,7 @@ DOMAIN_TOLERANCE = 0.01
 #: noise-mismatch: the mean NIS must also lie beyond this factor of 1 (and outside its 95 % band).
 NIS_FACTOR = 3.0
 #: not-monotone: the sensor model's reversal, as a fraction of the learned state range.
-REVERSAL_TOLERANCE = 0.02
+REVERSAL_TOLERANCE = 0.1
 #: state-dependent-rate: the |t| of the residual rate's slope on the state.
 RATE_SLOPE_T = 5.0
 #: The rate-slope test: number of windows the readings are cut into, and the fewest readings in one.
@@ -140,13 +173,17 @@ RATE_WINDOWS, RATE_MIN_READINGS = 40, 5
 #: Newey-West lags (windows) for the slope's standard error.
 RATE_HAC_LAGS = 2
 #: Points of the grid over the learned reading range (inversion, ranges, monotonicity).
-GRID = 1001
+from .prediction import GRID  # noqa: E402
 #: non-finite-prediction: a predicted reading this many learned reading ranges away counts as non-finite.
 RUNAWAY = 1e3
 #: single-command-level: a command level counts if it was held for a positive time with this many readings.
 LEVEL_MIN_READINGS = 2
 #: no-skill: the skill ratio (prediction RMSE / persistence RMSE) at or above which the models do not predict.
 SKILL_LIMIT = 1.0
+#: noise-mismatch: the NIS is the reading measurement's when it was in use for this many readings of the second half.
+MIN_READING_UPDATES = 30
+#: no-skill: the fewest predictions the skill ratio is judged on (a sensor that died leaves a handful).
+MIN_SKILL_PREDICTIONS = 30
 
 
 @dataclass(frozen=True)
@@ -169,6 +206,8 @@ class Thresholds:
         state-dependent-rate: the |t| of the residual rate's slope on the state.
     skill_limit : float
         no-skill: the skill ratio at or above which the prediction is no better than persistence.
+    min_skill_predictions : int
+        no-skill: the fewest predictions the skill ratio is judged on.
 
     Examples
     --------
@@ -183,6 +222,7 @@ class Thresholds:
     reversal_tolerance: float = REVERSAL_TOLERANCE
     rate_slope_t: float = RATE_SLOPE_T
     skill_limit: float = SKILL_LIMIT
+    min_skill_predictions: int = MIN_SKILL_PREDICTIONS
 
 
 # ---- the report --------------------------------------------------------------------------------
@@ -276,6 +316,11 @@ class Diagnosis:
         log format's definition; "time units" where unknown).
     command_levels : int or None
         Command levels held for a positive time with readings under them (:func:`command_levels`).
+    filter_skill_ratio : float or None
+        Computed only when ``skill_ratio`` is not below the no-skill limit: the same
+        ratio with the models run in a fresh filter (:func:`asami_prob.predict`, k =
+        ``horizon``) instead of the estimator's own state estimate. Below 1, the
+        models predict and the estimator's state estimate is what fails (no ``no-skill``).
 
     Examples
     --------
@@ -312,6 +357,7 @@ class Diagnosis:
     warnings: tuple[tuple[str, str], ...] = field(default=())
     time_unit: str = "s"
     command_levels: int | None = None
+    filter_skill_ratio: float | None = None
 
     @property
     def codes(self) -> tuple[str, ...]:
@@ -339,9 +385,15 @@ class Diagnosis:
             f"RMSE {g(self.prediction_rmse)} vs persistence {g(self.persistence_rmse)} (reading units), "
             f"skill ratio {g(self.skill_ratio)}"
             + (
-                " (better than persistence)"
+                f" (only {self.n_predictions} predictions: too few to judge the skill)"
+                if self.n_predictions < MIN_SKILL_PREDICTIONS
+                else " (better than persistence)"
                 if self.skill_ratio < 1
                 else " (NOT better than persistence: the models do not predict)"
+                if math.isfinite(self.skill_ratio)
+                and (self.filter_skill_ratio is None or not self.filter_skill_ratio < 1)
+                else f" (NOT better than persistence from this estimator's state; the models in a fresh filter: "
+                f"ratio {self.filter_skill_ratio:.3g})"
                 if math.isfinite(self.skill_ratio)
                 else " (the prediction is not a finite number)"
             ),
@@ -380,17 +432,6 @@ class Diagnosis:
 # ---- pieces ------------------------------------------------------------------------------------
 
 
-def _events(log) -> Events:
-    """The events of a Log (or anything with ``events()``), or Events as given (never its ``state``).
-
-    :func:`asami_prob.estimators.base.as_events`, imported when called: ``import asami_prob``
-    stays free of the estimators (and of scipy and filterpy).
-    """
-    from .estimators.base import as_events as events_of
-
-    return events_of(log)
-
-
 def fitted_events(estimator, log) -> Events:
     """The events ``estimator.fit(log)`` replayed: the log's, less the values its screening skipped.
 
@@ -419,20 +460,6 @@ def fitted_events(estimator, log) -> Events:
     if report is None or not np.array_equal(np.asarray(events.t, dtype=float), report.t):
         return events
     return report.apply(events)
-
-
-def _held(command: np.ndarray) -> np.ndarray:
-    """The command held at each event (NaN = unchanged, forward-filled); NaN before the first."""
-    held = np.array(command, dtype=float)
-    known = ~np.isnan(held)
-    if not known.any():
-        return held
-    index = np.where(known, np.arange(held.size), -1)
-    index = np.maximum.accumulate(index)
-    out = np.full(held.size, np.nan)
-    ok = index >= 0
-    out[ok] = held[index[ok]]
-    return out
 
 
 def _cumulative(t: np.ndarray, rate_at_event: np.ndarray) -> np.ndarray:
@@ -473,72 +500,6 @@ def default_horizon(events) -> float:
     t_obs = t[~np.isnan(events.observation)]
     interval = float(np.median(np.diff(t_obs))) if t_obs.size > 1 else 0.0
     return max(20.0 * interval, 0.01 * float(t[-1] - t[0]))
-
-
-def invert_sensor_on_grid(sensor_model, low: float, high: float, states, near, n: int = GRID) -> np.ndarray:
-    """Readings o with S(o) = w, found on a grid of ``n`` readings over [low, high].
-
-    Between grid points S is taken linear. Where S is not monotone, the
-    crossing nearest ``near`` (the current reading) is taken; where w lies
-    beyond S's values on the grid, the inverse is extrapolated linearly
-    from the end whose value is nearer.
-
-    Parameters
-    ----------
-    sensor_model : callable
-        Readings, shape (n,), to states, shape (n,).
-    low, high : float
-        The reading range.
-    states : array_like, shape (m,)
-    near : array_like, shape (m,)
-        A reading near each wanted one (used where S is not monotone).
-
-    Returns
-    -------
-    ndarray, shape (m,)
-
-    Examples
-    --------
-    >>> invert_sensor_on_grid(lambda o: 2.0 * o, 0.0, 10.0, [4.0, 30.0], near=[0.0, 0.0])
-    array([ 2., 15.])
-    """
-    o = np.linspace(low, high, n)
-    s = np.asarray(sensor_model(o), dtype=float)
-    w = np.atleast_1d(np.asarray(states, dtype=float))
-    near = np.broadcast_to(np.asarray(near, dtype=float), w.shape)
-    ds = np.diff(s)
-    step = o[1] - o[0]
-    slope_low, slope_high = ds[0] / step, ds[-1] / step
-
-    def extrapolate(wv):
-        with np.errstate(all="ignore"):  # a state far beyond S's values extrapolates to +-inf, not a warning
-            use_low = np.abs(wv - s[0]) <= np.abs(wv - s[-1])
-            out = np.where(use_low, o[0] + (wv - s[0]) / slope_low, o[-1] + (wv - s[-1]) / slope_high)
-        return np.where(np.isfinite(out), out, np.where(use_low, o[0], o[-1]))
-
-    if np.all(ds > 0) or np.all(ds < 0):
-        order = slice(None) if ds[0] > 0 else slice(None, None, -1)
-        out = np.interp(w, s[order], o[order])
-        beyond = (w < s.min()) | (w > s.max())
-        out[beyond] = extrapolate(w[beyond])
-        return out
-    out = np.empty(w.size)
-    for start in range(0, w.size, 256):  # chunks keep the (chunk, n) arrays small
-        part = slice(start, start + 256)
-        d = s[None, :] - w[part, None]
-        d0, d1 = d[:, :-1], d[:, 1:]
-        cross = (d0 == 0) | (np.sign(d0) != np.sign(d1))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            frac = np.where(d0 == d1, 0.0, d0 / (d0 - d1))
-        pos = o[None, :-1] + frac * step
-        dist = np.where(cross, np.abs(pos - near[part, None]), np.inf)
-        best = np.argmin(dist, axis=1)
-        rows = np.arange(best.size)
-        found = np.isfinite(dist[rows, best])
-        chunk = pos[rows, best]
-        chunk[~found] = extrapolate(w[part][~found])
-        out[part] = chunk
-    return out
 
 
 def history_states(estimator, name: str = "state") -> np.ndarray:
@@ -935,13 +896,24 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
     skill = prediction_rmse / persistence_rmse if persistence_rmse > 0 else math.inf
     if not math.isfinite(prediction_rmse):
         skill = math.nan
+    th = thresholds if thresholds is not None else Thresholds()
+    filter_skill = None
+    if math.isfinite(prediction_rmse) and not skill < th.skill_limit:
+        filter_skill = _filter_skill(estimator, events, horizon, start)
 
     # second half of the history
     h_t = history.t + t0
     second = h_t >= start
     nis_mean = nis_band = None
+    reading_phase = None  # whether the NIS is that of the reading measurement (None: no such column)
     if "innovation" in history.columns and "innovation_variance" in history.columns:
         nis = history.normalised_innovation_squared()[second]
+        if "reading_update" in history.columns:
+            # the reading measurement's NIS where it was in use: the pseudo-measurement's is below 1 by design
+            used = np.asarray(history.reading_update, dtype=bool)[second]
+            reading_phase = bool(np.count_nonzero(used) >= MIN_READING_UPDATES)
+            if reading_phase:
+                nis = nis[used]
         nis = nis[np.isfinite(nis)]
         if nis.size:
             nis_mean = float(nis.mean())
@@ -955,7 +927,6 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
         disagreement_relative = disagreement_rms / state_width if state_width > 0 else math.inf
 
     # warnings: one function each, in the order of WARNING_CODES
-    th = thresholds if thresholds is not None else Thresholds()
     levels = command_levels(events, th)
     c_values = command[~np.isnan(command)]
     scale = float(np.max(np.abs(c_values)))
@@ -967,11 +938,11 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
     slope = None if single_level else rate_slope_test(estimator, events)
     rate_slope, rate_slope_t = (None, None) if slope is None else slope
     figures = dict(
-        unit=unit, levels=levels, distinct=distinct, spread=spread, single_level=single_level,
+        unit=unit, levels=levels, reading_phase=reading_phase, distinct=distinct, spread=spread, single_level=single_level,
         command_range=command_range, reading_range=reading_range, nis_mean=nis_mean, nis_band=nis_band,
         reversal=reversal, rate_slope=rate_slope, rate_slope_t=rate_slope_t, drift=_drift_of(estimator),
         skill=skill, prediction_rmse=prediction_rmse, persistence_rmse=persistence_rmse, horizon=horizon,
-        n_nonfinite=int(np.count_nonzero(_ran_away(o_pred, w_pred, reading_range))), n_predictions=int(o_pred.size),
+        filter_skill=filter_skill, n_nonfinite=int(np.count_nonzero(_ran_away(o_pred, w_pred, reading_range))), n_predictions=int(o_pred.size),
     )
     warnings: list[tuple[str, str]] = []
     warnings += _single_command_level(figures, th)
@@ -1006,7 +977,23 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
         warnings=tuple(warnings),
         time_unit=unit,
         command_levels=levels,
+        filter_skill_ratio=filter_skill,
     )
+
+
+def _filter_skill(estimator, events, horizon: float, start: float) -> float | None:
+    """The skill ratio of the models in a fresh frozen-model filter (:func:`asami_prob.predict`), second half."""
+    try:
+        p = predict(estimator, events, k=horizon)
+    except (ValueError, TypeError):
+        return None
+    origin = np.searchsorted(p.t, p.t - horizon, side="right") - 1
+    made = (p.t >= start) & (origin >= 0) & np.isfinite(p.k_reading)
+    if not made.any():
+        return None
+    model = float(np.sqrt(np.mean((p.k_reading[made] - p.readings[made]) ** 2)))
+    persistence = float(np.sqrt(np.mean((p.readings[origin[made]] - p.readings[made]) ** 2)))
+    return model / persistence if persistence > 0 else None
 
 
 diagnose.__doc__, _diagnose.__doc__ = _diagnose.__doc__, None
@@ -1103,7 +1090,13 @@ def _noise_mismatch(f, th: Thresholds):
     lo, hi = f["nis_band"]
     if not ((nis_mean < lo and nis_mean < 1.0 / th.nis_factor) or (nis_mean > hi and nis_mean > th.nis_factor)):
         return []
-    if nis_mean < 1:
+    if nis_mean < 1 and f.get("reading_phase") is False:
+        cause = ("the filter never switched to the reading measurement over the second half (this is the "
+                 "pseudo-measurement's NIS): its noise is set too wide, or the log is too short for the filter "
+                 "to settle. Next: if the log repeats its command in every row, keep the screening's "
+                 "merge_repeated_commands on (the default); give the reading noise (--noise reading_noise=...) "
+                 "or a smaller measurement_noise; or log longer")
+    elif nis_mean < 1:
         cause = ("the innovations are smaller than the filter expects: its noise is set too wide. Next: if the "
                  "log repeats its command in every row, keep the screening's merge_repeated_commands on (the "
                  "default); else give the reading noise (reading_noise=, or --noise reading_noise=...) or a "
@@ -1149,6 +1142,10 @@ def _no_skill(f, th: Thresholds):
         return []
     if not math.isfinite(f["prediction_rmse"]) or f["n_nonfinite"]:
         return []  # non-finite-prediction says it
+    if f["n_predictions"] < th.min_skill_predictions:
+        return []  # too few to judge (the report's skill line says so)
+    if f.get("filter_skill") is not None and f["filter_skill"] < th.skill_limit:
+        return []  # the models predict in a fresh filter: the estimator's state estimate is what fails
     return [(
         "no-skill",
         f"{f['horizon']:.3g} {f['unit']} ahead the models predict the readings no better than repeating the "

@@ -1,0 +1,251 @@
+"""A corpus of logs with known right answers: each warning's precision and recall, and crashes.
+
+Every log is simulated, so the right answer is known: which warnings should
+fire. Log kinds (each for every seed):
+
+* ``aibo``, ``temperature``, ``throttle``: clean logs of each domain (no warning
+  due, but ``no-skill`` where the ground truth says the fit failed); ``aibo,
+  classic`` and ``temperature, classic``: the same fitted by classic ASAMI, which
+  fails on some (its gamma and t_start were chosen at 20 Hz);
+* ``heater``: temperature-block logs made heater-board shaped: resampled to
+  1 Hz, the setting repeated in every row, readings quantised to 0.32 °C steps
+  (12.5 ADC counts); also measured: the Kalman fit's NIS (second half) and its
+  sensor/action errors with the repeated rows merged (the default) and kept;
+* ``one-step``: the heater block (with Newton cooling), heater-board shaped, at
+  0 % for no time and then 50 % held for 800 s (``single-command-level`` due);
+* ``single-level``: the Aibo at one command for 30 s (``single-command-level`` due);
+* ``cooling``: the heater block with Newton cooling, no drift option
+  (``state-dependent-rate`` due);
+* ``minutes``: an Aibo log with its times in minutes (as ``aibo``);
+* ``aibo <fault>``: the Aibo with each fault of :data:`asami_prob.sims.faults.FAULTS`,
+  ``throttle <fault>`` with three of them.
+
+Also ``heater, repeats kept`` (the heater log fitted with
+``merge_repeated_commands=False``: ``noise-mismatch`` due, the issue's
+finding) and ``noise 20x too wide`` (the Aibo with 20 times the tuned
+pseudo-measurement noise: ``noise-mismatch`` due).
+
+Each log is fitted (Kalman, defaults unless said), diagnosed and validated
+(70 / 30 % split, ``non-finite-prediction`` from validate); a crash of any is
+counted (a ValueError naming the problem is counted apart, as refused).
+Right answers of the fit-failure codes: ``no-skill`` is due where the ground
+truth says the fit failed (``evaluate(...).success`` is False);
+``not-monotone`` is right on a failed fit and a false alarm on a successful
+one; neither is scored on logs without ground truth (one-step, single-level,
+minutes). ``noise-mismatch`` is not scored on the fault logs (a sensor that
+dies leaves the filter's NIS over a few readings before the reading
+measurement took over), on the 30 s single-level log (shorter than the
+filter's switch to the reading measurement) and on ``cooling`` (models that
+miss the cooling make the innovations larger than the filter expects: true too). ``non-finite-prediction`` has no log kind here that
+needs it (no simulated plant overflows): only false alarms are measured.
+
+Run: ``python benchmarks/warning_corpus.py --seeds 5000 5001`` (tuning) or
+``--seeds 6000 6001 6002`` (report).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import traceback
+import warnings
+
+import numpy as np
+
+from asami_prob.diagnostics import WARNING_CODES, diagnose
+from asami_prob.estimators import ClassicASAMI, KalmanASAMI
+from asami_prob.evaluation import evaluate
+from asami_prob.log import Log
+from asami_prob.models import Polynomial
+from asami_prob.screening import Screening
+from asami_prob.sims import Aibo, Constant, Temperature, Throttle
+from asami_prob.sims.faults import FAULTS
+from asami_prob.validation import split_log, validate
+
+STEP_COUNTS = 0.32 * (2426.5 - 1643.9) / 20.0  # 0.32 C in ADC counts (the README's two-point calibration)
+
+
+def heater_shaped(log: Log) -> Log:
+    """1 Hz rows, the setting held repeated in every row, readings quantised to 0.32 C steps."""
+    t = np.arange(0.0, float(log.t[-1]), 1.0)
+    held = np.maximum.accumulate(np.where(~np.isnan(log.command), np.arange(len(log.t)), 0))
+    at = np.searchsorted(log.t, t, side="right") - 1
+    command = log.command[held][at]
+    obs_idx = np.flatnonzero(~np.isnan(log.observation))
+    nearest = obs_idx[np.clip(np.searchsorted(log.t[obs_idx], t), 0, obs_idx.size - 1)]
+    obs = np.round(log.observation[nearest] / STEP_COUNTS) * STEP_COUNTS
+    return Log(t=t, command=command, observation=obs)
+
+
+#: Codes whose right answer is the ground truth's verdict on the fit (see the module docstring).
+FIT_FAILURE = ("no-skill", "not-monotone")
+
+
+class Case:
+    """One log of the corpus: how to fit it, its ground truth, and the right answers.
+
+    ``due``: codes that must fire; ``dont_care``: codes not scored on this log;
+    every other code must not fire, except the FIT_FAILURE codes, judged by the
+    ground truth where there is one (not scored where there is none).
+    """
+
+    def __init__(self, kind, log, truth=None, due=(), dont_care=(), make=None, screening=None, unit="s"):
+        self.kind, self.log, self.truth = kind, log, truth
+        self.due, self.dont_care = set(due), set(dont_care)
+        self.make = make or (lambda: KalmanASAMI(Polynomial(3), Polynomial(4)))
+        self.screening, self.unit = screening, unit
+
+
+def corpus(seed: int):
+    """The corpus's cases for one seed."""
+    out = []
+    for name, domain in (("aibo", Aibo()), ("temperature", Temperature()), ("throttle", Throttle())):
+        out.append(Case(name, domain.simulate(domain.trial_duration, seed), domain.ground_truth()))
+    classic = lambda: ClassicASAMI(Polynomial(3), Polynomial(4))  # noqa: E731 - fails on some heater logs
+    for name, domain in (("aibo, classic", Aibo()), ("temperature, classic", Temperature())):
+        out.append(Case(name, domain.simulate(domain.trial_duration, seed), domain.ground_truth(), make=classic))
+    block = Temperature()
+    heater = heater_shaped(block.simulate(1800.0, seed))
+    out.append(Case("heater", heater, block.ground_truth()))
+    out.append(Case("heater, repeats kept", heater, block.ground_truth(), due={"noise-mismatch"},
+                    screening=Screening(merge_repeated_commands=False)))
+    step = Temperature(state_dependent=True, policy=Constant(50.0))
+    log = heater_shaped(step.simulate(800.0, seed))
+    log = Log(t=np.r_[0.0, log.t], command=np.r_[0.0, log.command], observation=np.r_[np.nan, log.observation])
+    out.append(Case("one-step", log, due={"single-command-level"}))
+    single = Aibo(policy=Constant(100.0))
+    # 30 s: shorter than the filter takes to switch to the reading measurement (about 100 s on the Aibo), which
+    # noise-mismatch then says: not scored here
+    out.append(Case("single-level", single.simulate(30.0, seed), due={"single-command-level"},
+                    dont_care={"noise-mismatch"}))
+    cooling = Temperature(state_dependent=True)
+    # without the drift option the models miss the cooling: an NIS above 3 is then a true finding too
+    out.append(Case("cooling", cooling.simulate(1800.0, seed), cooling.ground_truth(), due={"state-dependent-rate"},
+                    dont_care={"noise-mismatch"}))
+    aibo = Aibo()
+    base = aibo.simulate(aibo.trial_duration, seed)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        tuned = KalmanASAMI(Polynomial(3), Polynomial(4)).fit(base)
+    r, q = tuned.noise_.r, tuned.noise_.q
+    out.append(Case("noise 20x too wide", base, aibo.ground_truth(), due={"noise-mismatch"},
+                    make=lambda: KalmanASAMI(Polynomial(3), Polynomial(4), measurement_noise=20.0 * r, process_noise=q)))
+    out.append(Case("minutes", Log(t=base.t / 60.0, command=base.command, observation=base.observation), unit="min"))
+    # faults: the filter's NIS over few readings of a sensor that died is not scored (noise-mismatch)
+    for fault_name, fault in FAULTS.items():
+        out.append(Case(f"aibo {fault_name}", fault(base, seed=seed), aibo.ground_truth(), dont_care={"noise-mismatch"}))
+    cart = Throttle()
+    cart_log = cart.simulate(cart.trial_duration, seed)
+    for fault_name in ("frozen sensor", "1 % outliers", "30 % dropouts"):
+        out.append(Case(f"throttle {fault_name}", FAULTS[fault_name](cart_log, seed=seed), cart.ground_truth(),
+                        dont_care={"noise-mismatch"}))
+    return out
+
+
+def run(seeds):
+    rows, crashes, heater = [], {"fit": 0, "diagnose": 0, "validate": 0}, []
+    refused = {"fit": 0, "diagnose": 0, "validate": 0}  # a clean ValueError naming the problem: not a crash
+    for seed in seeds:
+        for case in corpus(seed):
+            kind, log, unit = case.kind, case.log, case.unit
+            codes = set()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                try:
+                    est = case.make().fit(log, screening=case.screening)
+                except ValueError as exc:
+                    refused["fit"] += 1
+                    print(f"refused fit {kind} {seed}: {exc}", file=sys.stderr)
+                    continue
+                except Exception:
+                    crashes["fit"] += 1
+                    print(f"CRASH fit {kind} {seed}: {traceback.format_exc(limit=2)}", file=sys.stderr)
+                    continue
+                success = None
+                if case.truth is not None:
+                    success = bool(evaluate(est.sensor_model, est.action_model, case.truth).success)
+                try:
+                    d = diagnose(est, log, time_unit=unit)
+                    codes |= set(d.codes)
+                except ValueError as exc:
+                    refused["diagnose"] += 1
+                    print(f"refused diagnose {kind} {seed}: {exc}", file=sys.stderr)
+                except Exception:
+                    crashes["diagnose"] += 1
+                    print(f"CRASH diagnose {kind} {seed}: {traceback.format_exc(limit=2)}", file=sys.stderr)
+                try:
+                    train, test = split_log(log, 0.3)
+                    held = case.make().fit(train, screening=case.screening)
+                    v = validate(held, test, train=train, time_unit=unit)
+                    codes |= {c for c in v.codes if c == "non-finite-prediction"}
+                except ValueError as exc:
+                    refused["validate"] += 1
+                    print(f"refused validate {kind} {seed}: {exc}", file=sys.stderr)
+                except Exception:
+                    crashes["validate"] += 1
+                    print(f"CRASH validate {kind} {seed}: {traceback.format_exc(limit=2)}", file=sys.stderr)
+            due, dont_care = set(case.due), set(case.dont_care) | {"outside-learned-range"}
+            if success is None:
+                dont_care |= set(FIT_FAILURE)
+            elif not success:
+                due.add("no-skill")
+                if "not-monotone" in codes:
+                    due.add("not-monotone")  # a true finding on a failed fit (a failed fit need not reverse)
+            rows.append((kind, seed, due, codes, dont_care))
+            if kind == "heater":
+                heater.append(_heater_measure(log, case.truth, seed))
+    crashes["refused with a ValueError (not crashes)"] = refused
+    return rows, crashes, heater
+
+
+def _heater_measure(log, truth, seed):
+    out = {"seed": seed}
+    for merge in (True, False):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            est = KalmanASAMI(Polynomial(3), Polynomial(4)).fit(log, screening=Screening(merge_repeated_commands=merge))
+        nis = est.history.normalised_innovation_squared()
+        nis = nis[nis.size // 2 :]
+        nis = nis[np.isfinite(nis)]
+        e = evaluate(est.sensor_model, est.action_model, truth)
+        out["merged" if merge else "repeated"] = (float(nis.mean()), e.sensor_error, e.action_error)
+    return out
+
+
+def report(rows, crashes, heater):
+    print(f"{len(rows)} logs; crashes: {crashes}")
+    print(f"{'code':<24}{'TP':>4}{'FP':>4}{'FN':>4}{'precision':>11}{'recall':>8}")
+    for code in WARNING_CODES:
+        if code == "outside-learned-range":
+            continue  # needs commands=/readings= given by the user: not part of this corpus
+        scored = [(due, got) for _, _, due, got, dont in rows if code not in dont]
+        tp = sum(1 for due, got in scored if code in due and code in got)
+        fp = sum(1 for due, got in scored if code not in due and code in got)
+        fn = sum(1 for due, got in scored if code in due and code not in got)
+        prec = tp / (tp + fp) if tp + fp else float("nan")
+        rec = tp / (tp + fn) if tp + fn else float("nan")
+        print(f"{code:<24}{tp:>4}{fp:>4}{fn:>4}{prec:>11.2f}{rec:>8.2f}")
+    for k, s, due, got, dont in rows:
+        wrong = (due ^ got) - dont
+        if wrong:
+            print(f"  {k} seed {s}: due {sorted(due)}, fired {sorted(got)} (not scored: {sorted(dont - {'outside-learned-range'})})")
+    if heater:
+        print("heater-shaped logs (Kalman): NIS mean (2nd half), sensor error, action error")
+        for h in heater:
+            m, r = h["merged"], h["repeated"]
+            print(f"  seed {h['seed']}: merged NIS {m[0]:.3g} S {m[1]:.3g} A {m[2]:.3g} | "
+                  f"repeated rows NIS {r[0]:.3g} S {r[1]:.3g} A {r[2]:.3g}")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[6000, 6001, 6002])
+    args = parser.parse_args(argv)
+    start = time.time()
+    report(*run(args.seeds))
+    print(f"({time.time() - start:.0f} s; seeds {args.seeds})")
+
+
+if __name__ == "__main__":
+    main()
