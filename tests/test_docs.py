@@ -62,8 +62,9 @@ def test_every_page_is_in_the_nav():
     "page", [p for p in PAGES if _python_blocks(p)], ids=lambda p: p.relative_to(DOCS).as_posix()
 )
 def test_page_python_runs(page, tmp_path, monkeypatch, capsys):
-    """Each page's Python blocks, in order, in one namespace, in a scratch folder."""
+    """Each page's Python blocks, in order, in one namespace, in a scratch folder (benchmarks/ importable, as from the root)."""
     monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
     namespace: dict = {}
     for block in _python_blocks(page):
         exec(compile(block, str(page), "exec"), namespace)
