@@ -13,7 +13,8 @@ compare [--trials 15] [--seed 0] [--json PATH] [--jobs 1] [--backend polynomial 
 domains [--trials 15] [--seed 0] [--json PATH] [--jobs 1]
     Every estimator (with and without the drift option) on every domain.
 fit LOG.csv [--columns t=..,command=..,observation=..] [--estimator kalman|classic|batch] [--sensor poly:3]
-    [--action poly:4] [--drift poly:1] [--units R1:S1,R2:S2] [--out models.json] [--plot models.png]
+    [--action poly:4] [--drift poly:1 | --plant auto|command|drift:poly:1] [--units R1:S1,R2:S2] [--out models.json]
+    [--plot models.png]
     Fit a log of your own machine: a report with no ground truth in it, the models saved and drawn.
 validate MODELS.json LOG.csv [--columns ..] [--k K] [--train TRAIN.csv] [--time-unit s] [--plot out.png]
     Free-run and k-step prediction errors of saved models on a log, beside persistence, FOPDT and ARX.
@@ -108,6 +109,20 @@ def _basis(text: str):
     if size > MAX_BASIS_SIZE:
         raise argparse.ArgumentTypeError(f"{text!r} has {size} features, more than the {MAX_BASIS_SIZE} allowed")
     return basis
+
+
+def _plant(text: str) -> str:
+    """--plant: ``auto``, or a structure :func:`asami_prob.structure.parse_structure` reads."""
+    from .structure import parse_structure
+
+    text = text.strip().lower()
+    if text == "auto":
+        return text
+    try:
+        parse_structure(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
 
 
 def _simulate(args) -> int:
@@ -408,6 +423,18 @@ def _fit(args) -> int:
         full, (log, held_out) = log, split_log(log, args.holdout)
     events = log.events()
     cls = {"classic": ClassicASAMI, "kalman": KalmanASAMI, "batch": BatchASAMI}[args.estimator]
+    plant = getattr(args, "plant", None)  # --plant: auto (chosen from the log), command, drift[:poly:D]
+    if plant is not None and args.drift is not None:
+        print("asami-prob fit: give --plant or --drift, not both (--drift poly:D is --plant drift:poly:D)", file=sys.stderr)
+        return 2
+    if plant is not None and cls is BatchASAMI and plant != "command":
+        print("asami-prob fit: --plant auto|drift is not offered with --estimator batch (it has no drift model)",
+              file=sys.stderr)
+        return 2
+    if plant is not None and plant != "auto":
+        from .structure import parse_structure
+
+        args.drift, plant = parse_structure(plant).drift, None
     if cls is BatchASAMI:  # the offline optimum has no drift model
         if args.drift is not None:
             print("asami-prob fit: --drift is not offered with --estimator batch", file=sys.stderr)
@@ -424,7 +451,13 @@ def _fit(args) -> int:
     if screening is not None and cls is BatchASAMI:
         print("asami-prob fit: --screening is not offered with --estimator batch", file=sys.stderr)
         return 2
-    estimator.fit(events, progress=_progress(sys.stderr), **({} if screening is None else {"screening": screening}))
+    if plant == "auto":
+        from .structure import choose_structure
+
+        estimator = choose_structure(events, estimator=estimator, fit_options={
+            "progress": _progress(sys.stderr), **({} if screening is None else {"screening": screening})})
+    else:
+        estimator.fit(events, progress=_progress(sys.stderr), **({} if screening is None else {"screening": screening}))
     estimator.sensor_model, estimator.action_model  # a fit that learned no models (shorter than t_start) fails here
     n_commands = int(np.count_nonzero(~np.isnan(events.command)))
     n_readings = int(np.count_nonzero(~np.isnan(events.observation)))
@@ -434,6 +467,8 @@ def _fit(args) -> int:
         + (f"; fitted on the first {1 - args.holdout:g} of the log" if held_out is not None else "")
     )
     print(_fit_summary(estimator, log))
+    if getattr(estimator, "structure_choice_", None) is not None:
+        print(estimator.structure_choice_)
     print(f"estimator: {estimator!r}")
     # the fit's products first: a diagnosis that cannot be made must not lose them
     if args.out:
@@ -665,6 +700,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sensor", type=_basis, default="poly:3", help="sensor basis: poly:D, auto[:D], rbf:N (default poly:3)")
     p.add_argument("--action", type=_basis, default="poly:4", help="action basis (default poly:4)")
     p.add_argument("--drift", type=_basis, default=None, help="a drift basis, e.g. poly:1 (default none)")
+    p.add_argument("--plant", type=_plant, default=None, metavar="auto|command|drift[:poly:D]",
+                   help="the plant's structure: auto (chosen from the log by held-out free-run prediction, "
+                        "docs/structure.md), command (dW/dt = A(c)) or drift[:poly:D] (+ D(W)); default: "
+                        "command, or the --drift given")
     p.add_argument(
         "--units", type=_units, default=None, metavar="R1:S1,R2:S2",
         help="two readings at known states, to give the models your units",

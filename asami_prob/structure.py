@@ -1,0 +1,512 @@
+"""What kind of machine is this? The plant's structure, chosen from the log.
+
+A :class:`Structure` says which parts the learned plant has:
+
+* **command only**: dW/dt = A(c), the paper's ASAMI plant (``Structure()``);
+* **drift**: dW/dt = A(c) + D(W), D in a basis (``Structure(drift=Polynomial(1))``): Newton
+  cooling, drag, a tank's outflow.
+
+(Lags between the command and the rate and between the state and the reading come with the
+estimators' lag states: they will be new fields of :class:`Structure`, each off by default, and
+:meth:`Structure.options` will pass them on; a caller that builds, prints or compares structures
+does not change.)
+
+:func:`choose_structure` fits every candidate on the first ``1 - holdout`` of a log, scores
+each by how well it predicts the readings of the rest (a part it was not fitted on), keeps the
+simplest candidate that is not worse than the best by more than the statistics say, refits that
+one on the whole log and returns it, the choice and every score attached.
+
+Criteria (all on the held-out readings, in reading units, so that candidates whose states are
+in different gauges compare alike; :func:`asami_prob.predict` makes the predictions):
+
+``"free"``
+    The free run: the learned plant driven by the held-out commands alone, from an initial
+    state taken from the first held-out readings; loss = squared error of each predicted
+    reading. The prediction a plan or a simulation uses, and the one a wrong plant structure
+    spoils most (a missing drift makes the free run walk away; a needless one bends it).
+``"k"``
+    k steps ahead (:func:`asami_prob.diagnostics.default_horizon` of the held-out part): the
+    frozen filter's estimate ``k`` earlier, integrated over the commands.
+``"likelihood"``
+    The frozen filter's one-step predictive log-likelihood of each held-out reading (Gaussian,
+    the predicted reading's band as its spread; the process noise chosen on the training
+    part): loss = -log p(reading | the readings before it).
+
+The rule: the held-out readings scored (those every candidate predicts) are cut into
+:data:`BLOCKS` contiguous blocks, and a candidate's loss is averaged over each. Candidates are
+ordered simplest first. With ``best`` the candidate of least mean loss, the chosen one is the
+first (simplest) candidate ``c`` whose block losses are not above the best's by more than
+``threshold`` standard errors of the paired block differences, or whose error is within
+``margin`` of the best's (RMSE for ``"free"`` and ``"k"``; ``margin`` nats a reading for
+``"likelihood"``). Blocks, not readings, because the errors of a prediction are correlated over
+time: a block is long against the correlation, so the block differences are nearly independent.
+So a drift is taken only where it predicts the held-out readings better, by more than chance
+and by more than a few percent: where the truth has no drift, command only is kept.
+
+Everything is deterministic: the same log and arguments give the same choice and the same
+fitted models, bit for bit (there is nothing random in it; no seed is needed).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .diagnostics import _events, default_horizon
+from .models.bases import Basis, Polynomial
+
+__all__ = [
+    "Structure",
+    "CandidateScore",
+    "StructureChoice",
+    "choose_structure",
+    "default_candidates",
+    "parse_structure",
+    "structure_of",
+    "CRITERIA",
+    "BLOCKS",
+    "HOLDOUT",
+    "THRESHOLD",
+    "MARGIN",
+]
+
+#: The criteria :func:`choose_structure` knows (see the module docstring).
+CRITERIA = ("free", "k", "likelihood")
+#: Contiguous blocks the scored held-out readings are cut into for the statistics.
+BLOCKS = 10
+#: Default fraction of the log (its end, in time) held out for scoring.
+HOLDOUT = 0.3
+#: Default z: a richer candidate must beat a simpler one by more than this many standard errors.
+THRESHOLD = 2.0
+#: Default margin: and its RMSE must be below (1 - margin) of the simpler one's.
+MARGIN = 0.05
+
+
+@dataclass(frozen=True)
+class Structure:
+    """Which parts the learned plant has: command only, or a drift in a basis.
+
+    Parameters
+    ----------
+    drift : Basis or None
+        None: dW/dt = A(c) (command only). A basis psi: dW/dt = A(c) + D(W), D(W) = psi(W) . d
+        (the estimators' ``drift=`` argument). A basis without a domain takes the states the
+        log maps to, as the estimators do.
+
+    Notes
+    -----
+    Lag parts (a first-order lag of the rate behind the command, of the reading behind the
+    state; a dead time) will be further fields, each off by default: ``Structure()`` and
+    ``Structure(drift=...)`` keep their meaning, and :meth:`options`, :attr:`name` and
+    :attr:`n_parameters` take the new parts in.
+
+    Examples
+    --------
+    >>> Structure().name, Structure(drift=Polynomial(1)).name
+    ('command', 'drift:poly:1')
+    >>> Structure(drift=Polynomial(2)).options()
+    {'drift': Polynomial(degree=2, domain=None)}
+    >>> parse_structure("drift:poly:2") == Structure(drift=Polynomial(2))
+    True
+    """
+
+    drift: Basis | None = None
+
+    def __post_init__(self):
+        if self.drift is not None and not isinstance(self.drift, Basis):
+            raise TypeError(f"drift must be a Basis (e.g. Polynomial(1)) or None, got {type(self.drift).__name__}")
+
+    @property
+    def name(self) -> str:
+        """Short form: ``"command"``, ``"drift:poly:D"`` (another basis: its repr)."""
+        if self.drift is None:
+            return "command"
+        if isinstance(self.drift, Polynomial):
+            return f"drift:poly:{self.drift.degree}"
+        return f"drift:{self.drift!r}"
+
+    @property
+    def n_parameters(self) -> int:
+        """Coefficients the structure adds to the command-only plant (its complexity)."""
+        return 0 if self.drift is None else int(self.drift.n_features)
+
+    def options(self) -> dict:
+        """The estimator constructor's keywords that build this structure (``{"drift": ...}``)."""
+        return {"drift": self.drift}
+
+    def __str__(self) -> str:
+        return self.name
+
+
+def parse_structure(text: str) -> Structure:
+    """A structure from its short form: ``command``, ``drift`` (= ``drift:poly:1``) or ``drift:poly:D``.
+
+    Raises
+    ------
+    ValueError
+        For any other text (the message names the forms).
+
+    Examples
+    --------
+    >>> parse_structure("command").name, parse_structure("drift").name
+    ('command', 'drift:poly:1')
+    """
+    if not isinstance(text, str):
+        raise TypeError(f"plant must be a string such as 'drift:poly:1', got {type(text).__name__}")
+    parts = text.strip().lower().split(":")
+    if parts == ["command"]:
+        return Structure()
+    if parts == ["drift"]:
+        return Structure(drift=Polynomial(1))
+    if len(parts) == 3 and parts[0] == "drift" and parts[1] in ("poly", "polynomial"):
+        try:
+            degree = int(parts[2])
+        except ValueError:
+            degree = -1
+        if 1 <= degree <= 5:
+            return Structure(drift=Polynomial(degree))
+    raise ValueError(f"plant must be 'auto', 'command', 'drift' or 'drift:poly:D' (D = 1..5), got {text!r}")
+
+
+def structure_of(estimator) -> Structure:
+    """The :class:`Structure` an estimator was built with (from its ``drift`` parameter)."""
+    params = estimator.get_params() if hasattr(estimator, "get_params") else {}
+    return Structure(drift=params.get("drift"))
+
+
+def default_candidates() -> tuple[Structure, ...]:
+    """The candidates :func:`choose_structure` tries by default, simplest first.
+
+    Command only, and a linear drift (Newton cooling, rolling resistance, a tank's outflow
+    linearised: one time constant). A quadratic drift (``"drift:poly:2"``) can be passed, but
+    it is not a default: on tuning seed 5001 the Kalman estimator's fit with it overflowed or
+    its free run ran away on 4 of the 6 domains (``benchmarks/structure_selection.py``). Lags
+    join when the estimators have them.
+    """
+    return (Structure(), Structure(drift=Polynomial(1)))
+
+
+@dataclass(frozen=True)
+class CandidateScore:
+    """One candidate's held-out score.
+
+    Attributes
+    ----------
+    structure : Structure
+    loss : float
+        Mean loss a held-out reading (squared error for ``"free"``/``"k"``, reading units squared;
+        -log density for ``"likelihood"``); inf where the fit failed or a prediction was not finite.
+    rmse : float
+        RMSE of the predicted readings scored, reading units (for ``"likelihood"``: of its
+        one-step predictions); NaN where the loss is inf.
+    z : float
+        (this loss - the best's) / its standard error over the paired blocks; 0 for the best;
+        NaN where not finite.
+    n_scored : int
+        Held-out readings scored.
+    seconds : float
+        Wall time of its fit and prediction.
+    error : str
+        Why the loss is inf ('' otherwise).
+    """
+
+    structure: Structure
+    loss: float
+    rmse: float
+    z: float
+    n_scored: int
+    seconds: float = field(compare=False)
+    error: str = ""
+
+    def to_dict(self) -> dict:
+        def clean(x):
+            return float(x) if math.isfinite(x) else None
+
+        return {"structure": self.structure.name, "loss": clean(self.loss), "rmse": clean(self.rmse),
+                "z": clean(self.z), "n_scored": self.n_scored, "seconds": self.seconds, "error": self.error}
+
+
+@dataclass(frozen=True)
+class StructureChoice:
+    """What :func:`choose_structure` found: every candidate's score and the one chosen.
+
+    Attributes
+    ----------
+    chosen : Structure
+    best : Structure
+        The candidate of least loss (the chosen one may be simpler).
+    scores : tuple of CandidateScore
+        Simplest first, as the candidates were given.
+    criterion : str
+    holdout : float
+    threshold, margin : float
+    n_train, n_test : int
+        Readings of the training and the held-out part.
+    seconds : float
+        Wall time of the whole choice, the refit on the whole log included.
+
+    Examples
+    --------
+    >>> from asami_prob.sims import Temperature
+    >>> log = Temperature().simulate(900.0, seed=6001)
+    >>> fitted = choose_structure(log, candidates=[Structure(), Structure(drift=Polynomial(1))])
+    >>> fitted.plant_.name
+    'command'
+    >>> str(fitted.structure_choice_).splitlines()[0]   # doctest: +ELLIPSIS
+    'plant structure chosen from the log: command (fitted on the first 0.7 of the log, ...'
+    """
+
+    chosen: Structure
+    best: Structure
+    scores: tuple
+    criterion: str
+    holdout: float
+    threshold: float
+    margin: float
+    n_train: int
+    n_test: int
+    seconds: float = field(default=0.0, compare=False)
+
+    def score_of(self, structure) -> CandidateScore:
+        """The score of a structure (or its name)."""
+        name = structure if isinstance(structure, str) else structure.name
+        for s in self.scores:
+            if s.structure.name == name:
+                return s
+        raise KeyError(name)
+
+    def to_dict(self) -> dict:
+        return {"chosen": self.chosen.name, "best": self.best.name, "criterion": self.criterion,
+                "holdout": self.holdout, "threshold": self.threshold, "margin": self.margin,
+                "n_train": self.n_train, "n_test": self.n_test, "seconds": self.seconds,
+                "scores": [s.to_dict() for s in self.scores]}
+
+    def __str__(self) -> str:
+        what = {"free": "free-run squared error", "k": "k-ahead squared error",
+                "likelihood": "one-step -log likelihood"}[self.criterion]
+        lines = [
+            f"plant structure chosen from the log: {self.chosen.name} "
+            f"(fitted on the first {1 - self.holdout:g} of the log, {self.n_train} readings; scored on the last "
+            f"{self.holdout:g}, {self.n_test} readings, by the {what}; refitted on the whole log)",
+            f"  {'candidate':<16}{'loss':>12}{'RMSE':>12}{'z vs best':>11}{'scored':>8}{'seconds':>9}",
+        ]
+        for s in self.scores:
+            mark = " <- chosen" if s.structure == self.chosen else (" (best)" if s.structure == self.best else "")
+            loss = "n/a" if not math.isfinite(s.loss) else f"{s.loss:.4g}"
+            rmse = "n/a" if not math.isfinite(s.rmse) else f"{s.rmse:.4g}"
+            z = "n/a" if not math.isfinite(s.z) else f"{s.z:.2f}"
+            lines.append(f"  {s.structure.name:<16}{loss:>12}{rmse:>12}{z:>11}{s.n_scored:>8}{s.seconds:>9.2f}{mark}")
+            if s.error:
+                lines.append(f"    ({s.error})")
+        margin = (f"its RMSE below {1 - self.margin:g} of the simpler one's" if self.criterion != "likelihood"
+                  else f"by more than {self.margin:g} nats a reading")
+        lines.append(
+            f"  rule: the simplest candidate not worse than the best by more than {self.threshold:g} standard errors "
+            f"(over {BLOCKS} blocks of the held-out readings) and {margin}"
+        )
+        return "\n".join(lines)
+
+
+# ---- the work -------------------------------------------------------------------------------------
+
+
+def _build(estimator, structure: Structure, sensor, action, options: dict):
+    from .estimators import ClassicASAMI, KalmanASAMI, clone
+
+    if isinstance(estimator, str):
+        cls = {"kalman": KalmanASAMI, "classic": ClassicASAMI}[estimator]
+        return cls(sensor, action, **structure.options(), **options)
+    new = clone(estimator)
+    new.set_params(**structure.options())
+    return new
+
+
+def _losses(fitted, train, test, criterion: str):
+    """Per held-out reading: loss and prediction error (NaN where that reading is not predicted)."""
+    from .prediction import predict
+
+    if criterion == "free":
+        p = predict(fitted, test)
+        start = int(np.searchsorted(p.t, p.start, side="left"))
+        err = p.reading - p.readings
+        err[: start + 1] = np.nan  # the initial state came from the first readings
+        return err**2, err, p.n_nonfinite
+    if criterion == "k":
+        p = predict(fitted, test, k=default_horizon(_events(test)))
+        err = p.k_reading - p.readings
+        return err**2, err, p.n_nonfinite
+    # likelihood: one reading interval ahead, the process noise from the training part
+    t_obs = np.asarray(_events(test).t)[np.isfinite(np.asarray(_events(test).observation, dtype=float))]
+    step = float(np.median(np.diff(t_obs)))
+    q = predict(fitted, train, k=step).process_noise
+    p = predict(fitted, test, k=step, process_noise=q)
+    err = p.k_reading - p.readings
+    sd = 0.25 * (p.k_reading_high - p.k_reading_low)
+    with np.errstate(all="ignore"):
+        nll = 0.5 * np.log(2.0 * np.pi * sd**2) + 0.5 * (err / sd) ** 2
+    nll[~(np.isfinite(sd) & (sd > 0))] = np.nan
+    return nll, err, p.n_nonfinite
+
+
+def _check(log, candidates, estimator, holdout, criterion, threshold, margin):
+    from .estimators import ClassicASAMI, KalmanASAMI
+
+    if isinstance(estimator, str):
+        if estimator not in ("kalman", "classic"):
+            raise ValueError(f"estimator must be 'kalman', 'classic' or an unfitted estimator, got {estimator!r}")
+    elif not isinstance(estimator, (KalmanASAMI, ClassicASAMI)):
+        raise TypeError(
+            f"estimator must be 'kalman', 'classic' or a KalmanASAMI / ClassicASAMI (one with a drift option), "
+            f"got {type(estimator).__name__}"
+        )
+    if criterion not in CRITERIA:
+        raise ValueError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
+    for name, value, low in (("holdout", holdout, 0.0), ("threshold", threshold, 0.0), ("margin", margin, 0.0)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(value):
+            raise ValueError(f"{name} must be a finite number, got {value!r}")
+        if value < low or (name == "holdout" and not 0.0 < value < 1.0):
+            raise ValueError(f"{name} must be {'between 0 and 1' if name == 'holdout' else 'nonnegative'}, got {value!r}")
+    if candidates is None:
+        candidates = default_candidates()
+    candidates = tuple(parse_structure(c) if isinstance(c, str) else c for c in candidates)
+    if not candidates:
+        raise ValueError("candidates must hold at least one Structure")
+    for c in candidates:
+        if not isinstance(c, Structure):
+            raise TypeError(f"candidates must be Structures (or their short forms), got {type(c).__name__}")
+    if len({c.name for c in candidates}) != len(candidates):
+        raise ValueError(f"candidates must differ, got {[c.name for c in candidates]}")
+    if not hasattr(log, "t") and not hasattr(log, "events"):
+        raise TypeError(f"log must be a Log or Events, got {type(log).__name__}")
+    return candidates
+
+
+def _block_means(loss: np.ndarray, blocks: int) -> np.ndarray:
+    return np.array([part.mean() for part in np.array_split(loss, blocks)])
+
+
+def choose_structure(log, candidates=None, *, estimator="kalman", sensor=None, action=None,
+                     holdout: float = HOLDOUT, criterion: str = "free", threshold: float = THRESHOLD,
+                     margin: float = MARGIN, fit_options=None, **options):
+    """Choose the plant's structure from a log, and return the chosen structure fitted on the whole log.
+
+    Parameters
+    ----------
+    log : Log or Events
+        The whole log (no state column is read).
+    candidates : sequence of Structure or str, optional
+        Simplest first (the rule prefers earlier ones); short forms as :func:`parse_structure`
+        reads them. Default :func:`default_candidates`: command only, drift:poly:1.
+    estimator : {"kalman", "classic"} or estimator
+        ``"kalman"``: ``KalmanASAMI(sensor, action, drift=..., **options)``; ``"classic"``:
+        ``ClassicASAMI(...)`` alike; an unfitted estimator: cloned with each candidate's
+        ``drift`` (its own bases and settings kept; ``sensor``, ``action`` and ``options`` unused).
+    sensor, action : Basis, optional
+        Default ``Polynomial(3)`` and ``Polynomial(4)`` (the CLI's defaults).
+    holdout : float
+        Fraction of the log, at its end in time, held out for scoring (0 < holdout < 1).
+    criterion : {"free", "k", "likelihood"}
+        What is scored on the held-out part (see the module docstring).
+    threshold : float
+        z: a candidate is worse than the best beyond the statistics when its mean block loss is
+        above the best's by more than ``threshold`` standard errors of the paired block differences.
+    margin : float
+        ... and by more than this fraction of the best's RMSE (``"free"``, ``"k"``), or this many
+        nats a reading (``"likelihood"``).
+    fit_options : dict, optional
+        Passed to every ``fit`` (``screening=``, ``progress=``; progress is given to the refit only).
+    **options
+        Further constructor arguments of the estimator (``units=``, noise settings).
+
+    Returns
+    -------
+    estimator
+        The chosen structure's estimator fitted on the whole log, with ``plant_`` (the
+        :class:`Structure`), ``structure_scores_`` (a dict: name -> :class:`CandidateScore`) and
+        ``structure_choice_`` (the :class:`StructureChoice`; print it for the report).
+
+    Raises
+    ------
+    ValueError
+        For a bad argument (named), a log too short to hold out ``holdout`` of it, or when no
+        candidate gives finite predictions of the held-out readings.
+    TypeError
+        For an estimator, candidates or log of the wrong kind.
+    """
+    from .validation import split_log
+
+    started = time.perf_counter()
+    candidates = _check(log, candidates, estimator, holdout, criterion, threshold, margin)
+    sensor = Polynomial(3) if sensor is None else sensor
+    action = Polynomial(4) if action is None else action
+    fit_options = dict(fit_options or {})
+    progress = fit_options.pop("progress", None)
+    train, test = split_log(log, holdout)
+    n_train = int(np.count_nonzero(np.isfinite(np.asarray(train.observation, dtype=float))))
+    n_test = int(np.count_nonzero(np.isfinite(np.asarray(test.observation, dtype=float))))
+    rows = []
+    for structure in candidates:
+        t0 = time.perf_counter()
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                fitted = _build(estimator, structure, sensor, action, options).fit(train, **fit_options)
+                with np.errstate(all="ignore"):
+                    loss, err, n_bad = _losses(fitted, train, test, criterion)
+            message = "" if n_bad == 0 else f"{n_bad} held-out predictions not finite: the learned plant runs away"
+        except (ValueError, RuntimeError, FloatingPointError, np.linalg.LinAlgError, OverflowError) as exc:
+            loss, err, message = None, None, f"{type(exc).__name__}: {exc}"
+        rows.append((structure, loss, err, message, time.perf_counter() - t0))
+    # the readings every finite candidate predicts
+    finite = [r for r in rows if r[1] is not None and not r[3]]
+    mask = None
+    for _, loss, err, _, _ in finite:
+        ok = np.isfinite(loss) & np.isfinite(err)
+        mask = ok if mask is None else mask & ok
+    n_scored = 0 if mask is None else int(mask.sum())
+    if not finite or n_scored < 2 * BLOCKS:
+        reasons = "; ".join(f"{s.name}: {m or 'no readings predicted'}" for s, _, _, m, _ in rows)
+        raise ValueError(f"log: no candidate structure predicts the held-out readings ({reasons})")
+    blocks = {s.name: _block_means(loss[mask], BLOCKS) for s, loss, _, m, _ in finite}
+    means = {name: float(b.mean()) for name, b in blocks.items()}
+    rmses = {s.name: float(np.sqrt(np.mean(err[mask] ** 2))) for s, _, err, _, _ in finite}
+    best = min((s for s, *_ in finite), key=lambda s: means[s.name])
+
+    def z_of(name: str) -> float:
+        diff = blocks[name] - blocks[best.name]
+        if name == best.name:
+            return 0.0
+        se = float(np.std(diff, ddof=1)) / math.sqrt(diff.size)
+        gap = float(diff.mean())
+        return math.inf if se == 0 and gap > 0 else (0.0 if se == 0 else gap / se)
+
+    def close_enough(name: str) -> bool:
+        if z_of(name) <= threshold:
+            return True
+        if criterion == "likelihood":
+            return means[name] - means[best.name] <= margin
+        return rmses[best.name] >= (1.0 - margin) * rmses[name]
+
+    chosen = next(s for s, *_ in finite if close_enough(s.name))
+    scores = []
+    for structure, loss, err, message, seconds in rows:
+        if loss is None or message:
+            scores.append(CandidateScore(structure, math.inf, math.nan, math.nan, 0, seconds, message or "failed"))
+        else:
+            scores.append(CandidateScore(structure, means[structure.name], rmses[structure.name],
+                                         z_of(structure.name), n_scored, seconds))
+    fitted = _build(estimator, chosen, sensor, action, options)
+    fitted.fit(log, progress=progress, **fit_options)
+    choice = StructureChoice(
+        chosen=chosen, best=best, scores=tuple(scores), criterion=criterion, holdout=float(holdout),
+        threshold=float(threshold), margin=float(margin), n_train=n_train, n_test=n_test,
+        seconds=time.perf_counter() - started,
+    )
+    fitted.plant_ = chosen
+    fitted.structure_scores_ = {s.structure.name: s for s in scores}
+    fitted.structure_choice_ = choice
+    return fitted
