@@ -252,7 +252,7 @@ class StructureChoice:
     Examples
     --------
     >>> from asami_prob.sims import Temperature
-    >>> log = Temperature().simulate(900.0, seed=6001)
+    >>> log = Temperature(lag=0.0).simulate(1800.0, seed=6101)     # no drift, no lag
     >>> fitted = choose_structure(log, candidates=[Structure(), Structure(drift=Polynomial(1))])
     >>> fitted.plant_.name
     'command'
