@@ -48,6 +48,7 @@ _EXPORTS = {
     "ScalarFusedASAMI": ".estimators",
     "History": ".estimators",
     "clone": ".estimators",
+    "choose_structure": ".structure",
     # domains
     "Aibo": ".sims",
     "Temperature": ".sims",
