@@ -84,6 +84,7 @@ nav:
       - Speed: guide/speed.md
       - Notebooks: guide/notebooks.md
       - Is my model any good? (validation): validation.md
+      - What kind of machine is this? (structure): structure.md
       - Random machines: random_machines.md
   - Design:
       - Architecture: architecture.md

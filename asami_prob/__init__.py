@@ -122,4 +122,5 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names come from
     from .screening import FitReport, FitWarning, Screening
     from .prediction import predict
     from .sims import Aibo, BackAndForth, RandomMachine, Tank, Temperature, Throttle, get_domain
+    from .structure import choose_structure
     from .validation import validate
