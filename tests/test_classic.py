@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from asami_prob import Log
-from asami_prob.estimators import ClassicASAMI, Estimator, starting_action_model, state_from_action
+from asami_prob.estimators import ClassicASAMI, Estimator, state_from_action
 from asami_prob.models import Polynomial
 from asami_prob.sims import Aibo
 
@@ -20,14 +20,31 @@ def weighted_fit(rows, targets, gamma):
     return coef
 
 
-def reference_algorithm_1(log, sensor, action, a0, gamma, lam, t_start):
-    """Algorithm 1 written out plainly: every regression re-solved from all stored points.
+#: The paper's three preset action models (Table 1), written here, not taken from the library.
+A0_MODELS = {"identity": lambda c: c, "sign": lambda c: float(np.sign(c)), "constant": lambda c: 1.0}
 
-    Returns W_a before the pull, W_s, and the final coefficient vectors.
+
+def legendre(domain, degree):
+    """The features of ``Polynomial(degree)`` on ``domain``, from numpy: P_1 .. P_degree of the input scaled to [-1, 1]."""
+    low, high = domain
+
+    def features(x):
+        z = (2.0 * np.asarray(x, dtype=float) - (low + high)) / (high - low)
+        return np.polynomial.legendre.legvander(z, degree)[:, 1:]
+
+    return features
+
+
+def reference_algorithm_1(log, sensor, action, a0, gamma, lam, t_start):
+    """Algorithm 1 written out plainly: every regression re-solved from all stored points (numpy lstsq).
+
+    ``sensor``, ``action``: feature functions of an array (:func:`legendre`). Returns W_a
+    before the pull, W_s, and the final coefficient vectors.
     """
-    a0 = starting_action_model(a0)
+    a0 = A0_MODELS[a0]
+    n_action = action(np.zeros(1)).shape[1]
     s_rows, s_targets, a_rows, a_targets = [], [], [], []
-    w_a, t_prev, command, integrals = 0.0, None, None, np.zeros(action.n_features + 1)
+    w_a, t_prev, command, integrals = 0.0, None, None, np.zeros(n_action + 1)
     out_wa, out_ws = [], []
     t0 = log.t[0]
 
@@ -35,12 +52,12 @@ def reference_algorithm_1(log, sensor, action, a0, gamma, lam, t_start):
         if not a_rows:
             return a0(c)
         coef = weighted_fit(a_rows, a_targets, gamma)
-        return coef[1] + action.features(np.array([c]))[0] @ coef[2:]
+        return coef[1] + action(np.array([c]))[0] @ coef[2:]
 
     for t, c, obs in zip(log.t, log.command, log.observation):
         if t_prev is not None and command is not None:
             dt = t - t_prev
-            integrals = integrals + dt * np.r_[1.0, action.features(np.array([command]))[0]]
+            integrals = integrals + dt * np.r_[1.0, action(np.array([command]))[0]]
             switch = t0 + 2 * t_start
             w_a += a0(command) * max(0.0, min(t, switch) - t_prev)
             w_a += learned_velocity(command) * max(0.0, t - max(t_prev, switch))
@@ -50,7 +67,7 @@ def reference_algorithm_1(log, sensor, action, a0, gamma, lam, t_start):
         if math.isnan(obs):
             continue
         out_wa.append(w_a)
-        phi = sensor.features(np.array([obs]))[0]
+        phi = sensor(np.array([obs]))[0]
         w_s = math.nan
         if t - t0 > t_start:
             coef = weighted_fit(s_rows, s_targets, gamma)
@@ -69,12 +86,17 @@ def log():
     return Aibo().simulate(60.0, seed=101)
 
 
+@pytest.mark.parametrize("engine", ["python", "compiled"])
 @pytest.mark.parametrize("a0", ["identity", "sign", "constant"])
-def test_matches_a_plain_reimplementation_of_algorithm_1(log, a0):
-    sensor = Polynomial(3, domain=(float(np.nanmin(log.observation)), float(np.nanmax(log.observation))))
-    action = Polynomial(4, domain=(float(np.nanmin(log.command)), float(np.nanmax(log.command))))
-    est = ClassicASAMI(sensor, action, a0=a0, gamma=0.99, lam=1 / 30, t_start=T_START).fit(log)
-    ref_wa, ref_ws, ref_s, ref_a = reference_algorithm_1(log, sensor, action, a0, 0.99, 1 / 30, T_START)
+def test_matches_a_plain_reimplementation_of_algorithm_1(log, a0, engine):
+    """Both engines against the reference above (tolerances: the reference re-solves by lstsq at every step)."""
+    o_domain = (float(np.nanmin(log.observation)), float(np.nanmax(log.observation)))
+    c_domain = (float(np.nanmin(log.command)), float(np.nanmax(log.command)))
+    sensor, action = Polynomial(3, domain=o_domain), Polynomial(4, domain=c_domain)
+    est = ClassicASAMI(sensor, action, a0=a0, gamma=0.99, lam=1 / 30, t_start=T_START, engine=engine).fit(log)
+    assert est._kernel == (engine == "compiled")
+    ref_wa, ref_ws, ref_s, ref_a = reference_algorithm_1(log, legendre(o_domain, 3), legendre(c_domain, 4), a0, 0.99,
+                                                         1 / 30, T_START)
     h = est.history
     scale = np.max(np.abs(ref_wa))
     np.testing.assert_allclose(h.state_from_action, ref_wa, rtol=0, atol=1e-7 * scale)

@@ -6,6 +6,8 @@ import warnings
 import numpy as np
 import pytest
 
+from asami_prob import Log
+
 from asami_prob.estimators import ClassicASAMI, KalmanASAMI
 from asami_prob.estimators import divergence as dv
 from asami_prob.estimators.divergence import DivergenceDetector, DivergenceWarning, RunningVariance
@@ -137,9 +139,9 @@ def test_the_reading_gate_refuses_an_early_outlier_before_any_model_exists():
 
 def test_robust_classic_never_refuses_two_readings_in_a_row(log):
     """The run limit is the estimator's, over both gates: before it was, each gate kept its own and
-    they could refuse alternately (871 refused pairs over 60 fault-suite logs)."""
-    from asami_prob.estimators.divergence import MAX_RUN
-
+    they could refuse alternately (871 refused pairs over 60 fault-suite logs). The limit is one
+    (the documented setting, ``divergence.MAX_RUN``, chosen on tuning seeds): the literal here, so
+    that a change of the constant fails this test."""
     faulty = gross_outliers(log, 6, fraction=0.05)
     refused = ClassicASAMI(Polynomial(3), Polynomial(4), robust=True).fit(faulty).history.rejected
     assert refused.any()
@@ -147,4 +149,21 @@ def test_robust_classic_never_refuses_two_readings_in_a_row(log):
     for r in refused:
         run = run + 1 if r else 0
         longest = max(longest, run)
-    assert longest <= MAX_RUN
+    assert longest == 1
+
+
+def _burst(log, start: int, length: int, offset: float):
+    """``length`` consecutive readings from the ``start``-th moved by ``offset``: a burst of gross outliers."""
+    readings = log.observation.copy()
+    rows = np.flatnonzero(~np.isnan(readings))[start : start + length]
+    readings[rows] += offset
+    return Log(t=log.t, command=log.command, observation=readings), rows
+
+
+@pytest.mark.parametrize("start", [600, 1200, 2000])
+def test_robust_classic_takes_the_second_of_two_outliers_in_a_row(start):
+    """Two outliers in a row (15 mm off, 30, 60 or 100 s in): the first refused, the second taken,
+    whatever it is, as the limit of one refusal in a row says."""
+    dirty, _ = _burst(Aibo().simulate(150.0, 7), start, 2, 15.0)
+    refused = ClassicASAMI(Polynomial(3), Polynomial(4), robust=True).fit(dirty).history.rejected
+    assert refused[start] and not refused[start + 1]

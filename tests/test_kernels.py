@@ -1,17 +1,19 @@
-"""The compiled kernels against the readable estimators they mirror, on many logs.
+"""The engines: one source of steps run compiled and uncompiled, and the extended object path.
 
-Tolerances, measured and stated (the kernels do the same arithmetic in other summation
-orders, so they differ by rounding, which the run then carries):
-
-* the Kalman filter without A0 contracts rounding away: over the cases below its models agree
-  to 5e-13..2e-11 of their scale on the Aibo and the throttle and up to 6.5e-8 on the
-  temperature block (seeds 11-13, measured); held to ``KALMAN_RTOL`` = 1e-6;
-* classic ASAMI feeds W_a back into both regressions, which amplifies rounding: 2e-16..7e-10
+* The readable engine (``engine="python"``) runs the very functions the compiled engine runs
+  (:mod:`asami_prob.estimators.kernels.jit`), uncompiled: the same operations in the same
+  order, so the two agree to the bit (tested over every configuration and domain below).
+* The extended object path (drift, shape constraints, degree selection, robust classic ASAMI,
+  subclasses that change a step) is a second implementation of the same algorithms; forced on
+  a configuration the steps cover (a subclass that re-declares a step unchanged), it agrees
+  with them to rounding, which the run then carries. Measured tolerances (seeds 11-12):
+  the Kalman filter contracts rounding away: 5e-13..2e-11 of a model's scale on the Aibo and
+  the throttle, up to 6.5e-8 on the temperature block; held to ``KALMAN_RTOL`` = 1e-6.
+  Classic ASAMI feeds W_a back into both regressions, which amplifies rounding: 2e-16..7e-10
   on the Aibo and the throttle, up to 3.1e-5 on the temperature block, where the paper's
-  per-observation settings at 1 Hz learn poorly and most of those runs fail (seeds 11-13,
-  measured); held to ``CLASSIC_RTOL`` = 1e-4. (The scale is a model's range plus its largest
-  magnitude over its domain.)
-* the kernel against itself (fit, streaming, ``fit_many``): identical, to the bit.
+  per-observation settings at 1 Hz learn poorly; held to ``CLASSIC_RTOL`` = 1e-4. (The scale
+  is a model's range plus its largest magnitude over its domain.)
+* The compiled engine against itself (fit, streaming, ``fit_many``): identical, to the bit.
 """
 
 from __future__ import annotations
@@ -30,6 +32,22 @@ KALMAN_RTOL = 1e-6
 CLASSIC_RTOL = 1e-4
 
 DOMAINS = {"aibo": (Aibo, 60.0), "temperature": (Temperature, 900.0), "throttle": (Throttle, 60.0)}
+
+class ObjectClassic(ClassicASAMI):
+    """Classic ASAMI forced onto the extended object path (a step re-declared, unchanged)."""
+
+    def _combine(self, w_a, w_s, lam):
+        return super()._combine(w_a, w_s, lam)
+
+
+class ObjectKalman(KalmanASAMI):
+    """The Kalman estimator forced onto the extended object path."""
+
+    def _predict(self, t):
+        return super()._predict(t)
+
+
+OBJECT_PATH = {ClassicASAMI: ObjectClassic, KalmanASAMI: ObjectKalman}
 
 CONFIGS = {
     "classic": (lambda e: ClassicASAMI(Polynomial(3), Polynomial(4), engine=e), CLASSIC_RTOL),
@@ -69,27 +87,48 @@ def _assert_models_close(a, b, rtol):
         np.testing.assert_allclose(g(v), f(v), rtol=0, atol=rtol * scale)
 
 
+def _objects(est):
+    """The same configuration on the extended object path."""
+    return OBJECT_PATH[type(est)](**est.get_params())
+
+
 @pytest.mark.parametrize("config", list(CONFIGS))
 @pytest.mark.parametrize("domain", list(DOMAINS))
 @pytest.mark.parametrize("seed", [11, 12])
-def test_kernel_agrees_with_the_readable_code(config, domain, seed):
-    make, rtol = CONFIGS[config]
+def test_the_two_engines_are_one_computation(config, domain, seed):
+    make, _ = CONFIGS[config]
     log = _log(domain, seed)
     readable, compiled = make("python").fit(log), make("compiled").fit(log)
     assert not readable._kernel and compiled._kernel
-    _assert_models_close(readable, compiled, rtol)
-    assert len(readable.history) == len(compiled.history)
-    for column in readable.history.columns:
-        a, b = getattr(readable.history, column), getattr(compiled.history, column)
+    for name in ("sensor_model", "action_model"):
+        a, b = getattr(readable, name), getattr(compiled, name)
+        assert a.intercept == b.intercept and a.coefficients.tobytes() == b.coefficients.tobytes(), name
+    assert readable.history.buffer.tobytes() == compiled.history.buffer.tobytes()
+    assert [s.t for s in readable.history.snapshots] == [s.t for s in compiled.history.snapshots]
+
+
+@pytest.mark.parametrize("config", list(CONFIGS))
+@pytest.mark.parametrize("domain", list(DOMAINS))
+@pytest.mark.parametrize("seed", [11])
+def test_the_object_path_agrees_with_the_steps(config, domain, seed):
+    make, rtol = CONFIGS[config]
+    log = _log(domain, seed)
+    steps = make("compiled").fit(log)
+    objects = _objects(make("auto")).fit(log)
+    assert objects._steps is None
+    _assert_models_close(steps, objects, rtol)
+    assert len(steps.history) == len(objects.history)
+    for column in steps.history.columns:
+        a, b = getattr(objects.history, column), getattr(steps.history, column)
         if a.dtype == bool:
             assert np.mean(a != b) <= 0.001, column  # a decision at its threshold may flip, rarely
         else:
-            scale = np.nanmax(np.abs(readable.history.state)) + 1.0
+            scale = np.nanmax(np.abs(objects.history.state)) + 1.0
             np.testing.assert_allclose(b, a, rtol=0, atol=1e3 * rtol * scale, equal_nan=True, err_msg=column)
-    times = [s.t for s in readable.history.snapshots]
-    assert times == [s.t for s in compiled.history.snapshots]
-    last_a, last_b = readable.history.snapshots[-1], compiled.history.snapshots[-1]
-    x, _ = _points(readable)
+    times = [s.t for s in objects.history.snapshots]
+    assert times == [s.t for s in steps.history.snapshots]
+    last_a, last_b = objects.history.snapshots[-1], steps.history.snapshots[-1]
+    x, _ = _points(objects)
     scale = np.ptp(last_a.sensor_model(x)) + np.max(np.abs(last_a.sensor_model(x)))
     np.testing.assert_allclose(last_b.sensor_model(x), last_a.sensor_model(x), rtol=0, atol=rtol * scale)
 
@@ -130,12 +169,12 @@ def test_fit_many_gives_one_fitted_clone_per_log_in_order():
     assert done == [0.5, 1.0]
 
 
-def test_the_readable_code_runs_where_the_kernel_does_not_cover_the_configuration():
+def test_the_object_path_runs_where_the_steps_do_not_cover_the_configuration():
     log = _log("aibo", 41)
     auto = KalmanASAMI(AutoPolynomial(max_degree=5), Polynomial(4)).fit(log)
-    assert not auto._kernel
+    assert not auto._kernel and auto._steps is None
     drift = ClassicASAMI(Polynomial(3), Polynomial(4), drift=Polynomial(1)).fit(log)
-    assert not drift._kernel
+    assert not drift._kernel and drift._steps is None
     with pytest.raises(ValueError, match="engine='compiled' does not cover degree selection"):
         KalmanASAMI(AutoPolynomial(max_degree=5), Polynomial(4), engine="compiled").fit(log)
     with pytest.raises(ValueError, match="does not cover a drift basis"):
@@ -148,8 +187,7 @@ def test_the_readable_code_runs_where_the_kernel_does_not_cover_the_configuratio
 def test_streaming_errors_are_those_of_the_readable_code(config):
     make, _ = CONFIGS[config]
     messages = []
-    for engine in ("python", "compiled"):
-        est = make(engine)
+    for est in (make("python"), make("compiled"), _objects(make("auto"))):
         est.reset((10.0, 60.0), (-300.0, 300.0))
         est.on_command(0.0, 100.0)
         est.on_observation(0.05, 30.0)
@@ -161,7 +199,7 @@ def test_streaming_errors_are_those_of_the_readable_code(config):
             caught.append(str(error.value))
         messages.append(caught)
         assert len(est.history) == 1  # a refused event records nothing
-    assert messages[0] == messages[1]
+    assert messages[0] == messages[1] == messages[2]
 
 
 @pytest.mark.parametrize("estimator", [ClassicASAMI, KalmanASAMI])
@@ -173,9 +211,9 @@ def test_a_fit_that_breaks_in_the_kernel_raises_the_readable_error_naming_the_ev
     sensor, action = Polynomial(3, domain=(10.0, 60.0)), Polynomial(4, domain=(-300.0, 300.0))
     extra = {"references": (20.0, 40.0)} if estimator is KalmanASAMI else {}
     errors = []
-    for engine in ("python", "compiled"):
+    for est in (estimator(sensor, action, engine="python", **extra), estimator(sensor, action, **extra)):
         with pytest.raises(ValueError, match=r"^event \d+ at t = ") as error:
-            estimator(sensor, action, engine=engine, **extra).fit(bad, screening=False)
+            est.fit(bad, screening=False)
         errors.append(str(error.value))
     assert errors[0] == errors[1]
 

@@ -166,9 +166,9 @@ def test_robust_reading_noise_resists_outliers():
 def test_the_robust_gate_never_locks_the_filter_out(engine):
     """A filter whose prediction drifts away from the readings would have its gate refuse every
     reading from then on: on the temperature block (tuning seed 5001) it refused 570 of 1800 in one
-    run and the fit failed. The gate refuses at most MAX_REJECTIONS readings in a row; the run
-    then takes the next whatever its innovation, and the fit succeeds."""
-    from asami_prob.estimators.noise import MAX_REJECTIONS
+    run and the fit failed. The gate refuses at most one reading in a row; the run
+    then takes the next whatever its innovation, and the fit succeeds. The limit is one reading
+    (``noise.MAX_REJECTIONS``, chosen on tuning seeds): the literal here, so that a change fails."""
     from asami_prob.evaluation import evaluate
     from asami_prob.sims import Temperature
 
@@ -180,5 +180,22 @@ def test_the_robust_gate_never_locks_the_filter_out(engine):
     for r in rejected:
         run = run + 1 if r else 0
         longest = max(longest, run)
-    assert 0 < longest <= MAX_REJECTIONS
+    assert longest == 1
     assert evaluate(est.sensor_model, est.action_model, domain.ground_truth()).success
+
+
+@pytest.mark.parametrize("engine", ["python", "compiled"])
+def test_the_robust_gate_takes_every_other_reading_of_a_burst(engine):
+    """Four outliers in a row (5 mm off) on the Aibo, 100 s in (the reading measurement running):
+    refused, taken, refused: the gate never refuses two readings in a row."""
+    from asami_prob import Log
+    from asami_prob.sims import Aibo
+
+    log = Aibo().simulate(150.0, 7)
+    readings = log.observation.copy()
+    rows = np.flatnonzero(~np.isnan(readings))[2000:2004]
+    readings[rows] += 5.0
+    dirty = Log(t=log.t, command=log.command, observation=readings)
+    est = KalmanASAMI(Polynomial(3), Polynomial(4), robust=True, engine=engine).fit(dirty)
+    pattern = est.history.rejected[2000:2004]
+    assert pattern[0] and not pattern[1] and pattern[2]

@@ -20,8 +20,8 @@ import numpy as np
 from ..log import Events, Log
 from ..screening import FitWarning, screen_for_fit
 from ..models.bases import Basis, check_domain
-from .kernels import snapshot_rows
-from .kernels.linear import CLOCK_T, CLOCK_T0
+from .kernels import raise_status, snapshot_rows
+from .kernels.linear import CLOCK_T, CLOCK_T0, DUE, ERR_VALUE, OK
 from .units import action_in_units, check_units, drift_in_units, sensor_in_units, unit_map
 
 __all__ = ["Estimator", "StreamingEstimator", "History", "Snapshot", "data_domains", "clone", "replay", "as_events"]
@@ -147,14 +147,47 @@ class History:
         self._n = n + 1
         return n
 
-    def _rows(self, n: int) -> np.ndarray:
-        """Room for ``n`` more rows, returned as a view of the buffer (for a compiled replay)."""
+    def rows(self, n: int) -> np.ndarray:
+        """Room for ``n`` more rows: the whole buffer (a kernel's replay writes from row ``len(self)``).
+
+        Without ``keep``, the empty buffer (no row is written).
+        """
+        if not self.keep:
+            return self._buffer
         need = self._n + n
         if need > self._buffer.shape[0]:
             grown = np.empty((need, self._buffer.shape[1]))
             grown[: self._n] = self._buffer[: self._n]
             self._buffer = grown
         return self._buffer
+
+    def extend(self, n: int) -> None:
+        """Count ``n`` rows a kernel wrote after the last (nothing without ``keep``)."""
+        if self.keep:
+            self._n += n
+
+    def record_step(self, step, st, t: float, value: float) -> int:
+        """Run ``step(st, buffer, row, t, value)``, which writes this observation's row; its status.
+
+        A status other than OK or DUE (the event was refused) leaves no row.
+        """
+        n = self.reserve()
+        status = step(st, self._buffer, n, t, value)
+        if status != OK and status != DUE and n >= 0:
+            self._n = n
+        return status
+
+    def fill_last(self, **values) -> None:
+        """Set columns of the last row recorded, by name (nothing when not kept)."""
+        if self.keep and self._n:
+            row = self._buffer[self._n - 1]
+            for name, value in values.items():
+                row[self.columns.index(name)] = value
+
+    @property
+    def buffer(self) -> np.ndarray:
+        """The rows recorded (a view: one row per observation, one column per name)."""
+        return self._buffer[: self._n]
 
     def __len__(self) -> int:
         return self._n
@@ -448,46 +481,51 @@ class StreamingEstimator:
         """Feed the events of ``fit`` (estimators with a compiled kernel replace this)."""
         replay(self, events, progress)
 
-    def _sync_clock(self, st) -> None:
+    def _clock_from(self, st) -> None:
         """The event clock from a kernel's state vector (its first two slots, ``kernels.linear.clock``)."""
         started = not math.isnan(st[CLOCK_T])
         self._t0, self._t = (float(st[CLOCK_T0]), float(st[CLOCK_T])) if started else (None, None)
 
-    def _compiled_replay(self, events: Events, progress, chunk, snapshot_width: int) -> bool:
-        """The driver of a kernel's whole-log replay, shared by the estimators that have one.
+    def _replay_steps(self, events: Events, progress, chunk, snapshot_width: int) -> None:
+        """The driver of a whole-log replay on an estimator's steps (either engine).
 
-        ``chunk(part, rows, snapshots) -> (status, n_snapshots)`` replays the events ``part`` (a
-        slice) into the history rows and snapshot rows given. The log goes in about a hundred
-        chunks when ``progress`` is given, in one otherwise. On a kernel status other than 0 the
-        run starts again on the readable code (``engine="python"``), which raises the error naming
-        the event; returns False then (it does not return when it raises).
+        ``chunk(part, rows, snapshots) -> (status, event, n_snapshots)`` replays the events
+        ``part`` (a slice) into the history rows and snapshot rows given. The log goes in about
+        a hundred chunks when ``progress`` is given, in one otherwise. A status other than OK
+        raises the error the streaming call would, naming the event (as :func:`replay`).
         """
         history = self.history_
         observed = ~np.isnan(events.observation)
         n_obs = int(np.count_nonzero(observed))
-        buffer = history._rows(n_obs) if history.keep else history._buffer
+        buffer = history.rows(n_obs)
         snapshots = np.empty((snapshot_rows(events.t, self.snapshot_interval, n_obs) if history.keep else 0,
                               snapshot_width))
         n = events.t.size
         step = max(1, n // 100) if progress is not None else max(1, n)
         for start in range(0, n, step):
             part = slice(start, min(n, start + step))
-            status, n_snap = chunk(part, buffer[history._n :], snapshots)
-            if status:  # replay the readable way, which raises the error naming the event
-                self.engine, engine = "python", self.engine
-                try:
-                    self.reset(*self._kernel_domains())
-                    replay(self, events, progress)
-                finally:
-                    self.engine = engine
-                return False
-            if history.keep:
-                history._n += int(np.count_nonzero(observed[part]))
+            status, event, n_snap = chunk(part, buffer[len(history):], snapshots)
+            done = part.stop if status == OK else start + int(event)
+            history.extend(int(np.count_nonzero(observed[start:done])))
             self._collect_snapshots(snapshots[:n_snap])
             snapshots = snapshots[n_snap:]
+            if status != OK:
+                self._raise_at(events, start + int(event), status)
             if progress is not None:
                 progress(part.stop / n)
-        return True
+
+    def _raise_at(self, events: Events, i: int, status: int) -> None:
+        """The error of a replay that stopped at event ``i`` with ``status`` (the message of :func:`replay`)."""
+        t, command, observation = float(events.t[i]), float(events.command[i]), float(events.observation[i])
+        bad_command = not (math.isnan(command) or math.isfinite(command))
+        what, value = ("command", command) if bad_command else ("observation", observation)
+        previous = float(self._st[CLOCK_T])  # the kernels' clock does not move on a refused event
+        try:
+            raise_status(status, t, value, what, previous)
+        except (ValueError, ArithmeticError) as exc:
+            named = ", ".join(f"{name} {v!r}" for name, v in (("command", command), ("observation", observation))
+                              if not math.isnan(v))
+            raise ValueError(f"event {i} at t = {t!r} s ({named}): {exc}") from exc
 
     def fit_many(self, logs, progress=None) -> list:
         """One fitted clone of this estimator per log, each the same as ``clone(self).fit(log)``.

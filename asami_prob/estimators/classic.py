@@ -35,10 +35,12 @@ from ..models.regressions import DirectRegression, IntegratedRegression, LinearM
 from .base import ExtendedHistory, Snapshot, StreamingEstimator, finite, resolve_bases
 from . import divergence
 from .divergence import DisagreementGate, DisagreementWatch, DivergenceWarning, ReadingGate, check_divergence
-from .kernels import Arrays, check_engine, raise_status
-from .kernels import classic as _kernel
+from .kernels import choose_engine, raise_status, steps_for
+from .kernels import classic as _steps
+from .kernels.jit import plain, view
+from .kernels.linear import DUE, OK, pack_basis, supports_basis
 from .kernels.linear import RCOND as _RCOND
-from .kernels.linear import pack_basis, supports_basis
+from .checks import number
 from .units import check_units
 
 __all__ = ["ClassicASAMI", "starting_action_model", "PAPER_GAMMA", "PAPER_LAM"]
@@ -79,8 +81,9 @@ def starting_action_model(a0) -> Callable[[float], float]:
 #: Robust classic ASAMI's model-free reading gate (:class:`~asami_prob.estimators.divergence.ReadingGate`).
 _READING_GATE = True
 
-#: The steps the kernel replaces: a subclass that overrides one runs on the readable code.
-_KERNEL_STEPS = ("on_command", "on_observation", "_combine", "_pull", "_discount", "_grow", "_velocity", "_advance")
+#: The object path's steps: a subclass that overrides one runs on the object path.
+_OBJECT_STEPS = ("on_command", "on_observation", "_observation_objects", "_command_objects", "_combine", "_pull",
+                 "_discount", "_grow", "_velocity", "_advance")
 
 
 class ClassicASAMI(StreamingEstimator):
@@ -246,22 +249,175 @@ class ClassicASAMI(StreamingEstimator):
             Domains for the sensor and action bases, where they have none.
         """
         check_units(self.units)
+        number("gamma", self.gamma, "lie in (0, 1]", lambda g: 0.0 < g <= 1.0)
+        number("lam", self.lam, "lie in [0, 1]", lambda v: 0.0 <= v <= 1.0)
+        number("t_start", self.t_start, "be a nonnegative number of seconds", lambda v: math.isfinite(v) and v >= 0)
+        number("snapshot_interval", self.snapshot_interval, "be positive", lambda v: v > 0)
+        number("half_life", self.half_life, "be a positive number of seconds", lambda v: math.isfinite(v) and v > 0,
+               none=True)
+        number("pull_rate", self.pull_rate, "be a nonnegative rate per second", lambda v: math.isfinite(v) and v >= 0,
+               none=True)
         if self.half_life is not None and self.gamma != PAPER_GAMMA:
             raise ValueError(f"give gamma (per observation) or half_life (seconds), not both: gamma={self.gamma!r}")
         if self.pull_rate is not None and self.lam != PAPER_LAM:
             raise ValueError(f"give lam (per observation) or pull_rate (per second), not both: lam={self.lam!r}")
-        if self.half_life is not None and not (math.isfinite(self.half_life) and self.half_life > 0):
-            raise ValueError(f"half_life must be a positive number of seconds, got {self.half_life!r}")
-        if self.pull_rate is not None and not (math.isfinite(self.pull_rate) and self.pull_rate >= 0):
-            raise ValueError(f"pull_rate must be a nonnegative rate per second, got {self.pull_rate!r}")
-        if not (0.0 <= self.lam <= 1.0):
-            raise ValueError(f"lam must lie in [0, 1], got {self.lam}")
-        if not (math.isfinite(self.t_start) and self.t_start >= 0):
-            raise ValueError(f"t_start must be a nonnegative number of seconds, got {self.t_start}")
-        if not self.snapshot_interval > 0:
-            raise ValueError(f"snapshot_interval must be positive, got {self.snapshot_interval}")
         self._a0 = starting_action_model(self.a0)
         sensor, action = resolve_bases(self.sensor, self.action, observation_domain, command_domain)
+        self._start_run()
+        engine = choose_engine(self.engine, self._steps_unsupported(sensor, action))
+        self._kernel = engine == "compiled"
+        if engine is None:
+            self._start_objects(sensor, action)
+            if self.divergence is not None or self.robust:  # the options' history columns and state
+                self._start_options()
+        else:
+            self._start_steps(sensor, action, engine)
+
+    def on_command(self, t: float, command: float) -> None:
+        """The robot issues ``command`` at time ``t``; it is held until the next one."""
+        if not self._started:
+            self.reset()
+        self._on_command(t, command)
+
+    def on_observation(self, t: float, observation: float) -> None:
+        """The robot reads ``observation`` at time ``t``: one pass of Algorithm 1's observation branch."""
+        if not self._started:
+            self.reset()
+        self._on_observation(t, observation)
+
+    # ---- the steps (both engines) ------------------------------------------
+    def _steps_unsupported(self, sensor, action) -> str | None:
+        """What of this configuration the steps do not cover, or None."""
+        overridden = [name for name in _OBJECT_STEPS if getattr(type(self), name) is not getattr(ClassicASAMI, name)]
+        if overridden:  # a subclass that changes a step of the algorithm (the scalar-fused ablation)
+            return f"{type(self).__name__}'s own {', '.join(overridden)}"
+        if self.drift is not None:
+            return "a drift basis"
+        for basis in (sensor, action):
+            if not supports_basis(basis):
+                return f"the basis {type(basis).__name__}"
+        for name in ("sensor_constraints", "action_constraints", "robust"):
+            if getattr(self, name, None):
+                return f"{name}={getattr(self, name)!r}"
+        return None
+
+    def _start_steps(self, sensor, action, engine: str) -> None:
+        self._bases = (sensor, action)
+        self._steps = steps_for(_steps, engine)
+        self._st = _steps.new_state(pack_basis(sensor), pack_basis(action), self.t_start, self.gamma, self.lam,
+                                    self.half_life, self.pull_rate, self.snapshot_interval, self.history_.keep)
+        self._on_command, self._on_observation = self._command_step, self._observation_step
+        if self.divergence is not None:  # the watch runs after each observation's step
+            check_divergence(self.divergence)
+            self.history_ = ExtendedHistory(self.history_columns, keep=self.history_.keep,
+                                            pending={"divergence": math.nan, "diverged": False})
+            self._watch = DisagreementWatch()
+            self._on_observation = self._observation_watched
+
+    def _observation_watched(self, t: float, observation: float) -> None:
+        """The observation's step, then the divergence watch (which may restart) and the snapshot."""
+        st = self._st
+        status = self.history_.record_step(self._steps.observation, st, float(t), float(observation))
+        if status != OK and status != DUE:
+            raise_status(status, t, observation, "observation", st[_steps.T])
+        self._watch_divergence(float(t), 0.0, float(st[_steps.W_A_BEFORE]), float(st[_steps.W_S]))
+        self.history_.fill_last(**self.history_.pending)
+        if status == DUE:
+            self._snapshot_step()
+
+    def _command_step(self, t: float, command: float) -> None:
+        command = float(command)
+        status = self._steps.command(self._st, float(t), command, self._a0(command) if math.isfinite(command) else 0.0)
+        if status:
+            raise_status(status, t, command, "command", self._st[_steps.T])
+
+    def _observation_step(self, t: float, observation: float) -> None:
+        status = self.history_.record_step(self._steps.observation, self._st, float(t), float(observation))
+        if status == DUE:
+            self._snapshot_step()
+        elif status:
+            raise_status(status, t, observation, "observation", self._st[_steps.T])
+
+    def _snapshot_step(self) -> None:
+        row = np.empty(self._snapshot_width())
+        self._steps.snapshot(self._st, row)
+        self._collect_snapshots(row[None])
+
+    def _snapshot_width(self) -> int:
+        sensor, action = self._bases
+        return 1 + (sensor.n_features + 1) + (action.n_features + 2)
+
+    def _replay(self, events, progress=None) -> None:
+        """``fit``'s replay: the whole log through the steps' replay (event by event on the object path or with
+        the divergence watch)."""
+        if self._steps is None or self.divergence is not None:
+            return super()._replay(events, progress)
+        commands = plain(events.command)
+        a0 = np.zeros(commands.size)
+        given = np.flatnonzero(np.isfinite(commands))
+        a0[given] = [self._a0(c) for c in commands[given].tolist()]  # A_0(C) of each command
+        t, observations = plain(events.t), plain(events.observation)
+        st, replay_steps = self._st, self._steps.replay
+
+        def chunk(part, rows, snapshots):
+            return replay_steps(st, t[part], commands[part], observations[part], a0[part], rows, snapshots)
+
+        self._replay_steps(events, progress, chunk, self._snapshot_width())
+
+    def _solution(self, which: int) -> np.ndarray | None:
+        """[alpha, beta] of the sensor (0) or action (1) regression from the steps' state, or None without data."""
+        basis = self._bases[which]
+        out = np.empty(basis.n_features + 1 + which)
+        return out if self._steps.solve(self._st, which, out) else None
+
+    def _undetermined(self, events) -> list[str]:
+        """A regression whose normal matrix is singular: its model is one of many that fit the data.
+
+        The test is the learner's own (smallest over largest eigenvalue of M^T D M below 1e-12,
+        where the solve falls back to the minimum-norm solution). Measured on the simulated
+        domains' trials: 1.4e-5 and more for cubic, degree-7 and 9-centre RBF sensor bases,
+        3.9e-4 and more for the quartic action; -7e-17 for ``Polynomial(50)`` on the Aibo's
+        integer readings (45 distinct values for 51 coefficients).
+        """
+        messages = []
+        readings = events.observation[~np.isnan(events.observation)]
+        for what, which, distinct in (("sensor", 0, np.unique(readings).size), ("action", 1, None)):
+            normal = self._normal_matrix(which)
+            if normal is None:
+                continue
+            eigenvalues = np.linalg.eigvalsh(normal)
+            if not (eigenvalues[0] > _RCOND * eigenvalues[-1]):
+                n = normal.shape[0] + 1
+                extra = f" ({distinct} distinct readings for {n} coefficients)" if distinct else ""
+                messages.append(
+                    f"the {what} model's {n} coefficients are not determined by the data"
+                    f"{extra}: smallest / largest eigenvalue of its normal matrix {eigenvalues[0] / eigenvalues[-1]:.1e};"
+                    f" use a basis with fewer functions"
+                )
+        return messages
+
+    def _normal_matrix(self, which: int):
+        """M^T D M of one regression (centred), or None before its first update."""
+        if self._steps is None:
+            learner = (self._sensor_regression, self._action_regression)[which].learner
+            return learner.normal_matrix() if learner.n_updates else None
+        st = self._st
+        if st[(_steps.S_COUNT, _steps.A_COUNT)[which]] == 0.0:
+            return None
+        return view(st, (_steps.S_COM, _steps.A_COM)[which])[:-1, :-1].copy()
+
+    def _collect_snapshots(self, rows) -> None:
+        sensor_basis, action_basis = self._bases
+        n_s1 = sensor_basis.n_features + 1
+        for row in rows:
+            sensor = None if math.isnan(row[1]) else LinearModel(sensor_basis, row[1], row[2 : 1 + n_s1])
+            a = row[1 + n_s1 + 1 :]
+            action = None if math.isnan(row[1 + n_s1]) else LinearModel(action_basis, a[0], a[1:])
+            self.history_.snapshots.append(Snapshot(float(row[0]), sensor, action))
+
+    # ---- the extended object path: drift, constraints, degree selection, robust, divergence ----
+    def _start_objects(self, sensor, action) -> None:
+        """The regressions as objects, for what the steps do not cover."""
         drift = self.drift
         if drift is not None and drift.domain is None:
             grid = np.linspace(*action.domain, 61)
@@ -271,53 +427,20 @@ class ClassicASAMI(StreamingEstimator):
             sensor, self.gamma, constraints=getattr(self, "sensor_constraints", None))
         self._action_regression = IntegratedRegression(  # A_t (+ D_t), Eq. 3
             action, self.gamma, drift=drift, constraints=getattr(self, "action_constraints", None))
+        self._bases = (self._sensor_regression.basis, self._action_regression.basis)
         self._last_update = {"sensor": None, "action": None, "observation": None}  # times, for the per-second forms
         self._a0_velocity = math.nan  # A_0(C)
         self._w_a = 0.0  # W_a <- 0
-        self._start_run()
-        if self.divergence is not None or self.robust:  # the options' history columns and state
-            self._start_options()
-        self._kernel = check_engine(self.engine, self._kernel_unsupported(sensor, action))
-        if self._kernel:
-            self._start_kernel(sensor, action)
+        self._steps = None
+        self._on_command, self._on_observation = self._command_objects, self._observation_objects
 
-    def on_command(self, t: float, command: float) -> None:
-        """The robot issues ``command`` at time ``t``; it is held until the next one."""
-        if not self._started:
-            self.reset()
-        if self._kernel:
-            k = self._k
-            status = _kernel.command(
-                k.par, k.st, k.a_basis, k.a_mean, k.a_com, k.a_sol, k.integrals, k.integrand, float(t),
-                float(command), self._a0(command) if math.isfinite(command) else 0.0,
-            )
-            if status:
-                raise_status(status, t, command, "command", k.st[_kernel.T])
-            return
+    def _command_objects(self, t: float, command: float) -> None:
         command = finite(command, "command")
         self._advance(t)
         self._action_regression.set_command(command, t=self._t - self._t0)
         self._a0_velocity = self._a0(command)
 
-    def on_observation(self, t: float, observation: float) -> None:
-        """The robot reads ``observation`` at time ``t``: one pass of Algorithm 1's observation branch."""
-        if not self._started:
-            self.reset()
-        if self._kernel:
-            k, history = self._k, self.history_
-            previous = k.st[_kernel.T]
-            row = history.reserve()  # before the buffer is passed: it may grow
-            status = _kernel.observation(
-                k.par, k.st, k.s_basis, k.s_mean, k.s_com, k.s_sol, k.a_mean, k.a_com, k.a_sol, k.integrals,
-                k.integrand, k.scratch, float(t), float(observation), history._buffer, row,
-            )
-            if status:
-                history._n -= history.keep
-                raise_status(status, t, observation, "observation", previous)
-            rel = t - k.st[_kernel.T0]
-            if rel >= self._next_snapshot:
-                self._snapshot(rel)
-            return
+    def _observation_objects(self, t: float, observation: float) -> None:
         observation = finite(observation, "observation")
         self._advance(t)
         rel = t - self._t0
@@ -368,129 +491,6 @@ class ClassicASAMI(StreamingEstimator):
     def _grow(self, dt: float) -> None:
         """Hook for subclasses: time ``dt`` passes under the held command (nothing here)."""
 
-    # ---- the compiled kernel -----------------------------------------------
-    def _kernel_unsupported(self, sensor, action) -> str | None:
-        """What of this configuration the kernel does not cover, or None."""
-        overridden = [name for name in _KERNEL_STEPS if getattr(type(self), name) is not getattr(ClassicASAMI, name)]
-        if overridden:  # a subclass that changes a step of the algorithm (the scalar-fused ablation)
-            return f"{type(self).__name__}'s own {', '.join(overridden)}"
-        if self.drift is not None:
-            return "a drift basis"
-        for basis in (sensor, action):
-            if not supports_basis(basis):
-                return f"the basis {type(basis).__name__}"
-        for name in ("sensor_constraints", "action_constraints", "divergence", "robust"):
-            if getattr(self, name, None):
-                return f"{name}={getattr(self, name)!r}"
-        return None
-
-    def _start_kernel(self, sensor, action) -> None:
-        """The kernel's arrays; the regressions' sums are shared with the readable objects."""
-        sensor_learner, action_learner = self._sensor_regression.learner, self._action_regression.learner
-        n_c = action.n_features + 1
-        par = np.full(_kernel.PARAM_SIZE, math.nan)
-        par[_kernel.T_START], par[_kernel.GAMMA], par[_kernel.LAM] = self.t_start, self.gamma, self.lam
-        par[_kernel.SNAPSHOT_INTERVAL] = self.snapshot_interval
-        if self.half_life is not None:
-            par[_kernel.HALF_LIFE] = self.half_life
-        if self.pull_rate is not None:
-            par[_kernel.PULL_RATE] = self.pull_rate
-        self._k = Arrays(
-            par=par, st=_kernel.new_state(), s_basis=pack_basis(sensor), a_basis=pack_basis(action),
-            s_mean=sensor_learner._mean, s_com=sensor_learner._comoment, s_sol=np.zeros(sensor.n_features + 1),
-            a_mean=action_learner._mean, a_com=action_learner._comoment, a_sol=np.zeros(n_c + 1),
-            integrals=self._action_regression.integrals, integrand=np.zeros(n_c),
-            scratch=np.zeros(sensor.n_features + n_c + 2),
-        )
-
-    def _sync(self) -> None:
-        """Copy the kernel's scalars into the readable objects (before a model or the state is read)."""
-        if not (self._started and self._kernel):
-            return
-        k, st = self._k, self._k.st
-        for learner, n, count in (
-            (self._sensor_regression.learner, _kernel.S_N, _kernel.S_COUNT),
-            (self._action_regression.learner, _kernel.A_N, _kernel.A_COUNT),
-        ):
-            learner.total_weight, learner.n_updates, learner._solution = float(st[n]), int(st[count]), None
-        action = self._action_regression
-        action.time = float(st[_kernel.ACTION_TIME])
-        action._integrand = k.integrand.copy() if st[_kernel.HOLDING] else None
-        action._velocity = None
-        self._w_a, self._a0_velocity = float(st[_kernel.W_A]), float(st[_kernel.A0_VELOCITY])
-        self._sync_clock(st)
-        for which, index in (("sensor", _kernel.LAST_SENSOR), ("action", _kernel.LAST_ACTION),
-                             ("observation", _kernel.LAST_OBSERVATION)):
-            self._last_update[which] = None if math.isnan(st[index]) else float(st[index])
-
-    def _require_started(self) -> None:
-        super()._require_started()
-        self._sync()
-
-    def _replay(self, events, progress=None) -> None:
-        """``fit``'s replay: the whole log in compiled code where the kernel runs."""
-        if not self._kernel:
-            return super()._replay(events, progress)
-        commands = events.command
-        a0 = np.zeros(commands.size)
-        given = np.flatnonzero(np.isfinite(commands))
-        a0[given] = [self._a0(c) for c in commands[given].tolist()]  # A_0(C) of each command
-        k = self._k
-        t = np.ascontiguousarray(events.t, dtype=float)
-
-        def chunk(part, rows, snapshots):
-            status, _, n_snap = _kernel.replay(
-                k.par, k.st, k.s_basis, k.s_mean, k.s_com, k.s_sol, k.a_basis, k.a_mean, k.a_com, k.a_sol,
-                k.integrals, k.integrand, k.scratch, t[part], commands[part], events.observation[part], a0[part],
-                rows, snapshots,
-            )
-            return status, n_snap
-
-        k.st[_kernel.NEXT_SNAPSHOT] = self._next_snapshot
-        if self._compiled_replay(events, progress, chunk, 1 + k.s_mean.size + k.integrals.size + 1):
-            self._next_snapshot = float(k.st[_kernel.NEXT_SNAPSHOT])
-
-    def _undetermined(self, events) -> list[str]:
-        """A regression whose normal matrix is singular: its model is one of many that fit the data.
-
-        The test is the learner's own (smallest over largest eigenvalue of M^T D M below 1e-12,
-        where the solve falls back to the minimum-norm solution). Measured on the simulated
-        domains' trials: 1.4e-5 and more for cubic, degree-7 and 9-centre RBF sensor bases,
-        3.9e-4 and more for the quartic action; -7e-17 for ``Polynomial(50)`` on the Aibo's
-        integer readings (45 distinct values for 51 coefficients).
-        """
-        self._sync()
-        messages = []
-        readings = events.observation[~np.isnan(events.observation)]
-        for what, regression, distinct in (("sensor", self._sensor_regression, np.unique(readings).size),
-                                           ("action", self._action_regression, None)):
-            learner = regression.learner
-            if not learner.n_updates:
-                continue
-            normal = learner.normal_matrix()
-            eigenvalues = np.linalg.eigvalsh(normal)
-            if not (eigenvalues[0] > _RCOND * eigenvalues[-1]):
-                extra = f" ({distinct} distinct readings for {learner.n_features + 1} coefficients)" if distinct else ""
-                messages.append(
-                    f"the {what} model's {learner.n_features + 1} coefficients are not determined by the data"
-                    f"{extra}: smallest / largest eigenvalue of its normal matrix {eigenvalues[0] / eigenvalues[-1]:.1e};"
-                    f" use a basis with fewer functions"
-                )
-        return messages
-
-    def _kernel_domains(self):
-        return self._sensor_regression.basis.domain, self._action_regression.basis.domain
-
-    def _collect_snapshots(self, rows) -> None:
-        n_s1 = self._k.s_mean.size
-        sensor_basis = self._sensor_regression.basis
-        action_basis = self._action_regression.basis
-        for row in rows:
-            sensor = None if math.isnan(row[1]) else LinearModel(sensor_basis, row[1], row[2 : 1 + n_s1])
-            a = row[1 + n_s1 + 1 :]
-            action = None if math.isnan(row[1 + n_s1]) else LinearModel(action_basis, a[0], a[1:])
-            self.history_.snapshots.append(Snapshot(float(row[0]), sensor, action))
-
     # ---- the options: robust gate, divergence ------------------------------
     divergence = None  # class defaults, for subclasses whose signature has neither
     robust = False
@@ -524,7 +524,7 @@ class ClassicASAMI(StreamingEstimator):
         """Feed the detector; restart if it fires in ``"restart"`` mode. Returns the time since the first event."""
         watch = self._watch
         if watch.origin is None:
-            watch.origin = self._t0
+            watch.origin = self._t0 if self._steps is None else float(self._st[_steps.ORIGIN])
         diverged = watch.update(w_a, w_s)
         self.history_.pending.update(divergence=watch.detector.level, diverged=diverged)
         since_start = t - watch.origin
@@ -542,6 +542,13 @@ class ClassicASAMI(StreamingEstimator):
 
     def _restart(self, t: float) -> None:
         """Start again from the starting model at ``t``: the history, the clock and the held command go on."""
+        if self._steps is not None:
+            sensor, action = self._bases
+            _steps.restart(self._st, _steps.new_state(
+                pack_basis(sensor), pack_basis(action), self.t_start, self.gamma, self.lam, self.half_life,
+                self.pull_rate, self.snapshot_interval, self.history_.keep))
+            self._watch.restart()
+            return
         history, next_snapshot, watch = self.history_, self._next_snapshot, self._watch
         integrand, a0_velocity = self._action_regression._integrand, self._a0_velocity
         self.reset(self._sensor_regression.basis.domain, self._action_regression.basis.domain)
@@ -558,21 +565,33 @@ class ClassicASAMI(StreamingEstimator):
         return list(self._watch.times) if self.divergence is not None else []
 
     # ---- models ----------------------------------------------------------
+    def _model(self, which: int) -> LinearModel | None:
+        """S_t (0) or A_t (1), in the estimator's own units, or None before its first update."""
+        self._require_started()
+        if self._steps is None:
+            regression = (self._sensor_regression, self._action_regression)[which]
+            return regression.model() if regression.n_updates else None
+        solution = self._solution(which)
+        if solution is None:
+            return None
+        solution = solution[which:]  # the action regression's first coefficient is W at the start (Eq. 3)
+        return LinearModel(self._bases[which], solution[0], solution[1:])
+
     def _sensor_model_raw(self) -> LinearModel:
         """S_t: observations to states (estimator units). Raises before any observation."""
-        self._require_started()
-        if not self._sensor_regression.n_updates:
+        model = self._model(0)
+        if model is None:
             raise ValueError("no sensor model yet: no observation has been seen")
-        return self._sensor_regression.model()
+        return model
 
     def _action_model_raw(self) -> LinearModel:
         """A_t: commands to state velocities. Raises before any observation after t_start."""
-        self._require_started()
-        if not self._action_regression.n_updates:
+        model = self._model(1)
+        if model is None:
             raise ValueError(
                 f"no action model yet: it is learned from observations after t_start = {self.t_start} s"
             )
-        return self._action_regression.model()
+        return model
 
     def _drift_model_raw(self) -> LinearModel:
         """D_t: states to rates (state units per second), with the ``drift`` option.
@@ -594,6 +613,8 @@ class ClassicASAMI(StreamingEstimator):
     def degree_changes(self) -> dict[str, list[tuple[float, int]]]:
         """(time, new degree) of each change, per model, for bases that select their degree."""
         self._require_started()
+        if self._steps is not None:  # fixed bases
+            return {"sensor": [], "action": []}
         return {
             "sensor": list(self._sensor_regression.selection.changes),
             "action": list(self._action_regression.selection.changes),
@@ -636,7 +657,4 @@ class ClassicASAMI(StreamingEstimator):
         self._grow(dt)
 
     def _snapshot_models(self):
-        self._sync()
-        sensor = self._sensor_model_raw() if self._sensor_regression.n_updates else None
-        action = self._action_model_raw() if self._action_regression.n_updates else None
-        return sensor, action
+        return self._model(0), self._model(1)

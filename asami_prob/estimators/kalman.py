@@ -66,7 +66,6 @@ import math
 import warnings
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from ..models.bases import Basis
 from ..models.constraints import LinearConstraints, ProjectionCache, as_constraints, linear_constraints, project_gaussian
@@ -79,9 +78,10 @@ from .divergence import DivergenceWarning, InnovationWatch, check_divergence
 from .classic import starting_action_model
 from .gauge import default_references, pin_sensor, robust_reading_range, secant_slope
 from .layout import StateLayout, resize_posterior
-from .kernels import Arrays, check_engine, raise_status
-from .kernels import kalman as _kernel
-from .kernels.linear import pack_basis, supports_basis
+from .kernels import choose_engine, raise_status, steps_for
+from .kernels import kalman as _steps
+from .kernels.jit import plain, view
+from .kernels.linear import DUE, OK, pack_basis, supports_basis
 from .measurements import Measurement, PseudoMeasurement, ReadingMeasurement
 from .units import check_units
 from . import noise as _noise
@@ -334,24 +334,13 @@ class KalmanASAMI(StreamingEstimator):
         x[layout.ia], a_std = action_prior(self.a0, action, self.prior_std)
         variances = np.full(layout.dim, self.prior_std**2)  # W(0), u and d: prior_std
         variances[layout.ia] = a_std**2
-        kf = KalmanFilter(dim_x=layout.dim, dim_z=1)
-        kf.x = x.reshape(-1, 1)
-        kf.P = np.diag(variances)
-        self.filter_ = kf
-        self.noise_ = NoiseSettings(
-            self.measurement_noise, self.process_noise, self.reading_noise, secant_slope(self.references_, self.span),
-            robust=self.robust,
-        )
-        self._measurement = self._make_measurement(sensor)
-        self._eye = np.eye(layout.dim)
-        self._integrand = None  # [1, phi(c)] of the held command, in the filter's action basis
-        self._command = math.nan
         self._start_run()
-        if self.divergence is not None:  # the option's history columns and detector
-            self._start_watch()
-        self._kernel = check_engine(self.engine, self._kernel_unsupported(sensor, action))
-        if self._kernel:
-            self._start_kernel()
+        engine = choose_engine(self.engine, self._steps_unsupported(sensor, action))
+        self._kernel = engine == "compiled"
+        if engine is None:
+            self._start_objects(sensor, x, np.diag(variances))
+        else:
+            self._start_steps(engine, x, np.diag(variances))
 
     _fit_range = None
 
@@ -434,12 +423,128 @@ class KalmanASAMI(StreamingEstimator):
         """A command issued at time ``t``, held until the next."""
         if not self._started:
             self.reset()
-        if self._kernel:
-            k = self._k
-            status = _kernel.command(k.par, k.st, k.x, k.p, k.a_basis, k.integrand, k.g, k.v, float(t), float(command))
-            if status:
-                raise_status(status, t, command, "command", k.st[_kernel.T])
-            return
+        self._on_command(t, command)
+
+    def on_observation(self, t: float, observation: float) -> None:
+        """A reading at time ``t``: predict to ``t``, then the measurement update."""
+        if not self._started:
+            self.reset()
+        self._on_observation(t, observation)
+
+    # ---- the steps (both engines) ------------------------------------------
+    def _steps_unsupported(self, sensor, action) -> str | None:
+        """What of this configuration the steps do not cover, or None."""
+        steps = ("on_command", "on_observation", "_predict", "_make_measurement", "_make_layout", "_command_objects",
+                 "_observation_objects")
+        overridden = [name for name in steps if getattr(type(self), name) is not getattr(KalmanASAMI, name)]
+        if overridden:  # a subclass that changes a step of the filter
+            return f"{type(self).__name__}'s own {', '.join(overridden)}"
+        if self._adaptive:
+            return "degree selection"
+        if self._drift is not None:
+            return "a drift basis"
+        for basis in (sensor, action):
+            if not supports_basis(basis):
+                return f"the basis {type(basis).__name__}"
+        return None
+
+    def _start_steps(self, engine: str, x: np.ndarray, p: np.ndarray) -> None:
+        """The state vector of the steps: the prior, the pinned sensor, the settings, the noise levels."""
+        self._steps = steps_for(_steps, engine)
+        self._prior = (x, p)
+        self._st = self._new_state(x, p)
+        self.filter_ = FilterView(self._st)
+        self.noise_ = NoiseView(self._st)
+        self._on_command, self._on_observation = self._command_step, self._observation_step
+        if self.divergence is not None:  # the watch runs after each observation's step
+            self._start_watch()
+            self._on_observation = self._observation_watched
+
+    def _new_state(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """The steps' state vector of a run starting from the prior (x, P)."""
+        layout = self._layout
+        fixed = NoiseSettings(self.measurement_noise, self.process_noise, self.reading_noise,
+                              secant_slope(self.references_, self.span), robust=self.robust)
+        low, high = layout.sensor.domain
+        return _steps.new_state(
+            x, p, pack_basis(layout.sensor), pack_basis(layout.action), plain(layout.offset), plain(layout.null),
+            fixed.r, fixed.q, fixed.tuned, self.history_.keep,
+            READING_MODE=self.measurement == "reading", FIXED_R=self.measurement_noise,
+            FIXED_Q=self.process_noise, READING_NOISE=self.reading_noise,
+            SECANT=secant_slope(self.references_, self.span), SWITCH_RATIO=self.switch_ratio, GATE=self.gate,
+            ROBUST=bool(self.robust), EPS=1e-6 * (high - low), LOW=low, HIGH=high,
+            COEFFICIENT_NOISE=self.coefficient_noise, MINIMUM_TRIPLES=fixed.readings.minimum,
+            CLIP=fixed.readings.clip, SNAPSHOT_INTERVAL=self.snapshot_interval,
+            # read now, not frozen into the compiled code: a change of noise.py reaches the steps
+            R_RATIO=_noise.R_RATIO, Q_RATIO=_noise.Q_RATIO, ADAPT_RATE=_noise.ADAPT_RATE,
+            NIS_CLIP=_noise.NIS_CLIP, MAX_REJECTIONS=_noise.MAX_REJECTIONS,
+        )
+
+    def _observation_watched(self, t: float, observation: float) -> None:
+        """The observation's step, then the divergence watch (which may restart) and the snapshot."""
+        st = self._st
+        status = self.history_.record_step(self._steps.observation, st, float(t), float(observation))
+        if status != OK and status != DUE:
+            raise_status(status, t, observation, "observation", st[_steps.T])
+        self._watch_divergence(float(t), float(st[_steps.INNOVATION] ** 2 / st[_steps.INNOVATION_VARIANCE]))
+        self.history_.fill_last(**self.history_.pending)
+        if status == DUE:
+            row = np.empty(self._snapshot_width())
+            self._steps.snapshot(st, row)
+            self._collect_snapshots(row[None])
+
+    def _command_step(self, t: float, command: float) -> None:
+        status = self._steps.command(self._st, float(t), float(command))
+        if status:
+            raise_status(status, t, command, "command", self._st[_steps.T])
+
+    def _observation_step(self, t: float, observation: float) -> None:
+        status = self.history_.record_step(self._steps.observation, self._st, float(t), float(observation))
+        if status == DUE:
+            row = np.empty(self._snapshot_width())
+            self._steps.snapshot(self._st, row)
+            self._collect_snapshots(row[None])
+        elif status:
+            raise_status(status, t, observation, "observation", self._st[_steps.T])
+
+    def _snapshot_width(self) -> int:
+        return 1 + self._layout.dim * (self._layout.dim + 1)
+
+    def _replay(self, events, progress=None) -> None:
+        """``fit``'s replay: the whole log through the steps' replay (or event by event on the object path)."""
+        if self._steps is None or self.divergence is not None:  # event by event (the watch between events)
+            return super()._replay(events, progress)
+        t, commands, observations = plain(events.t), plain(events.command), plain(events.observation)
+        st, replay_steps = self._st, self._steps.replay
+
+        def chunk(part, rows, snapshots):
+            return replay_steps(st, t[part], commands[part], observations[part], rows, snapshots)
+
+        self._replay_steps(events, progress, chunk, self._snapshot_width())
+
+    # ---- the extended object path: drift, degree selection, divergence ----------------------
+    def _start_objects(self, sensor: Basis, x: np.ndarray, p: np.ndarray) -> None:
+        """filterpy's filter and the noise and measurement objects, for what the steps do not cover."""
+        from filterpy.kalman import KalmanFilter  # only here: importing filterpy costs a second
+
+        kf = KalmanFilter(dim_x=self._layout.dim, dim_z=1)
+        kf.x = x.reshape(-1, 1)
+        kf.P = p
+        self.filter_ = kf
+        self.noise_ = NoiseSettings(
+            self.measurement_noise, self.process_noise, self.reading_noise, secant_slope(self.references_, self.span),
+            robust=self.robust,
+        )
+        self._measurement = self._make_measurement(sensor)
+        self._eye = np.eye(self._layout.dim)
+        self._integrand = None  # [1, phi(c)] of the held command, in the filter's action basis
+        self._command = math.nan
+        self._steps = None
+        if self.divergence is not None:  # the option's history columns and detector
+            self._start_watch()
+        self._on_command, self._on_observation = self._command_objects, self._observation_objects
+
+    def _command_objects(self, t: float, command: float) -> None:
         command = finite(command, "command")
         self._predict(t)
         self.noise_.new_command()
@@ -451,25 +556,7 @@ class KalmanASAMI(StreamingEstimator):
             if self._action_side.selection.n_active != before:
                 self._resize()
 
-    def on_observation(self, t: float, observation: float) -> None:
-        """A reading at time ``t``: predict to ``t``, then the measurement update."""
-        if not self._started:
-            self.reset()
-        if self._kernel:
-            k, history = self._k, self.history_
-            previous = k.st[_kernel.T]
-            row = history.reserve()  # before the buffer is passed: it may grow
-            status = _kernel.observation(
-                k.par, k.st, k.x, k.p, k.s_basis, k.offset, k.null, k.integrand, k.g, k.v, k.h, k.row, k.row2,
-                k.s, float(t), float(observation), history._buffer, row,
-            )
-            if status:
-                history._n -= history.keep
-                raise_status(status, t, observation, "observation", previous)
-            rel = t - k.st[_kernel.T0]
-            if rel >= self._next_snapshot:
-                self._snapshot(rel)
-            return
+    def _observation_objects(self, t: float, observation: float) -> None:
         observation = finite(observation, "observation")
         self._predict(t)
         kf, layout = self.filter_, self._layout
@@ -505,106 +592,6 @@ class KalmanASAMI(StreamingEstimator):
             self._select_degrees(rel, observation, w_pred, s_pred)
         self._snapshot(rel)
 
-    # ---- the compiled kernel -----------------------------------------------
-    def _kernel_unsupported(self, sensor, action) -> str | None:
-        """What of this configuration the kernel does not cover, or None."""
-        steps = ("on_command", "on_observation", "_predict", "_make_measurement", "_make_layout")
-        overridden = [name for name in steps if getattr(type(self), name) is not getattr(KalmanASAMI, name)]
-        if overridden:  # a subclass that changes a step of the filter
-            return f"{type(self).__name__}'s own {', '.join(overridden)}"
-        if self._adaptive:
-            return "degree selection"
-        if self._drift is not None:
-            return "a drift basis"
-        for basis in (sensor, action):
-            if not supports_basis(basis):
-                return f"the basis {type(basis).__name__}"
-        if getattr(self, "divergence", None):  # (shape constraints are fine: they act on what is read)
-            return f"divergence={self.divergence!r}"
-        return None
-
-    def _start_kernel(self) -> None:
-        """The kernel's arrays: the filter's own x and P, updated in place, and the settings."""
-        layout, noise, kf = self._layout, self.noise_, self.filter_
-        kf.x = np.ascontiguousarray(kf.x, dtype=float)
-        kf.P = np.ascontiguousarray(kf.P, dtype=float)
-        par = np.full(_kernel.PARAM_SIZE, math.nan)
-        par[_kernel.READING_MODE] = float(isinstance(self._measurement, ReadingMeasurement))
-        if noise.fixed_r:
-            par[_kernel.FIXED_R] = noise.r
-        if noise.fixed_q:
-            par[_kernel.FIXED_Q] = noise.q
-        if self.reading_noise is not None:
-            par[_kernel.READING_NOISE] = self.reading_noise
-        par[_kernel.SECANT] = secant_slope(self.references_, self.span)
-        par[_kernel.SWITCH_RATIO], par[_kernel.GATE] = self.switch_ratio, self.gate
-        par[_kernel.ROBUST] = float(bool(self.robust))
-        low, high = layout.sensor.domain
-        par[_kernel.EPS] = 1e-6 * (high - low)
-        par[_kernel.LOW], par[_kernel.HIGH] = low, high
-        par[_kernel.COEFFICIENT_NOISE] = self.coefficient_noise
-        par[_kernel.MINIMUM_TRIPLES] = noise.readings.minimum
-        if noise.readings.clip is not None:
-            par[_kernel.CLIP] = noise.readings.clip
-        par[_kernel.SNAPSHOT_INTERVAL] = self.snapshot_interval
-        par[_kernel.N_U] = layout.n_u
-        for name in ("R_RATIO", "Q_RATIO", "ADAPT_RATE", "NIS_CLIP", "MAX_REJECTIONS"):
-            par[getattr(_kernel, name)] = getattr(_noise, name)  # read now: a change reaches the cached kernel
-        dim, n_s = layout.dim, layout.n_s
-        self._k = Arrays(
-            par=par, st=_kernel.new_state(noise.r, noise.q, noise.tuned), x=kf.x, p=kf.P,
-            s_basis=pack_basis(layout.sensor), a_basis=pack_basis(layout.action),
-            offset=np.ascontiguousarray(layout.offset, dtype=float), null=np.ascontiguousarray(layout.null, dtype=float),
-            integrand=np.zeros(layout.n_a), g=np.zeros(dim), v=np.zeros(dim), h=np.zeros(dim),
-            row=np.zeros(n_s), row2=np.zeros(n_s), s=np.zeros(n_s),
-        )
-
-    def _sync(self) -> None:
-        """Copy the kernel's scalars into the readable objects (``noise_``, ``filter_``, the clock)."""
-        if not (self._started and self._kernel):
-            return
-        k, st, noise = self._k, self._k.st, self.noise_
-        noise.r, noise.q, noise.tuned = float(st[_kernel.R]), float(st[_kernel.Q]), bool(st[_kernel.TUNED])
-        noise._first_t = None if math.isnan(st[_kernel.FIRST_T]) else float(st[_kernel.FIRST_T])
-        noise._last_t = None if math.isnan(st[_kernel.LAST_T]) else float(st[_kernel.LAST_T])
-        noise._n = int(st[_kernel.N_READINGS])
-        noise.rejection_run = int(st[_kernel.REJECTION_RUN])
-        noise.matched = bool(st[_kernel.MATCHED])
-        readings = noise.readings
-        readings.count, readings._sum = int(st[_kernel.NOISE_COUNT]), float(st[_kernel.NOISE_SUM])
-        triple = st[_kernel.TRIPLE : _kernel.TRIPLE + 6].tolist()
-        readings._last = [(triple[2 * j], triple[2 * j + 1]) for j in range(int(st[_kernel.TRIPLE_LENGTH]))]
-        if isinstance(self._measurement, ReadingMeasurement):
-            switch = st[_kernel.SWITCH_TIME]
-            self._measurement.switch_time = None if math.isnan(switch) else float(switch)
-        self.filter_.y = np.array([[st[_kernel.INNOVATION]]])
-        self.filter_.S = np.array([[st[_kernel.INNOVATION_VARIANCE]]])
-        self._integrand = k.integrand.copy() if st[_kernel.HOLDING] else None
-        self._sync_clock(st)
-
-    def _require_started(self) -> None:
-        super()._require_started()
-        self._sync()
-
-    def _replay(self, events, progress=None) -> None:
-        """``fit``'s replay: the whole log in compiled code where the kernel runs."""
-        if not self._kernel:
-            return super()._replay(events, progress)
-        k = self._k
-        dim = k.x.shape[0]
-        t = np.ascontiguousarray(events.t, dtype=float)
-
-        def chunk(part, rows, snapshots):
-            status, _, n_snap = _kernel.replay(
-                k.par, k.st, k.x, k.p, k.s_basis, k.a_basis, k.offset, k.null, k.integrand, k.g, k.v, k.h, k.row,
-                k.row2, k.s, t[part], events.command[part], events.observation[part], rows, snapshots,
-            )
-            return status, n_snap
-
-        k.st[_kernel.NEXT_SNAPSHOT] = self._next_snapshot
-        if self._compiled_replay(events, progress, chunk, 1 + dim + dim * dim):
-            self._next_snapshot = float(k.st[_kernel.NEXT_SNAPSHOT])
-
     def _undetermined(self, events) -> list[str]:
         """Coefficients the readings left where the prior put them: posterior std above 0.1 of the prior's.
 
@@ -612,7 +599,6 @@ class KalmanASAMI(StreamingEstimator):
         0.0024 for the cubic sensor and quartic action; 0.57 for ``Polynomial(50)`` on the Aibo's
         45 distinct readings, and about 1 on a run of a few events.
         """
-        self._sync()
         messages = []
         layout, p = self._layout, self.filter_.P
         prior = np.full(layout.dim, self.prior_std)  # W(0), u (and d): prior_std; a: as the prior set it
@@ -626,9 +612,6 @@ class KalmanASAMI(StreamingEstimator):
                     f"longer run"
                 )
         return messages
-
-    def _kernel_domains(self):
-        return self._layout.sensor.domain, self._layout.action.domain
 
     def _collect_snapshots(self, rows) -> None:
         layout = self._layout
@@ -656,7 +639,7 @@ class KalmanASAMI(StreamingEstimator):
         """Feed the detector; restart from the prior if it fires in ``"restart"`` mode."""
         watch = self._watch
         if watch.origin is None:
-            watch.origin = self._t0
+            watch.origin = self._t0 if self._steps is None else float(self._st[_steps.T0])
         diverged = watch.detector.update(nis)
         self.history_.pending.update(divergence=watch.detector.level, diverged=diverged)
         if not diverged:
@@ -668,7 +651,10 @@ class KalmanASAMI(StreamingEstimator):
             + ("; restarting from the prior" if restart else ""),
             DivergenceWarning, stacklevel=2,
         )
-        if restart:
+        if restart and self._steps is not None:
+            _steps.restart(self._st, self._new_state(*self._prior))
+            watch.detector.reset()
+        elif restart:
             saved = self.history_, self._next_snapshot, self._t0, self._t, self._command
             self.reset(self._layout.sensor.domain, self._layout.action.domain)
             self.history_, self._next_snapshot, self._t0, self._t, command = saved
@@ -705,6 +691,8 @@ class KalmanASAMI(StreamingEstimator):
         old = self._layout
         new = self._make_layout(self._sensor_side.selection.model_basis, self._action_side.selection.model_basis)
         x, p = resize_posterior(self.filter_.x[:, 0], self.filter_.P, old, new, self.prior_std)
+        from filterpy.kalman import KalmanFilter
+
         kf = KalmanFilter(dim_x=new.dim, dim_z=1)
         kf.x = x.reshape(-1, 1)
         kf.P = p
@@ -727,7 +715,7 @@ class KalmanASAMI(StreamingEstimator):
 
     # ---- models ----------------------------------------------------------
     @property
-    def filter(self) -> KalmanFilter:
+    def filter(self):
         """The filter (``filter_``)."""
         self._require_started()
         return self.filter_
@@ -736,6 +724,9 @@ class KalmanASAMI(StreamingEstimator):
     def switch_time_(self) -> float | None:
         """When the reading measurement started (seconds since the first event), or None."""
         self._require_started()
+        if self._steps is not None:
+            switch = self._st[_steps.SWITCH_TIME]
+            return None if math.isnan(switch) else float(switch)
         return getattr(self._measurement, "switch_time", None)
 
     def _sensor_model_raw(self) -> GaussianLinearModel:
@@ -884,3 +875,40 @@ class KalmanASAMI(StreamingEstimator):
         """D'(W) by a central difference."""
         drift = self._layout.drift
         return float((np.asarray(_row(drift, w + eps)) - np.asarray(_row(drift, w - eps))) @ d) / (2.0 * eps)
+
+
+class FilterView:
+    """The filter of the steps' state vector, as filterpy's attributes: ``x`` (dim, 1) and ``P`` (dim, dim)
+    are views of the state (current after every event), ``y`` and ``S`` the last innovation and its variance."""
+
+    def __init__(self, st: np.ndarray):
+        self._st = st
+        self.x = view(st, _steps.X).reshape(-1, 1)
+        self.P = view(st, _steps.P)
+        self.dim_x = self.x.shape[0]
+
+    @property
+    def y(self) -> np.ndarray:
+        return np.array([[self._st[_steps.INNOVATION]]])
+
+    @property
+    def S(self) -> np.ndarray:
+        return np.array([[self._st[_steps.INNOVATION_VARIANCE]]])
+
+
+class NoiseView:
+    """The noise levels of the steps' state vector (as :class:`~asami_prob.estimators.noise.NoiseSettings` names them)."""
+
+    def __init__(self, st: np.ndarray):
+        self._st = st
+
+    r = property(lambda self: float(self._st[_steps.R]), doc="The pseudo-measurement noise in use.")
+    q = property(lambda self: float(self._st[_steps.Q]), doc="The process noise q_W in use.")
+    tuned = property(lambda self: bool(self._st[_steps.TUNED]), doc="Whether r and q_W are set from sigma_o.")
+    matched = property(lambda self: bool(self._st[_steps.MATCHED]), doc="Whether q_W has been matched to NIS = 1.")
+    fixed_r = property(lambda self: not math.isnan(self._st[_steps.FIXED_R]))
+    fixed_q = property(lambda self: not math.isnan(self._st[_steps.FIXED_Q]))
+
+    def reading_std(self) -> float:
+        """sigma_o: given, or the running estimate (NaN before it exists)."""
+        return float(_steps.reading_std.py_func(self._st))

@@ -1,52 +1,92 @@
-"""Compiled cores of the estimators (numba), behind ``fit``, ``fit_many`` and the streaming calls.
+"""The estimators' steps, written once (:mod:`.jit`), and the two engines that run them.
 
-One kernel per estimator, next to the readable implementation it mirrors and is tested against
-(``tests/test_kernels.py``): :mod:`.classic` (Algorithm 1) and :mod:`.kalman` (the joint filter),
-on the shared compiled pieces of :mod:`.linear`. An estimator runs on its kernel when its
-``engine`` is ``"auto"`` (the default) and its configuration is one the kernel covers (plain
-polynomial or RBF bases, no drift basis, ...); ``engine="python"`` runs the readable code, and
-``engine="compiled"`` insists on the kernel (an error names what it does not cover).
+Each estimator's numerical steps live in one module here, as plain functions over one state
+vector: :mod:`.classic` (Algorithm 1), :mod:`.kalman` (the joint filter), on the shared
+pieces of :mod:`.linear` (basis features, the weighted least squares of Eqs. 1-5, the clock,
+the snapshot schedule). :func:`steps_for` binds a module's steps to an engine: compiled by
+numba (``engine="auto"``, the default, or ``"compiled"``), or the very same functions run
+uncompiled (``engine="python"``, the readable engine: step through it in a debugger). A
+configuration the steps do not cover (a drift basis, shape constraints, degree selection,
+the divergence and robust options of classic ASAMI, a subclass that changes a step) runs on
+the estimators' extended object path instead; ``engine="compiled"`` then raises, naming it.
 
-The kernels are compiled on first use and cached on disk (numba's ``cache=True``, in
-``__pycache__`` next to these files), so only the first run after an install pays the compile
-time (measured in ``benchmarks/bench_estimators.py``).
-
-numba's cache is keyed on each kernel module's own source file, so the settings a kernel needs
-from elsewhere (the noise constants of :mod:`asami_prob.estimators.noise`) reach it in its
-parameter vector, read at every ``reset``, never as globals frozen into the cached code. The
-shared pieces of :mod:`.linear` are compiled into both kernels: after editing ``linear.py``,
-touch ``classic.py`` and ``kalman.py`` here (or delete ``__pycache__/*.nbi``, ``*.nbc``) so that
-they are compiled again. A fresh install has no cache.
+The compiled steps are cached on disk (numba's ``cache=True``; see :mod:`.jit` for a machine
+with no writable cache), so only the first run after an install pays the compile time
+(measured in ``benchmarks/bench_estimators.py``). numba's cache is keyed on each module's own
+source file: after editing ``linear.py`` or ``jit.py``, delete ``__pycache__/*.nbi``,
+``*.nbc`` here so that the modules using them are compiled again.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
-__all__ = ["ENGINES", "Arrays", "check_engine", "raise_status", "snapshot_rows"]
+import numpy as np
+
+from .jit import readable
+
+__all__ = ["ENGINES", "choose_engine", "steps_for", "raise_status", "snapshot_rows"]
 
 #: The values of an estimator's ``engine`` parameter.
 ENGINES = ("auto", "compiled", "python")
 
 
-def check_engine(engine: str, unsupported: str | None) -> bool:
-    """Whether to run on the kernel; ``unsupported`` names what the kernel does not cover (or None).
+def choose_engine(engine: str, unsupported: str | None) -> str | None:
+    """The engine the steps run on (``"compiled"`` or ``"python"``), or None for the extended object path.
+
+    ``unsupported`` names what of the configuration the steps do not cover (or is None).
 
     Raises
     ------
     ValueError
-        For an unknown engine, or ``"compiled"`` with a configuration the kernel does not cover.
+        For an unknown engine, or ``"compiled"`` with a configuration the steps do not cover.
     """
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
     if engine == "compiled" and unsupported is not None:
         raise ValueError(f"engine='compiled' does not cover {unsupported}: use engine='auto' or 'python'")
-    return engine != "python" and unsupported is None
+    if unsupported is not None:
+        return None
+    return "python" if engine == "python" else "compiled"
+
+
+class Steps:
+    """A step module's functions (its ``STEPS``) on one engine, as attributes."""
+
+    def __init__(self, module, engine: str):
+        self.engine = engine
+        for name in module.STEPS:
+            compiled = getattr(module, name)
+            setattr(self, name, compiled if engine == "compiled" else _quiet(readable(compiled)))
+
+
+def _quiet(fn):
+    """The readable engine's step: numpy's scalars overflow to inf and NaN as the compiled code does, silently."""
+
+    @functools.wraps(fn)
+    def run(*args):
+        with np.errstate(all="ignore"):
+            return fn(*args)
+
+    return run
+
+
+_bound: dict = {}
+
+
+def steps_for(module, engine: str) -> Steps:
+    """The steps of ``module`` on ``engine`` (built once per module and engine)."""
+    key = (module.__name__, engine)
+    found = _bound.get(key)
+    if found is None:
+        found = _bound[key] = Steps(module, engine)
+    return found
 
 
 def raise_status(status: int, t: float, value: float, what: str, previous: float) -> None:
     """Raise the error the readable path raises for a kernel's status code (:mod:`.linear`'s ``ERR_*``)."""
-    from .linear import ERR_ARITHMETIC, ERR_BACKWARDS, ERR_TIME, ERR_VALUE, OK
+    from .linear import DUE, ERR_ARITHMETIC, ERR_BACKWARDS, ERR_FEATURES, ERR_TIME, ERR_VALUE, OK
 
     if status == ERR_TIME:
         raise ValueError(f"time must be finite, got {float(t)!r}")
@@ -54,17 +94,12 @@ def raise_status(status: int, t: float, value: float, what: str, previous: float
         raise ValueError(f"time goes backwards: {float(t)} s after {previous} s")
     if status == ERR_VALUE:
         raise ValueError(f"{what} must be finite, got {float(value)!r}")
+    if status == ERR_FEATURES:
+        raise ValueError(f"features and target must be finite (the {what} {float(value)!r} at t = {float(t)!r} s)")
     if status == ERR_ARITHMETIC:
         raise FloatingPointError("overflow or invalid value: the fit has diverged numerically")
-    if status != OK:
+    if status not in (OK, DUE):
         raise RuntimeError(f"unknown kernel status {status}")
-
-
-class Arrays:
-    """A kernel's arrays as attributes (one object the estimator keeps; each call passes them)."""
-
-    def __init__(self, **arrays):
-        self.__dict__.update(arrays)
 
 
 def snapshot_rows(t, interval: float, n_obs: int) -> int:
@@ -73,3 +108,4 @@ def snapshot_rows(t, interval: float, n_obs: int) -> int:
         return 0
     span = float(t[-1] - t[0])
     return int(min(n_obs, math.floor(span / interval) + 2)) if math.isfinite(span) else n_obs
+

@@ -19,11 +19,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ...models.bases import RBF, Polynomial
+from .jit import step
 
-__all__ = ["pack_basis", "supports_basis", "clock", "features", "series", "wls_update", "wls_solve", "RCOND"]
+__all__ = ["pack_basis", "supports_basis", "clock", "features", "series", "wls_update", "wls_solve", "next_snapshot", "RCOND"]
 
 #: As in :mod:`asami_prob.models.least_squares`: a squared Cholesky pivot below RCOND times the
 #: largest diagonal entry of the normal matrix counts as singular.
@@ -31,8 +31,10 @@ RCOND = 1e-12
 
 POLYNOMIAL, RADIAL = 0.0, 1.0
 
-#: The kernels' status codes (``kernels.raise_status`` turns one into the readable code's error).
-OK, ERR_TIME, ERR_BACKWARDS, ERR_VALUE, ERR_ARITHMETIC = 0, 1, 2, 3, 4
+#: The kernels' status codes (``kernels.raise_status`` turns one into the readable code's error);
+#: ``DUE``: the event went well and a snapshot of the models is due; ``ERR_FEATURES``: a regression's
+#: features or target are not finite (a reading that overflows the basis).
+OK, ERR_TIME, ERR_BACKWARDS, ERR_VALUE, ERR_ARITHMETIC, DUE, ERR_FEATURES = 0, 1, 2, 3, 4, 5, 6
 
 #: The event clock's slots, first in every kernel's state vector: the run's first and latest event times.
 CLOCK_T0, CLOCK_T = 0, 1
@@ -53,7 +55,16 @@ def pack_basis(basis) -> np.ndarray:
     raise TypeError(f"no kernel for the basis {type(basis).__name__}")
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@step
+def next_snapshot(rel, interval):
+    """The time of the snapshot after one taken at ``rel``: the next multiple of ``interval`` (one per interval reached)."""
+    following = interval * (math.floor(rel / interval) + 1.0)
+    if following <= rel:  # rounding at an exact multiple
+        following += interval
+    return following
+
+
+@step
 def clock(st, t):
     """Move the event clock to ``t`` (``StreamingEstimator._clock``): (status, previous event time).
 
@@ -72,7 +83,7 @@ def clock(st, t):
     return OK, previous
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@step
 def features(basis, x, out, start=0):
     """phi_1(x) .. phi_n(x) into ``out[start : start + n]`` (``Polynomial.features_one`` / ``RBF.features_one``)."""
     n = int(basis[1])
@@ -91,7 +102,7 @@ def features(basis, x, out, start=0):
             out[start + j] = math.exp(-0.5 * u * u)  # exp(-(x - c_j)**2 / (2 width**2))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@step
 def series(basis, coefficients, x):
     """c_0 + sum_j c_j phi_j(x): a model's value at one input, the features never stored."""
     n = int(basis[1])
@@ -112,7 +123,7 @@ def series(basis, coefficients, x):
     return total
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@step
 def wls_update(mean, comoment, scalars, features_and_target, weight, gamma):
     """One point into the running sums (``WeightedLeastSquares.update``), in place.
 
@@ -144,7 +155,7 @@ def wls_update(mean, comoment, scalars, features_and_target, weight, gamma):
     return True
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@step
 def wls_solve(mean, comoment, k, solution):
     """Eq. 4 on the first ``k`` features into ``solution`` = [alpha, beta_1 .. beta_k].
 
