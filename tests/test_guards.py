@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from asami_prob.estimators import ClassicASAMI, KalmanASAMI, default_references, pin_sensor
+from asami_prob.estimators import ClassicASAMI, KalmanASAMI, default_references
 from asami_prob.log import Log
 from asami_prob.models import AutoPolynomial, Polynomial
 from asami_prob.sims import Aibo
@@ -85,6 +85,26 @@ def model_row(basis, x):
     return np.r_[1.0, basis.features(np.array([float(x)]))[0]]
 
 
+def pinned_by_hand(basis, references, span):
+    """The pinned sensor from numpy's SVD (not the library's pin): s = s_p + N u with S(o_1) = 0, S(o_2) = D for all u.
+
+    s_p is the pseudo-inverse of K = [[1, psi(o_1)], [1, psi(o_2)]] applied to [0, D] (the
+    minimum-norm solution), N the right singular vectors of K beyond its rank.
+    """
+    k = np.array([model_row(basis, o) for o in references])
+    return np.linalg.pinv(k) @ np.array([0.0, span]), np.linalg.svd(k)[2][2:].T
+
+
+def to_models(x, p, offset, null):
+    """[W, u, a] and its covariance as [W, s, a], s = s_p + N u: what every parametrisation of the pin agrees on."""
+    n_u, n_s = null.shape[1], offset.size
+    t = np.zeros((x.size - n_u + n_s, x.size))
+    t[0, 0] = 1.0
+    t[1 : 1 + n_s, 1 : 1 + n_u] = null
+    t[1 + n_s :, 1 + n_u :] = np.eye(x.size - 1 - n_u)
+    return t @ x + np.r_[0.0, offset, np.zeros(x.size - 1 - n_u)], t @ p @ t.T
+
+
 def model_slope(basis, s, x):
     """d/dx of [1, phi(x)] . s by the five-point stencil: exact (to rounding) for polynomials of degree <= 4."""
     low, high = basis.domain
@@ -115,7 +135,7 @@ class ReferenceEKF:
     """The Kalman ASAMI filter written out from the module docstring of ``asami_prob.estimators.kalman``.
 
     Augmented state x = [W, u, a] with the sensor s = s_p + N u pinned at the references
-    (``pin_sensor``). Prediction over dt under the held command c: W += dt [1, phi(c)] . a,
+    (by hand, :func:`pinned_by_hand`). Prediction over dt under the held command c: W += dt [1, phi(c)] . a,
     Q = diag(q_W**2 dt, q_c**2 dt, ...). Before the switch, every observation gives the linear
     pseudo-measurement 0 = S(obs) - W + e, e ~ N(0, r**2): H = [-1, psi(obs) N, 0], z = -psi(obs) s_p.
     The reading measurement obs = S^-1(W) + n, n ~ N(0, sigma**2), linearised about the predicted
@@ -130,7 +150,7 @@ class ReferenceEKF:
     def __init__(self, sensor, action, references, measurement_noise, process_noise, reading_noise,
                  switch_ratio, gate=4.0, prior_std=10.0, span=1.0, coefficient_noise=0.0):
         self.sensor, self.action = sensor, action
-        self.offset, self.null = pin_sensor(sensor, references, span)
+        self.offset, self.null = pinned_by_hand(sensor, references, span)
         self.n_u, self.n_a = self.null.shape[1], action.n_features + 1
         self.dim = 1 + self.n_u + self.n_a
         self.x = np.zeros(self.dim)
@@ -147,6 +167,20 @@ class ReferenceEKF:
 
     def s(self):
         return self.offset + self.null @ self.x[1 : 1 + self.n_u]
+
+    def posterior(self):
+        """The posterior over [W, s, a] (as ``KalmanASAMI.joint_posterior``)."""
+        return to_models(self.x, self.P, self.offset, self.null)
+
+    def start_from(self, mean, cov):
+        """Take a posterior over [W, s, a] (``KalmanASAMI.joint_posterior``) into this filter's [W, u, a]."""
+        n_s = self.offset.size
+        t = np.zeros((self.dim, mean.size))  # u = N^T (s - s_p)
+        t[0, 0] = 1.0
+        t[1 : 1 + self.n_u, 1 : 1 + n_s] = self.null.T
+        t[1 + self.n_u :, 1 + n_s :] = np.eye(self.n_a)
+        self.x = t @ (mean - np.r_[0.0, self.offset, np.zeros(self.n_a)])
+        self.P = t @ cov @ t.T
 
     def predict(self, t):
         if self.t is None:
@@ -400,7 +434,7 @@ def test_reading_noise_estimate_is_unbiased_across_velocity_jumps():
     stream(est, rows)  # all but the last event, a reading without a new command
     assert math.isnan(c)
     ref = ReferenceEKF(est.sensor_model.basis, est.action_model.basis, REFERENCES, r, q, None, 1.0)
-    ref.x, ref.P = est.filter.x[:, 0].copy(), est.filter.P.copy()  # the posterior after the previous event
+    ref.start_from(*est.joint_posterior())  # the posterior after the previous event
     ref.t, ref.g = float(log.t[-2]), model_row(est.action_model.basis, c_last(log))
     ref.predict(t)
     _, h = ref.reading_jacobian(o)
@@ -463,10 +497,16 @@ def true_models():
     c = np.linspace(*COMMAND_DOMAIN, 21)
     action = 0.1 + 0.4 * c + 0.1 * c**2 - 0.05 * c**3
     a = np.linalg.lstsq(np.column_stack([np.ones(c.size), CUBIC_ACTION.features(c)]), action, rcond=None)[0]
-    offset, null = pin_sensor(CUBIC_SENSOR, REFERENCES, 1.0)
     np.testing.assert_allclose([model_row(CUBIC_SENSOR, o) @ s for o in REFERENCES], [0.0, 1.0], atol=1e-12)
     assert np.min(model_slope(CUBIC_SENSOR, s, o)) > 0.04  # invertible on the whole domain
-    return s, a, null.T @ (s - offset)
+    return s, a
+
+
+def sensor_and_action(est):
+    """(s, its covariance, a, its covariance) from the estimator's joint posterior over [W, s, a]."""
+    mean, cov = est.joint_posterior()
+    n_s = est.sensor_model.basis.n_features + 1
+    return mean[1 : 1 + n_s], cov[1 : 1 + n_s, 1 : 1 + n_s], mean[1 + n_s :], cov[1 + n_s :, 1 + n_s :]
 
 
 def action_function(a):
@@ -486,7 +526,7 @@ def test_innovations_are_consistent_with_free_sensor_coefficients():
     reading measurement below removes the bias and is checked tightly).
     """
     r = 0.04
-    s_true, a_true, u_true = true_models()
+    s_true, a_true = true_models()
     nis = []
     for seed in range(3):
         log = simulate(seed, 200.0, action_function(a_true),
@@ -496,10 +536,10 @@ def test_innovations_are_consistent_with_free_sensor_coefficients():
         est = KalmanASAMI(CUBIC_SENSOR, CUBIC_ACTION, measurement_noise=r, process_noise=PROCESS_NOISE,
                           references=REFERENCES, measurement="state").fit(log)
         nis.append(est.history.normalised_innovation_squared()[200:])  # after the prior has washed out
-        x, p = est.filter.x[:, 0], est.filter.P
-        u, p_uu = x[1:3], p[1:3, 1:3]
-        a, p_aa = x[3:], p[3:, 3:]
-        u_std, a_std = math.sqrt(np.linalg.eigvalsh(p_uu)[-1]), math.sqrt(np.linalg.eigvalsh(p_aa)[-1])
+        s, p_ss, a, p_aa = sensor_and_action(est)  # s - s_p: the free part, N u (|N u| = |u|, N orthonormal)
+        s_p = pinned_by_hand(CUBIC_SENSOR, REFERENCES, 1.0)[0]
+        u, u_true = s - s_p, s_true - s_p
+        u_std, a_std = math.sqrt(np.linalg.eigvalsh(p_ss)[-1]), math.sqrt(np.linalg.eigvalsh(p_aa)[-1])
         # both free parts were learned: far from the prior (mean 0, std 10), posterior std shrunk
         assert u_std < 1e-3 * PRIOR_STD and a_std < 1e-2 * PRIOR_STD
         # (measured: |u| = 0.64 against a largest posterior std of 0.0065, |a| = 0.40 against 0.0014)
@@ -527,7 +567,7 @@ def test_reading_innovations_are_consistent_with_free_sensor_coefficients():
     with 2 and 4 degrees of freedom at the 1e-4 level).
     """
     sigma, gate = 0.5, 4.0
-    s_true, a_true, u_true = true_models()
+    s_true, a_true = true_models()
     o = np.linspace(*SENSOR_DOMAIN, 401)
     d1 = model_slope(CUBIC_SENSOR, s_true, o)
     d2 = np.gradient(d1, o)
@@ -546,11 +586,11 @@ def test_reading_innovations_are_consistent_with_free_sensor_coefficients():
         nis.append(h.normalised_innovation_squared()[late])
         v = h.innovation_variance[late] - sigma**2
         excess.append((kappa * v) ** 2 / h.innovation_variance[late])
-        x, p = est.filter.x[:, 0], est.filter.P
-        du, da = x[1:3] - u_true, x[3:] - a_true
-        assert du @ np.linalg.solve(p[1:3, 1:3], du) < chi2.ppf(1 - 1e-4, 2)
-        assert da @ np.linalg.solve(p[3:, 3:], da) < chi2.ppf(1 - 1e-4, 4)
-        assert math.sqrt(np.linalg.eigvalsh(p[1:3, 1:3])[-1]) < 1e-3 * PRIOR_STD
+        s, p_ss, a, p_aa = sensor_and_action(est)
+        ds, da = s - s_true, a - a_true  # ds lies in the pin's null space, where p_ss has rank 2
+        assert ds @ np.linalg.pinv(p_ss, rcond=1e-12, hermitian=True) @ ds < chi2.ppf(1 - 1e-4, 2)
+        assert da @ np.linalg.solve(p_aa, da) < chi2.ppf(1 - 1e-4, 4)
+        assert math.sqrt(np.linalg.eigvalsh(p_ss)[-1]) < 1e-3 * PRIOR_STD
     nis, excess = np.concatenate(nis), float(np.concatenate(excess).mean())
     centre = chi2.cdf(gate**2, 3) / chi2.cdf(gate**2, 1)  # E[X 1{X < g}] = P(chi2_3 < g) for X ~ chi2_1
     assert excess < 1e-3
@@ -587,6 +627,6 @@ def test_reading_measurement_is_the_extended_kalman_filter_of_the_module_docstri
     # every innovation, in units of its std (measured 8e-9 at worst, early), and its variance
     assert np.max(np.abs(est.history.innovation - innovation) / np.sqrt(variance)) < 1e-7
     np.testing.assert_allclose(est.history.innovation_variance, variance, rtol=1e-8)
-    x, p = est.filter.x[:, 0], est.filter.P
-    assert np.linalg.norm(x - ref.x) < 1e-8 * np.linalg.norm(ref.x)
-    assert np.linalg.norm(p - ref.P) < 1e-8 * np.linalg.norm(ref.P)
+    (x, p), (ref_x, ref_p) = est.joint_posterior(), ref.posterior()
+    assert np.linalg.norm(x - ref_x) < 1e-8 * np.linalg.norm(ref_x)
+    assert np.linalg.norm(p - ref_p) < 1e-8 * np.linalg.norm(ref_p)

@@ -5,7 +5,7 @@ import pytest
 from scipy.stats import chi2
 
 from asami_prob import Log
-from asami_prob.estimators import Estimator, KalmanASAMI, default_references, pin_sensor
+from asami_prob.estimators import Estimator, KalmanASAMI, default_references
 from asami_prob.evaluation import evaluate
 from asami_prob.models import Polynomial
 from asami_prob.sims import Aibo
@@ -23,11 +23,33 @@ def domains(log):
     )
 
 
+def legendre(domain, degree):
+    """The features of ``Polynomial(degree)`` on ``domain``, from numpy: P_1 .. P_degree of the scaled input."""
+    low, high = domain
+    return lambda x: np.polynomial.legendre.legvander((2.0 * np.asarray(x, float) - (low + high)) / (high - low),
+                                                      degree)[:, 1:]
+
+
+def pinned_by_hand(features, references, span):
+    """The pinned sensor from numpy's SVD: s = s_p + N u with K s = [0, D] for all u, K = [[1, psi(o_1)], [1, psi(o_2)]].
+
+    s_p is K's pseudo-inverse applied to [0, D] (the minimum-norm solution), N the right singular
+    vectors of K beyond its rank (an orthonormal basis of its null space).
+    """
+    k = np.column_stack([np.ones(2), features(np.asarray(references, float))])
+    return np.linalg.pinv(k) @ np.array([0.0, span]), np.linalg.svd(k)[2][2:].T
+
+
 def linear_system(log, est):
-    """The estimator's linear-Gaussian model, written out from scratch: F, Q per interval, H, z per observation."""
-    sensor, action = est.sensor_model.basis, est.action_model.basis
-    offset, null = pin_sensor(sensor, est.references_, est.span)
-    n_u, n_a = null.shape[1], action.n_features + 1
+    """The estimator's linear-Gaussian model, written out from scratch: F, Q per interval, H, z per observation.
+
+    Returns the steps, n_u, n_a and the hand-made pin (s_p, N).
+    """
+    sensor_basis, action_basis = est.sensor_model.basis, est.action_model.basis
+    sensor = legendre(sensor_basis.domain, sensor_basis.degree)
+    action = legendre(action_basis.domain, action_basis.degree)
+    offset, null = pinned_by_hand(sensor, est.references_, est.span)
+    n_u, n_a = null.shape[1], action_basis.degree + 1
     steps = []  # (dt, integrand or None, observation or None)
     integrand, t_prev = None, None
     for t, c, o in zip(log.t, log.command, log.observation):
@@ -35,11 +57,28 @@ def linear_system(log, est):
         t_prev = t
         steps.append((dt, integrand, None))
         if not np.isnan(c):
-            integrand = np.r_[1.0, action.features(np.array([c]))[0]]
+            integrand = np.r_[1.0, action(np.array([c]))[0]]
         if not np.isnan(o):
-            psi = np.r_[1.0, sensor.features(np.array([o]))[0]]
+            psi = np.r_[1.0, sensor(np.array([o]))[0]]
             steps.append((0.0, None, (psi @ null, -(psi @ offset))))
-    return steps, n_u, n_a
+    return steps, n_u, n_a, (offset, null)
+
+
+def the_models(x, p, n_u, pin):
+    """What every parametrisation of the gauge agrees on: W, s = s_p + N u, a and their covariances."""
+    offset, null = pin
+    t = np.zeros((x.size + offset.size - n_u, x.size))  # [W, u, a] -> [W, s, a]
+    t[0, 0] = 1.0
+    t[1 : 1 + offset.size, 1 : 1 + n_u] = null
+    t[1 + offset.size :, 1 + n_u :] = np.eye(x.size - 1 - n_u)
+    shift = np.r_[0.0, offset, np.zeros(x.size - 1 - n_u)]
+    return t @ x + shift, t @ p @ t.T
+
+
+def estimator_models(est):
+    """The same from the estimator's public models (the sensor's and the action's coefficients and covariances)."""
+    s, a = est.sensor_model, est.action_model
+    return np.r_[est.history.state[-1], s.intercept, s.coefficients, a.intercept, a.coefficients], s.covariance, a.covariance
 
 
 def numpy_kalman(steps, n_u, n_a, x0, p0, q, r):
@@ -121,27 +160,37 @@ def test_is_an_estimator_and_fit_equals_streaming(short_log):
     assert isinstance(fitted, Estimator)
 
 
-def test_agrees_with_a_hand_written_numpy_filter(short_log):
-    kwargs = dict(process_noise=0.01, measurement_noise=0.08, measurement="state")
+def hand_prior(n_u, n_a, prior_std):
+    """The estimator's documented prior: zero mean (W, u about the pinned model, a), prior_std**2 I."""
+    dim = 1 + n_u + n_a
+    return np.zeros(dim), prior_std**2 * np.eye(dim)
+
+
+@pytest.mark.parametrize("engine", ["python", "compiled"])
+def test_agrees_with_a_hand_written_numpy_filter(short_log, engine):
+    """Both engines against a plain numpy filter on a pin built by hand (numpy's SVD, not the library's)."""
+    kwargs = dict(process_noise=0.01, measurement_noise=0.08, measurement="state", engine=engine)
     est = KalmanASAMI(Polynomial(3), Polynomial(4), **kwargs).fit(short_log)
-    fresh = KalmanASAMI(Polynomial(3), Polynomial(4), references=est.references_, **kwargs)
-    fresh.reset(*domains(short_log))
-    steps, n_u, n_a = linear_system(short_log, est)
-    x, p = numpy_kalman(steps, n_u, n_a, fresh.filter.x[:, 0], fresh.filter.P, 0.01, 0.08)
-    np.testing.assert_allclose(est.filter.x[:, 0], x, rtol=1e-9, atol=1e-11)
-    np.testing.assert_allclose(est.filter.P, p, rtol=1e-7, atol=1e-12)
+    steps, n_u, n_a, pin = linear_system(short_log, est)
+    x, p = numpy_kalman(steps, n_u, n_a, *hand_prior(n_u, n_a, est.prior_std), 0.01, 0.08)
+    models, cov = the_models(x, p, n_u, pin)
+    got, s_cov, a_cov = estimator_models(est)
+    np.testing.assert_allclose(got, models, rtol=1e-9, atol=1e-11)
+    n_s = pin[0].size
+    np.testing.assert_allclose(s_cov, cov[1 : 1 + n_s, 1 : 1 + n_s], rtol=1e-7, atol=1e-12)
+    np.testing.assert_allclose(a_cov, cov[1 + n_s :, 1 + n_s :], rtol=1e-7, atol=1e-12)
 
 
 @pytest.mark.parametrize("prior_std", [10.0, 100.0])
 def test_final_coefficients_equal_the_batch_least_squares_solution(short_log, prior_std):
     fixed = dict(prior_std=prior_std, measurement="state", measurement_noise=0.2, process_noise=0.01)
     est = KalmanASAMI(Polynomial(3), Polynomial(4), **fixed).fit(short_log)
-    fresh = KalmanASAMI(Polynomial(3), Polynomial(4), references=est.references_, **fixed)
-    fresh.reset(*domains(short_log))
-    steps, n_u, n_a = linear_system(short_log, est)
-    batch = batch_least_squares(steps, n_u, n_a, fresh.filter.x[:, 0], fresh.filter.P, est.process_noise, est.measurement_noise)
-    filtered = est.filter.x[1:, 0]
-    assert np.max(np.abs(filtered - batch)) / np.max(np.abs(batch)) < 1e-8
+    steps, n_u, n_a, pin = linear_system(short_log, est)
+    batch = batch_least_squares(steps, n_u, n_a, *hand_prior(n_u, n_a, prior_std), est.process_noise,
+                                est.measurement_noise)
+    models = the_models(np.r_[0.0, batch], np.eye(1 + batch.size), n_u, pin)[0][1:]  # s and a
+    filtered = estimator_models(est)[0][1:]
+    assert np.max(np.abs(filtered - models)) / np.max(np.abs(models)) < 1e-8
 
 
 def test_pinned_gauge_holds_the_references():
@@ -309,3 +358,20 @@ def test_reading_measurement_switches_on_and_beats_the_pseudo_measurement_on_the
         plain = KalmanASAMI(Polynomial(3), Polynomial(4), measurement="state").fit(log)
         state.append(evaluate(plain.sensor_model, plain.action_model, truth).sensor_error)
     assert np.mean(reading) < np.mean(state)
+
+
+@pytest.mark.parametrize("engine", ["python", "compiled"])
+@pytest.mark.parametrize("measurement", ["reading", "state"])
+def test_the_joseph_update_keeps_the_covariance_symmetric_to_the_bit(engine, measurement):
+    """The update is the Joseph form P - (K u^T + u K^T) + S K K^T (u = P h), in which entries (i, j) and
+    (j, i) add the same numbers, and the prediction changes row and column 0 alike: P stays exactly
+    symmetric over a whole run, and positive semi-definite. The short form P - K u^T does not stay
+    symmetric (its (i, j) and (j, i) products round differently) and is refused here."""
+    log = Aibo().simulate(60.0, seed=33)
+    est = KalmanASAMI(Polynomial(3), Polynomial(4), measurement=measurement, engine=engine).fit(log)
+    p = est.filter.P
+    assert np.array_equal(p, p.T)
+    assert np.linalg.eigvalsh(p)[0] > -1e-12 * np.abs(p).max()
+    for snapshot in est.history.snapshots[1:]:
+        cov = snapshot.action_model.covariance
+        assert np.array_equal(cov, cov.T)

@@ -765,6 +765,25 @@ class KalmanASAMI(StreamingEstimator):
     def _snapshot_models(self):
         return self._sensor_model_raw(), self._action_model_raw()
 
+    def joint_posterior(self) -> tuple[np.ndarray, np.ndarray]:
+        """The filter's posterior over [W, s, a (, d)], the state and all model coefficients, in its own units.
+
+        s = s_p + N u are the sensor's coefficients ([intercept, coefficients] of ``sensor_model``),
+        whatever the filter's internal parametrisation u of the gauge; the covariance is singular
+        along the two directions the references pin. Shapes (1 + n_s + n_a (+ n_d),) and its square.
+        """
+        self._require_started()
+        layout = self._layout
+        x, p = self.filter_.x[:, 0], self.filter_.P
+        n_s = layout.null.shape[0]
+        t = np.zeros((x.size - layout.n_u + n_s, x.size))  # [W, u, a, d] -> [W, s, a, d]
+        t[0, 0] = 1.0
+        t[1 : 1 + n_s, layout.iu] = layout.null
+        t[1 + n_s :, layout.iu.stop :] = np.eye(x.size - layout.iu.stop)
+        mean = t @ x
+        mean[1 : 1 + n_s] += layout.offset
+        return mean, t @ p @ t.T
+
     # ---- shape constraints on the reported models -------------------------
     _projection = None  # (key of the posterior, its constrained mean)
     _constraint_rows = None  # (layout, LinearConstraints on x or None)

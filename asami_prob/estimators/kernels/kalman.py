@@ -8,7 +8,7 @@ on x and P held in the state vector, updated in place:
                the identity but for one row)
     update:    u = P h, S = h . u + r, K = u / S, x <- x + K y,
                P <- (I - K h^T) P (I - K h^T)^T + r K K^T                       (Joseph form)
-                  = P - K u^T - u K^T + S K K^T            (expanded: symmetric term by term)
+                  = P - K u^T - u K^T + S K K^T            (expanded, grouped: symmetric to the bit)
 
 with the two measurements of :mod:`asami_prob.estimators.measurements` (the pseudo-measurement
 0 = S(obs) - W + e, and the reading obs = S^{-1}(W) + n linearised about o_hat by Newton's
@@ -156,11 +156,11 @@ def _kalman_update(st, x, p, h, z, r, u):
     si = 1.0 / s_var
     for i in range(dim):
         x[i] += u[i] * si * y  # x <- x + K y,  K = P H^T S^-1
-    for i in range(dim):  # Joseph form: P <- (I - K h^T) P (I - K h^T)^T + r K K^T = P - K u^T - u K^T + S K K^T
-        ki = u[i] * si
+    for i in range(dim):  # Joseph form: P <- (I - K h^T) P (I - K h^T)^T + r K K^T = P - K u^T - u K^T + S K K^T,
+        ki = u[i] * si  # grouped so that P' is symmetric to the bit when P is: (i, j) and (j, i) add the same numbers
         for j in range(dim):
             kj = u[j] * si
-            p[i, j] = p[i, j] - ki * u[j] - u[i] * kj + s_var * ki * kj
+            p[i, j] = p[i, j] - (ki * u[j] + u[i] * kj) + s_var * (ki * kj)
     st[INNOVATION] = y
     st[INNOVATION_VARIANCE] = s_var
 
