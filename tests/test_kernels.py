@@ -243,3 +243,22 @@ def test_progress_is_reported_from_the_compiled_replay():
     seen = []
     ClassicASAMI(Polynomial(3), Polynomial(4)).fit(_log("aibo", 81), progress=seen.append)
     assert 90 <= len(seen) <= 110 and seen[-1] == 1.0 and seen == sorted(seen)
+
+
+@pytest.mark.parametrize("engine", ["python", "compiled"])
+@pytest.mark.parametrize("config", ["classic", "kalman"])
+def test_a_fitted_estimator_pickles_and_goes_on_streaming(config, engine):
+    """The run's steps and bound event methods are rebuilt on unpickling: the copy goes on as the original."""
+    import pickle
+
+    make, _ = CONFIGS[config]
+    log = _log("aibo", 91)
+    est = make(engine).fit(log)
+    del est.fit_report_  # (the screening's report is not this module's)
+    again = pickle.loads(pickle.dumps(est))
+    for e in (est, again):
+        e.on_command(61.0, 50.0)
+        e.on_observation(61.05, 30.0)
+    assert again.history.buffer.tobytes() == est.history.buffer.tobytes()
+    assert again.sensor_model.coefficients.tobytes() == est.sensor_model.coefficients.tobytes()
+    assert [s.t for s in again.history.snapshots] == [s.t for s in est.history.snapshots]

@@ -124,7 +124,22 @@ class History:
         # one float row per observation (booleans as 0/1), grown by doubling: 8 bytes a column
         self._buffer = np.empty((64 if self.keep else 0, len(self.columns)))
         self._n = 0
-        self.snapshots: list[Snapshot] = []
+        self._snapshots: list[Snapshot] = []
+        self._pending: list = []  # (build, rows): snapshot rows of a kernel, made into Snapshots when read
+
+    @property
+    def snapshots(self) -> list[Snapshot]:
+        """The models at regular times (:class:`Snapshot`; built from the kernels' rows when first read)."""
+        if self._pending:
+            pending, self._pending = self._pending, []
+            for build, rows in pending:
+                self._snapshots.extend(build(row) for row in rows)
+        return self._snapshots
+
+    def add_snapshot_rows(self, build, rows) -> None:
+        """Snapshot rows of a kernel, and ``build(row) -> Snapshot``, called only when the snapshots are read."""
+        if len(rows):
+            self._pending.append((build, np.array(rows)))
 
     def record(self, **values) -> None:
         """One observation's entries, one keyword per column (all of them); nothing when not kept."""
@@ -156,7 +171,7 @@ class History:
             return self._buffer
         need = self._n + n
         if need > self._buffer.shape[0]:
-            grown = np.empty((need, self._buffer.shape[1]))
+            grown = np.empty((max(need, 2 * self._buffer.shape[0]), self._buffer.shape[1]))
             grown[: self._n] = self._buffer[: self._n]
             self._buffer = grown
         return self._buffer
@@ -169,13 +184,45 @@ class History:
     def record_step(self, step, st, t: float, value: float) -> int:
         """Run ``step(st, buffer, row, t, value)``, which writes this observation's row; its status.
 
-        A status other than OK or DUE (the event was refused) leaves no row.
+        A status other than OK or DUE (the event was refused) leaves no row. (The streaming
+        call's hot path: :meth:`reserve` written out.)
         """
-        n = self.reserve()
+        n = self._n
+        if self.keep:
+            if n == self._buffer.shape[0]:
+                self.rows(n)  # doubles
+            self._n = n + 1
+        else:
+            n = -1
         status = step(st, self._buffer, n, t, value)
         if status != OK and status != DUE and n >= 0:
             self._n = n
         return status
+
+    def stepper(self, step, st, due, refused):
+        """A function ``(t, value)`` running ``step`` on the next row, as :meth:`record_step`: the streaming hot path.
+
+        ``due()`` is called when the step says a snapshot is due, ``refused(status, t, value)``
+        when it refused the event (no row is left then).
+        """
+        keep = self.keep
+
+        def run(t, value):
+            n = self._n if keep else -1
+            if keep:
+                if n == self._buffer.shape[0]:
+                    self.rows(n)  # doubles
+                self._n = n + 1
+            status = step(st, self._buffer, n, float(t), float(value))
+            if status:
+                if status == DUE:
+                    due()
+                else:
+                    if n >= 0:
+                        self._n = n
+                    refused(status, t, value)
+
+        return run
 
     def fill_last(self, **values) -> None:
         """Set columns of the last row recorded, by name (nothing when not kept)."""
@@ -327,6 +374,35 @@ class StreamingEstimator:
     def __repr__(self) -> str:
         args = ", ".join(f"{name}={value!r}" for name, value in self.get_params().items())
         return f"{type(self).__name__}({args})"
+
+    # ---- pickling: the run's bound event methods and steps are rebuilt, not pickled ----
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        for name in ("on_command", "on_observation"):
+            state.pop(name, None)
+        steps = state.pop("_steps", None)
+        state["_steps_engine"] = None if steps is None else steps.engine
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        engine = state.pop("_steps_engine", None)
+        self.__dict__.update(state)
+        if "_steps_engine" in state or engine is not None or self._started:
+            self._rebind(engine)
+
+    def _rebind(self, engine) -> None:
+        """After unpickling: the steps on ``engine`` (None: the object path) and the event methods."""
+        if engine is not None:
+            from .kernels import steps_for
+
+            self._steps = steps_for(self._STEP_MODULE, engine)
+        elif "_steps" not in self.__dict__ and self._started:
+            self._steps = None
+        if self._started and hasattr(self, "_bind_events"):
+            self._bind_events()
+
+    #: The module of this estimator's steps (:mod:`asami_prob.estimators.kernels`), where it has one.
+    _STEP_MODULE = None
 
     # ---- the run ---------------------------------------------------------
     def _start_run(self) -> None:

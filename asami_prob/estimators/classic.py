@@ -24,6 +24,7 @@ the algorithm.
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from typing import Callable
@@ -84,6 +85,16 @@ _READING_GATE = True
 #: The object path's steps: a subclass that overrides one runs on the object path.
 _OBJECT_STEPS = ("on_command", "on_observation", "_observation_objects", "_command_objects", "_combine", "_pull",
                  "_discount", "_grow", "_velocity", "_advance")
+
+
+def _classic_snapshot(bases, row) -> Snapshot:
+    """A snapshot from a row of the steps (:func:`~asami_prob.estimators.kernels.classic.snapshot`)."""
+    sensor_basis, action_basis = bases
+    n_s1 = sensor_basis.n_features + 1
+    sensor = None if math.isnan(row[1]) else LinearModel(sensor_basis, row[1], row[2 : 1 + n_s1])
+    a = row[1 + n_s1 + 1 :]  # the action regression's first coefficient is W at the start
+    action = None if math.isnan(row[1 + n_s1]) else LinearModel(action_basis, a[0], a[1:])
+    return Snapshot(float(row[0]), sensor, action)
 
 
 class ClassicASAMI(StreamingEstimator):
@@ -201,6 +212,8 @@ class ClassicASAMI(StreamingEstimator):
     (2,)
     """
 
+    _STEP_MODULE = _steps
+
     def __init__(
         self,
         sensor: Basis,
@@ -272,18 +285,19 @@ class ClassicASAMI(StreamingEstimator):
                 self._start_options()
         else:
             self._start_steps(sensor, action, engine)
+        self._bind_events()
 
     def on_command(self, t: float, command: float) -> None:
         """The robot issues ``command`` at time ``t``; it is held until the next one."""
         if not self._started:
-            self.reset()
-        self._on_command(t, command)
+            self.reset()  # which binds the run's own event methods on the instance (the shortest path)
+        self.__dict__["on_command"](t, command)
 
     def on_observation(self, t: float, observation: float) -> None:
         """The robot reads ``observation`` at time ``t``: one pass of Algorithm 1's observation branch."""
         if not self._started:
             self.reset()
-        self._on_observation(t, observation)
+        self.__dict__["on_observation"](t, observation)
 
     # ---- the steps (both engines) ------------------------------------------
     def _steps_unsupported(self, sensor, action) -> str | None:
@@ -306,13 +320,11 @@ class ClassicASAMI(StreamingEstimator):
         self._steps = steps_for(_steps, engine)
         self._st = _steps.new_state(pack_basis(sensor), pack_basis(action), self.t_start, self.gamma, self.lam,
                                     self.half_life, self.pull_rate, self.snapshot_interval, self.history_.keep)
-        self._on_command, self._on_observation = self._command_step, self._observation_step
         if self.divergence is not None:  # the watch runs after each observation's step
             check_divergence(self.divergence)
             self.history_ = ExtendedHistory(self.history_columns, keep=self.history_.keep,
                                             pending={"divergence": math.nan, "diverged": False})
             self._watch = DisagreementWatch()
-            self._on_observation = self._observation_watched
 
     def _observation_watched(self, t: float, observation: float) -> None:
         """The observation's step, then the divergence watch (which may restart) and the snapshot."""
@@ -325,18 +337,26 @@ class ClassicASAMI(StreamingEstimator):
         if status == DUE:
             self._snapshot_step()
 
+    def _bind_events(self) -> None:
+        """The run's event methods, bound on the instance: the steps (watched with ``divergence``) or the objects."""
+        if self._steps is None:
+            self.on_command, self.on_observation = self._command_objects, self._observation_objects
+        else:
+            self.on_command = self._command_step
+            if self.divergence is not None:
+                self.on_observation = self._observation_watched
+            else:
+                self.on_observation = self.history_.stepper(self._steps.observation, self._st, self._snapshot_step,
+                                                            self._refused)
+
+    def _refused(self, status: int, t: float, observation: float) -> None:
+        raise_status(status, t, observation, "observation", self._st[_steps.T])
+
     def _command_step(self, t: float, command: float) -> None:
         command = float(command)
         status = self._steps.command(self._st, float(t), command, self._a0(command) if math.isfinite(command) else 0.0)
         if status:
             raise_status(status, t, command, "command", self._st[_steps.T])
-
-    def _observation_step(self, t: float, observation: float) -> None:
-        status = self.history_.record_step(self._steps.observation, self._st, float(t), float(observation))
-        if status == DUE:
-            self._snapshot_step()
-        elif status:
-            raise_status(status, t, observation, "observation", self._st[_steps.T])
 
     def _snapshot_step(self) -> None:
         row = np.empty(self._snapshot_width())
@@ -407,13 +427,7 @@ class ClassicASAMI(StreamingEstimator):
         return view(st, (_steps.S_COM, _steps.A_COM)[which])[:-1, :-1].copy()
 
     def _collect_snapshots(self, rows) -> None:
-        sensor_basis, action_basis = self._bases
-        n_s1 = sensor_basis.n_features + 1
-        for row in rows:
-            sensor = None if math.isnan(row[1]) else LinearModel(sensor_basis, row[1], row[2 : 1 + n_s1])
-            a = row[1 + n_s1 + 1 :]
-            action = None if math.isnan(row[1 + n_s1]) else LinearModel(action_basis, a[0], a[1:])
-            self.history_.snapshots.append(Snapshot(float(row[0]), sensor, action))
+        self.history_.add_snapshot_rows(functools.partial(_classic_snapshot, self._bases), rows)
 
     # ---- the extended object path: drift, constraints, degree selection, robust, divergence ----
     def _start_objects(self, sensor, action) -> None:
@@ -432,7 +446,6 @@ class ClassicASAMI(StreamingEstimator):
         self._a0_velocity = math.nan  # A_0(C)
         self._w_a = 0.0  # W_a <- 0
         self._steps = None
-        self._on_command, self._on_observation = self._command_objects, self._observation_objects
 
     def _command_objects(self, t: float, command: float) -> None:
         command = finite(command, "command")

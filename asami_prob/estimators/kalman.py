@@ -62,6 +62,7 @@ linear and exact.
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 
@@ -301,6 +302,8 @@ class KalmanASAMI(StreamingEstimator):
         self.record_history = record_history
         self.divergence = divergence
 
+    _STEP_MODULE = _steps
+
     history_columns = ("state_std", "innovation", "innovation_variance", "reading_update", "rejected")
 
     # ---- streaming -------------------------------------------------------
@@ -341,6 +344,7 @@ class KalmanASAMI(StreamingEstimator):
             self._start_objects(sensor, x, np.diag(variances))
         else:
             self._start_steps(engine, x, np.diag(variances))
+        self._bind_events()
 
     _fit_range = None
 
@@ -422,14 +426,14 @@ class KalmanASAMI(StreamingEstimator):
     def on_command(self, t: float, command: float) -> None:
         """A command issued at time ``t``, held until the next."""
         if not self._started:
-            self.reset()
-        self._on_command(t, command)
+            self.reset()  # which binds the run's own event methods on the instance (the shortest path)
+        self.__dict__["on_command"](t, command)
 
     def on_observation(self, t: float, observation: float) -> None:
         """A reading at time ``t``: predict to ``t``, then the measurement update."""
         if not self._started:
             self.reset()
-        self._on_observation(t, observation)
+        self.__dict__["on_observation"](t, observation)
 
     # ---- the steps (both engines) ------------------------------------------
     def _steps_unsupported(self, sensor, action) -> str | None:
@@ -455,10 +459,8 @@ class KalmanASAMI(StreamingEstimator):
         self._st = self._new_state(x, p)
         self.filter_ = FilterView(self._st)
         self.noise_ = NoiseView(self._st)
-        self._on_command, self._on_observation = self._command_step, self._observation_step
         if self.divergence is not None:  # the watch runs after each observation's step
             self._start_watch()
-            self._on_observation = self._observation_watched
 
     def _new_state(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
         """The steps' state vector of a run starting from the prior (x, P)."""
@@ -489,23 +491,32 @@ class KalmanASAMI(StreamingEstimator):
         self._watch_divergence(float(t), float(st[_steps.INNOVATION] ** 2 / st[_steps.INNOVATION_VARIANCE]))
         self.history_.fill_last(**self.history_.pending)
         if status == DUE:
-            row = np.empty(self._snapshot_width())
-            self._steps.snapshot(st, row)
-            self._collect_snapshots(row[None])
+            self._snapshot_step()
+
+    def _bind_events(self) -> None:
+        """The run's event methods, bound on the instance: the steps (watched with ``divergence``) or the objects."""
+        if self._steps is None:
+            self.on_command, self.on_observation = self._command_objects, self._observation_objects
+        else:
+            self.on_command = self._command_step
+            if self.divergence is not None:
+                self.on_observation = self._observation_watched
+            else:
+                self.on_observation = self.history_.stepper(self._steps.observation, self._st, self._snapshot_step,
+                                                            self._refused)
+
+    def _refused(self, status: int, t: float, observation: float) -> None:
+        raise_status(status, t, observation, "observation", self._st[_steps.T])
 
     def _command_step(self, t: float, command: float) -> None:
         status = self._steps.command(self._st, float(t), float(command))
         if status:
             raise_status(status, t, command, "command", self._st[_steps.T])
 
-    def _observation_step(self, t: float, observation: float) -> None:
-        status = self.history_.record_step(self._steps.observation, self._st, float(t), float(observation))
-        if status == DUE:
-            row = np.empty(self._snapshot_width())
-            self._steps.snapshot(self._st, row)
-            self._collect_snapshots(row[None])
-        elif status:
-            raise_status(status, t, observation, "observation", self._st[_steps.T])
+    def _snapshot_step(self) -> None:
+        row = np.empty(self._snapshot_width())
+        self._steps.snapshot(self._st, row)
+        self._collect_snapshots(row[None])
 
     def _snapshot_width(self) -> int:
         return 1 + self._layout.dim * (self._layout.dim + 1)
@@ -542,7 +553,6 @@ class KalmanASAMI(StreamingEstimator):
         self._steps = None
         if self.divergence is not None:  # the option's history columns and detector
             self._start_watch()
-        self._on_command, self._on_observation = self._command_objects, self._observation_objects
 
     def _command_objects(self, t: float, command: float) -> None:
         command = finite(command, "command")
@@ -614,18 +624,22 @@ class KalmanASAMI(StreamingEstimator):
         return messages
 
     def _collect_snapshots(self, rows) -> None:
-        layout = self._layout
+        self.history_.add_snapshot_rows(functools.partial(self._snapshot_from_row, self._layout), rows)
+        if self._rows_on_x(self._layout) is not None:  # constrained: projected as they come (n_projections_ counts)
+            self.history_.snapshots
+
+    def _snapshot_from_row(self, layout, row) -> Snapshot:
+        """A snapshot from a row of the steps, [rel, x, P] (:func:`~asami_prob.estimators.kernels.kalman.snapshot`)."""
         dim = layout.dim
-        for row in rows:
-            x, p = row[1 : 1 + dim], row[1 + dim :].reshape(dim, dim)
-            x = self._reported_mean(x, p)  # projected where there are shape constraints
-            s = layout.sensor_coefficients(x[layout.iu])
-            sensor = GaussianLinearModel(
-                layout.sensor, s[0], s[1:], covariance=layout.null @ p[layout.iu, layout.iu] @ layout.null.T
-            )
-            a = x[layout.ia]
-            action = GaussianLinearModel(layout.action, a[0], a[1:], covariance=p[layout.ia, layout.ia])
-            self.history_.snapshots.append(Snapshot(float(row[0]), sensor, action))
+        x, p = row[1 : 1 + dim], row[1 + dim :].reshape(dim, dim)
+        x = self._reported_mean(x, p)  # projected where there are shape constraints
+        s = layout.sensor_coefficients(x[layout.iu])
+        sensor = GaussianLinearModel(
+            layout.sensor, s[0], s[1:], covariance=layout.null @ p[layout.iu, layout.iu] @ layout.null.T
+        )
+        a = x[layout.ia]
+        action = GaussianLinearModel(layout.action, a[0], a[1:], covariance=p[layout.ia, layout.ia])
+        return Snapshot(float(row[0]), sensor, action)
 
     # ---- divergence ------------------------------------------------------
     def _start_watch(self) -> None:
@@ -905,6 +919,9 @@ class FilterView:
         self.x = view(st, _steps.X).reshape(-1, 1)
         self.P = view(st, _steps.P)
         self.dim_x = self.x.shape[0]
+
+    def __reduce__(self):
+        return FilterView, (self._st,)  # the views rebuilt on the (shared) state vector
 
     @property
     def y(self) -> np.ndarray:

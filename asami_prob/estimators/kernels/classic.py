@@ -51,9 +51,9 @@ T_START, GAMMA, LAM, HALF_LIFE, PULL_RATE, SNAPSHOT_INTERVAL = 18, 19, 20, 21, 2
 # the run's first event (T0 moves to a restart's time, ORIGIN does not); the last observation's W_a and W_s
 ORIGIN, W_A_BEFORE, W_S = 24, 25, 26
 # ---- the arrays (ARRAY_SLOTS header slots each) ----------------------------------------------
-S_BASIS, A_BASIS, S_MEAN, S_COM, S_SOL, A_MEAN, A_COM, A_SOL, INTEGRALS, INTEGRAND, SCRATCH = (
-    27 + ARRAY_SLOTS * k for k in range(11))
-HEADER = 27 + ARRAY_SLOTS * 11
+S_BASIS, A_BASIS, S_MEAN, S_COM, S_SOL, A_MEAN, A_COM, A_SOL, INTEGRALS, INTEGRAND, SCRATCH, WORK = (
+    27 + ARRAY_SLOTS * k for k in range(12))
+HEADER = 27 + ARRAY_SLOTS * 12
 #: The columns a step writes into a history row.
 HISTORY_WIDTH = 4
 
@@ -66,10 +66,11 @@ def new_state(s_basis, a_basis, t_start, gamma, lam, half_life, pull_rate, snaps
     """
     n_s = int(s_basis[1]) + 1  # [psi(obs), W]
     n_c = int(a_basis[1]) + 1  # [1, phi(C)]
+    k = max(n_s - 1, n_c)  # the larger solve
     shapes = ((s_basis.size,), (a_basis.size,), (n_s,), (n_s, n_s), (n_s,), (n_c + 1,), (n_c + 1, n_c + 1),
-              (n_c + 1,), (n_c,), (n_c,), (n_s + n_c + 1,))
+              (n_c + 1,), (n_c,), (n_c,), (n_s + n_c + 1,), (k * (k + 1),))
     st = allocate(HEADER, (S_BASIS, A_BASIS, S_MEAN, S_COM, S_SOL, A_MEAN, A_COM, A_SOL, INTEGRALS, INTEGRAND,
-                           SCRATCH), shapes)
+                           SCRATCH, WORK), shapes)
     st[T0] = st[T] = st[A0_VELOCITY] = st[ORIGIN] = math.nan
     st[LAST_SENSOR] = st[LAST_ACTION] = st[LAST_OBSERVATION] = math.nan
     st[NEXT_SNAPSHOT] = 0.0 if keep else math.inf
@@ -87,7 +88,7 @@ def solve(st, which, out):
     count, mean, com = (S_COUNT, S_MEAN, S_COM) if which == 0 else (A_COUNT, A_MEAN, A_COM)
     if st[count] == 0.0:
         return False
-    wls_solve(vec(st, mean), mat(st, com), out.size - 1, out)
+    wls_solve(vec(st, mean), mat(st, com), out.size - 1, out, vec(st, WORK))
     return True
 
 
@@ -97,7 +98,7 @@ def _solution(st, which):
     valid, mean, com, sol = (S_VALID, S_MEAN, S_COM, S_SOL) if which == 0 else (A_VALID, A_MEAN, A_COM, A_SOL)
     out = vec(st, sol)
     if st[valid] == 0.0:
-        wls_solve(vec(st, mean), mat(st, com), out.size - 1, out)
+        wls_solve(vec(st, mean), mat(st, com), out.size - 1, out, vec(st, WORK))
         st[valid] = 1.0
     return out
 

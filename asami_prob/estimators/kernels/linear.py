@@ -156,29 +156,25 @@ def wls_update(mean, comoment, scalars, features_and_target, weight, gamma):
 
 
 @step
-def wls_solve(mean, comoment, k, solution):
+def wls_solve(mean, comoment, k, solution, work):
     """Eq. 4 on the first ``k`` features into ``solution`` = [alpha, beta_1 .. beta_k].
 
     beta = (M^T D M)^-1 M^T D Y by Cholesky; where a squared pivot is below ``RCOND`` of the
     largest diagonal entry (fewer distinct points than unknowns), the minimum-norm least-squares
-    beta; alpha = ybar - vbar . beta.
+    beta; alpha = ybar - vbar . beta. ``work``: room for k * (k + 1) floats (no allocation here).
     """
     m = comoment.shape[0]
-    a = np.empty((k, k))
-    b = np.empty(k)
     largest = -np.inf
     for i in range(k):
-        b[i] = comoment[i, m - 1]
-        for j in range(k):
-            a[i, j] = comoment[i, j]
-        if a[i, i] > largest:
-            largest = a[i, i]
-    # Cholesky, upper: A = U^T U (as LAPACK's dposv)
-    u = np.zeros((k, k))
+        if comoment[i, i] > largest:
+            largest = comoment[i, i]
+    # Cholesky, upper: A = U^T U (as LAPACK's dposv), A = M^T D M = comoment[:k, :k], b = M^T D Y = comoment[:k, -1]
+    u = work[: k * k].reshape((k, k))
+    y = work[k * k : k * k + k]
     ok = True
     smallest = np.inf
     for j in range(k):
-        s = a[j, j]
+        s = comoment[j, j]
         for p in range(j):
             s -= u[p, j] * u[p, j]
         if not s > 0.0:
@@ -188,14 +184,13 @@ def wls_solve(mean, comoment, k, solution):
         if u[j, j] < smallest:
             smallest = u[j, j]
         for i in range(j + 1, k):
-            s = a[j, i]
+            s = comoment[j, i]
             for p in range(j):
                 s -= u[p, j] * u[p, i]
             u[j, i] = s / u[j, j]
     if ok and smallest * smallest > RCOND * largest:
-        y = np.empty(k)
         for i in range(k):  # U^T y = b
-            s = b[i]
+            s = comoment[i, m - 1]
             for p in range(i):
                 s -= u[p, i] * y[p]
             y[i] = s / u[i, i]
@@ -205,6 +200,8 @@ def wls_solve(mean, comoment, k, solution):
                 s -= u[i, p] * solution[1 + p]
             solution[1 + i] = s / u[i, i]
     else:
+        a = np.ascontiguousarray(comoment[:k, :k])
+        b = np.ascontiguousarray(comoment[:k, m - 1])
         beta = np.linalg.lstsq(a, b, rcond=RCOND)[0]  # singular, or nearly
         for i in range(k):
             solution[1 + i] = beta[i]
