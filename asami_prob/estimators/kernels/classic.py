@@ -77,13 +77,13 @@ def new_state(s_basis, a_basis, t_start, gamma, lam, half_life, pull_rate, snaps
     st[T_START], st[GAMMA], st[LAM], st[SNAPSHOT_INTERVAL] = t_start, gamma, lam, snapshot_interval
     st[HALF_LIFE] = math.nan if half_life is None else half_life
     st[PULL_RATE] = math.nan if pull_rate is None else pull_rate
-    vec(st, S_BASIS)[:] = s_basis
-    vec(st, A_BASIS)[:] = a_basis
+    view(st, S_BASIS)[:] = s_basis
+    view(st, A_BASIS)[:] = a_basis
     return st
 
 
-@step
-def solve(st, which, out):
+@step(inline=True)
+def _solve_into(st, which, out):
     """Eq. 4 for the sensor (``which`` = 0) or the action regression into ``out`` = [alpha, beta]; False without data."""
     count, mean, com = (S_COUNT, S_MEAN, S_COM) if which == 0 else (A_COUNT, A_MEAN, A_COM)
     if st[count] == 0.0:
@@ -93,6 +93,12 @@ def solve(st, which, out):
 
 
 @step
+def solve(st, which, out):
+    """Eq. 4 for the sensor (``which`` = 0) or the action regression into ``out`` = [alpha, beta]; False without data."""
+    return _solve_into(st, which, out)
+
+
+@step(inline=True)
 def _solution(st, which):
     """The regression's cached solution (solved once per update)."""
     valid, mean, com, sol = (S_VALID, S_MEAN, S_COM, S_SOL) if which == 0 else (A_VALID, A_MEAN, A_COM, A_SOL)
@@ -163,7 +169,7 @@ def command(st, t, c, a0_velocity):
     return OK
 
 
-@step
+@step(inline=True)
 def _discount(st, which, rel):
     """gamma of this update: the per-observation gamma, or 2**(-dt / half_life) since that regression's last."""
     if math.isnan(st[HALF_LIFE]):
@@ -198,7 +204,7 @@ def observation(st, history, row, t, obs):
     n_s = vec(st, S_MEAN).size - 1
     w_a_before = st[W_A]
     w_s = math.nan
-    features(vec(st, S_BASIS), obs, scratch)  # psi(obs)
+    features(vec(st, S_BASIS), obs, scratch, 0)  # psi(obs)
     if rel > st[T_START] and st[S_COUNT] > 0.0:
         s = _solution(st, 0)
         w_s = s[0]
@@ -239,8 +245,8 @@ def snapshot(st, out):
     out[:] = math.nan
     out[0] = rel
     n_s1 = vec(st, S_SOL).size
-    solve(st, 0, out[1 : 1 + n_s1])
-    solve(st, 1, out[1 + n_s1 :])
+    _solve_into(st, 0, out[1 : 1 + n_s1])
+    _solve_into(st, 1, out[1 + n_s1 :])
     st[NEXT_SNAPSHOT] = next_snapshot(rel, st[SNAPSHOT_INTERVAL])
 
 

@@ -32,11 +32,19 @@ class CacheWarning(UserWarning):
 _warned = False
 
 
-def step(fn):
-    """``fn`` as a compiled step (numba, cached on disk where it can be, numpy's error model)."""
+def step(fn=None, *, inline: bool = False):
+    """``fn`` as a compiled step (numba, cached on disk where it can be, numpy's error model).
+
+    ``inline=True`` for a small helper called with constant slot numbers: numba would otherwise
+    compile one specialisation per constant (its literal typing); inlined, it compiles none.
+    A step is compiled once, lazily, on its first call (a kernel's first use).
+    """
+    if fn is None:
+        return lambda f: step(f, inline=inline)
     global _warned
+    options = dict(error_model="numpy", inline="always") if inline else dict(error_model="numpy")
     try:
-        return njit(cache=True, error_model="numpy")(fn)
+        return njit(cache=True, **options)(fn)
     except RuntimeError as exc:  # "cannot cache function ...: no locator available"
         if not _warned:
             _warned = True
@@ -45,7 +53,7 @@ def step(fn):
                 "memory at each start (set NUMBA_CACHE_DIR to a writable directory to keep them)",
                 CacheWarning, stacklevel=2,
             )
-        return njit(cache=False, error_model="numpy")(fn)
+        return njit(cache=False, **options)(fn)
 
 
 _readable: dict[int, types.FunctionType] = {}
@@ -77,7 +85,7 @@ def _namespace(module_globals: dict) -> dict:
     return namespace
 
 
-#: Header slots an array takes: its offset in the vector, its rows, its columns (0: a vector).
+#: Header slots an array takes: its offset in the vector, its rows, its columns (-1: a vector).
 ARRAY_SLOTS = 3
 
 
@@ -93,19 +101,19 @@ def allocate(header: int, slots: tuple[int, ...], shapes: tuple) -> np.ndarray:
     for slot, shape, size in zip(slots, shapes, sizes):
         st[slot] = offset
         st[slot + 1] = shape[0]
-        st[slot + 2] = shape[1] if len(shape) > 1 else 0
+        st[slot + 2] = shape[1] if len(shape) > 1 else -1
         offset += size
     return st
 
 
-@step
+@step(inline=True)
 def vec(st, slot):
     """The vector whose offset and length are in ``st[slot], st[slot + 1]`` (a view)."""
     start = int(st[slot])
     return st[start : start + int(st[slot + 1])]
 
 
-@step
+@step(inline=True)
 def mat(st, slot):
     """The matrix whose offset and shape are in ``st[slot : slot + 3]`` (a view)."""
     start, rows, cols = int(st[slot]), int(st[slot + 1]), int(st[slot + 2])
@@ -123,6 +131,6 @@ def plain(values) -> np.ndarray:
 def view(st: np.ndarray, slot: int) -> np.ndarray:
     """From Python: the array whose header slots start at ``slot`` (a vector or a matrix view)."""
     start, rows, cols = int(st[slot]), int(st[slot + 1]), int(st[slot + 2])
-    if cols == 0:
+    if cols < 0:
         return st[start : start + rows]
     return st[start : start + rows * cols].reshape(rows, cols)

@@ -72,12 +72,12 @@ def new_state(x, p, s_basis, a_basis, offset, null, r, q, tuned, keep, **setting
     for name in SETTINGS:
         value = settings[name]
         st[globals()[name]] = math.nan if value is None else float(value)
-    vec(st, X)[:] = x
-    mat(st, P)[:] = p
-    vec(st, S_BASIS)[:] = s_basis
-    vec(st, A_BASIS)[:] = a_basis
-    vec(st, OFFSET)[:] = offset
-    mat(st, NULL)[:] = null
+    view(st, X)[:] = x
+    view(st, P)[:] = p
+    view(st, S_BASIS)[:] = s_basis
+    view(st, A_BASIS)[:] = a_basis
+    view(st, OFFSET)[:] = offset
+    view(st, NULL)[:] = null
     return st
 
 

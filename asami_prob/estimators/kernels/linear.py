@@ -83,8 +83,8 @@ def clock(st, t):
     return OK, previous
 
 
-@step
-def features(basis, x, out, start=0):
+@step(inline=True)
+def features(basis, x, out, start):
     """phi_1(x) .. phi_n(x) into ``out[start : start + n]`` (``Polynomial.features_one`` / ``RBF.features_one``)."""
     n = int(basis[1])
     if basis[0] == POLYNOMIAL:
