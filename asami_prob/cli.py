@@ -26,6 +26,7 @@ import sys
 from concurrent.futures import ProcessPoolExecutor
 
 from .evaluation import PAPER_CALIBRATION, calibration_figures
+from .models.spec import parse_basis  # noqa: F401  (the basis strings; here for the commands)
 from .sims import DOMAINS, get_domain
 
 __all__ = ["main"]
@@ -168,30 +169,6 @@ def _sweep(args) -> int:
         f"successful trials"
     )
     return 0
-
-
-def parse_basis(text: str):
-    """A basis from its command-line form: ``poly:D``, ``auto`` or ``auto:D`` (degree selection up
-    to D, default 7), ``rbf:N``.
-
-    Examples
-    --------
-    >>> parse_basis("poly:3"), parse_basis("rbf:9").n_centers, parse_basis("auto").max_degree
-    (Polynomial(degree=3, domain=None), 9, 7)
-    """
-    from .models import RBF, AutoPolynomial, Polynomial
-
-    kind, _, size = text.strip().partition(":")
-    try:
-        if kind in ("poly", "polynomial") and size:
-            return Polynomial(int(size))
-        if kind == "auto":
-            return AutoPolynomial(max_degree=int(size) if size else 7)
-        if kind == "rbf" and size:
-            return RBF(int(size))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"bad basis {text!r}: {exc}") from None
-    raise argparse.ArgumentTypeError(f"bad basis {text!r}: use poly:DEGREE, auto[:MAX_DEGREE] or rbf:CENTRES")
 
 
 def _columns(text: str) -> dict:

@@ -159,9 +159,12 @@ def minimal_per_observation(logs, name: str) -> np.ndarray:
             run = lambda: minimal_kernels.kalman(t, c, o, offset, null, 3, o_low, o_high, 4, c_low, c_high, 10.0,  # noqa
                                                  0.2, 0.01, 1.0, secant)
         run()  # compiled (or loaded) before timing
-        start = time.perf_counter()
-        run()
-        out.append((time.perf_counter() - start) / log.n_observations * 1e6)
+        best = math.inf
+        for _ in range(3):  # the least of three: this machine is shared
+            start = time.perf_counter()
+            run()
+            best = min(best, time.perf_counter() - start)
+        out.append(best / log.n_observations * 1e6)
     return np.array(out)
 
 
@@ -175,16 +178,18 @@ def replay_per_observation(logs, estimator_class) -> np.ndarray:
         t, c, o = (np.ascontiguousarray(a, dtype=float) for a in (events.t, events.command, events.observation))
         history = np.empty((log.n_observations, est.history_.buffer.shape[1]))
         snapshots = np.empty((0, 1))
-        est.reset(*_domains(log))
-        st = est._st
-        if estimator_class is ClassicASAMI:
-            a0 = np.where(np.isnan(c), 0.0, c)
+        a0 = np.where(np.isnan(c), 0.0, c)  # A_0 = identity
+        best = math.inf
+        for _ in range(3):  # the least of three: this machine is shared
+            est.reset(*_domains(log))
+            st = est._st
             start = time.perf_counter()
-            est._steps.replay(st, t, c, o, a0, history, snapshots)
-        else:
-            start = time.perf_counter()
-            est._steps.replay(st, t, c, o, history, snapshots)
-        out.append((time.perf_counter() - start) / log.n_observations * 1e6)
+            if estimator_class is ClassicASAMI:
+                est._steps.replay(st, t, c, o, a0, history, snapshots)
+            else:
+                est._steps.replay(st, t, c, o, history, snapshots)
+            best = min(best, time.perf_counter() - start)
+        out.append(best / log.n_observations * 1e6)
     return np.array(out)
 
 

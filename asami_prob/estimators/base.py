@@ -20,6 +20,7 @@ import numpy as np
 from ..log import Events, Log
 from ..screening import FitWarning, screen_for_fit
 from ..models.bases import Basis, check_domain
+from ..models.spec import as_basis
 from .kernels import raise_status, snapshot_rows
 from .kernels.linear import CLOCK_T, CLOCK_T0, DUE, ERR_VALUE, OK
 from .units import action_in_units, check_units, drift_in_units, sensor_in_units, unit_map
@@ -303,6 +304,7 @@ def resolve_bases(
     """
     resolved = []
     for basis, domain, what in ((sensor, observation_domain, "observation"), (action, command_domain, "command")):
+        basis = as_basis(basis, "sensor" if what == "observation" else "action")  # a basis string too
         if basis.domain is None:
             domain = check_domain(domain)
             if domain is None:
@@ -352,12 +354,24 @@ class StreamingEstimator:
             names.append(name)
         return names
 
-    def get_params(self) -> dict:
-        """The constructor arguments, by name (the estimator's whole configuration)."""
-        return {name: getattr(self, name) for name in self._param_names()}
+    def get_params(self, deep: bool = False) -> dict:
+        """The constructor arguments, by name (the estimator's whole configuration).
+
+        ``deep=True``: also the parameters of arguments that have their own (the option objects),
+        as ``name__parameter`` (scikit-learn's convention; its default is ``deep=True``, this
+        project's is the plain arguments, which its model files and sweeps record).
+        """
+        params = {name: getattr(self, name) for name in self._param_names()}
+        if deep:
+            for name, value in list(params.items()):
+                if hasattr(value, "get_params") and not isinstance(value, type):
+                    params.update({f"{name}__{key}": sub for key, sub in value.get_params(deep=True).items()})
+        return params
 
     def set_params(self, **params):
         """Change constructor arguments; they take effect at the next :meth:`reset` or :meth:`fit`.
+
+        ``name__parameter`` changes a parameter of an argument that has its own (an option object).
 
         Raises
         ------
@@ -365,14 +379,22 @@ class StreamingEstimator:
             For a name that is not a constructor argument.
         """
         valid = self._param_names()
-        for name, value in params.items():
+        for key, value in params.items():
+            name, _, nested = key.partition("__")
             if name not in valid:
                 raise ValueError(f"{type(self).__name__} has no parameter {name!r}; its parameters: {', '.join(valid)}")
-            setattr(self, name, value)
+            if nested:
+                inner = getattr(self, name)
+                if not hasattr(inner, "set_params"):
+                    raise ValueError(f"{type(self).__name__}.{name} = {inner!r} has no parameter {nested!r}")
+                changed = inner.set_params(**{nested: value})
+                setattr(self, name, inner if changed is None else changed)
+            else:
+                setattr(self, name, value)
         return self
 
     def __repr__(self) -> str:
-        args = ", ".join(f"{name}={value!r}" for name, value in self.get_params().items())
+        args = ", ".join(f"{name}={value!r}" for name, value in self.get_params(deep=False).items())
         return f"{type(self).__name__}({args})"
 
     # ---- pickling: the run's bound event methods and steps are rebuilt, not pickled ----
@@ -657,7 +679,7 @@ def clone(estimator):
     >>> clone(ClassicASAMI(Polynomial(3), Polynomial(4), lam=0.05)).lam
     0.05
     """
-    return type(estimator)(**estimator.get_params())
+    return type(estimator)(**estimator.get_params(deep=False))
 
 
 def replay(estimator, events: Events, progress=None) -> None:

@@ -36,12 +36,12 @@ def number(name: str, value, accepted: str, test=None, none: bool = False):
     >>> number("gamma", "0.99", "lie in (0, 1]")
     Traceback (most recent call last):
     ...
-    TypeError: gamma must be a number that must lie in (0, 1], got '0.99' (str)
+    TypeError: gamma must be a number and lie in (0, 1], got '0.99' (str)
     """
     if value is None and none:
         return None
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise TypeError(f"{name} must be a number that must {accepted}, got {value!r} ({type(value).__name__})")
+        raise TypeError(f"{name} must be a number and {accepted}, got {value!r} ({type(value).__name__})")
     value = float(value)
     if not (test(value) if test is not None else math.isfinite(value)):
         raise ValueError(f"{name} must {accepted}, got {value!r}")

@@ -32,6 +32,7 @@ from typing import Callable
 import numpy as np
 
 from ..models.bases import Basis
+from ..models.spec import as_basis
 from ..models.regressions import DirectRegression, IntegratedRegression, LinearModel
 from .base import ExtendedHistory, Snapshot, StreamingEstimator, finite, resolve_bases
 from . import divergence
@@ -42,12 +43,13 @@ from .kernels.jit import plain, view
 from .kernels.linear import DUE, OK, pack_basis, supports_basis
 from .kernels.linear import RCOND as _RCOND
 from .checks import number
+from .options import PAPER_GAMMA, Forgetting
 from .units import check_units
 
 __all__ = ["ClassicASAMI", "starting_action_model", "PAPER_GAMMA", "PAPER_LAM"]
 
 #: The paper's per-observation settings (Table 1): the defaults of gamma and lam.
-PAPER_GAMMA, PAPER_LAM = 0.999, 1.0 / 30.0
+PAPER_LAM = 1.0 / 30.0
 
 
 def _identity(c: float) -> float:
@@ -108,9 +110,9 @@ class ClassicASAMI(StreamingEstimator):
         Basis of the action model A (command -> state velocity), e.g. ``Polynomial(4)``.
     a0 : {"identity", "sign", "constant"} or callable
         The preset action model used until 2 t_start.
-    gamma : float
+    gamma : float or None
         Forgetting factor of both regressions *per observation* (the paper's
-        form and value, 0.999). Not used when ``half_life`` is given.
+        form; None: its value, 0.999). A shorthand for ``forgetting=Forgetting(gamma)``.
     lam : float
         Strength of the pull of W_a towards W_s *per observation* (the
         paper's, 1/30). Not used when ``pull_rate`` is given.
@@ -121,8 +123,9 @@ class ClassicASAMI(StreamingEstimator):
         ``half_life`` seconds, whatever the frame rate (each update discounts
         by 2**(-dt / half_life), dt the time since that regression's previous
         update). The paper's gamma = 0.999 at 20 Hz is half_life = 34.6 s.
-        ``gamma`` must then be left at its default (an error otherwise), and
-        still sets the discount of degree selection's noise estimate.
+        A shorthand for ``forgetting=Forgetting(half_life=...)``; ``gamma`` must then
+        not be given (an error otherwise). Degree selection's noise estimate then
+        discounts by 0.999 per observation.
     pull_rate : float or None
         The pull stated in time: per second, lambda = 1 - exp(-pull_rate dt)
         at an observation dt seconds after the previous one. The paper's
@@ -179,12 +182,15 @@ class ClassicASAMI(StreamingEstimator):
         :class:`~asami_prob.estimators.divergence.DivergenceWarning` is issued; ``restarts_`` lists the
         times. ``"restart"``: also restart from the starting model there (regressions emptied, W_a = 0,
         the ramp-up with A_0 run again from that time; the history and its times go on). Settings
-        chosen on tuning seeds (``benchmarks/divergence_restart.py``). The readable code path.
+        chosen on tuning seeds (``benchmarks/divergence_restart.py``). It runs on either engine (the watch in Python between the steps).
     robust : bool
         Outliers: after 3 t_start, a reading whose disagreement |W_s - W_a| exceeds 4 times a running
         scale (an exponentially weighted mean of the disagreement, each value clipped at 4 times the
         scale, so that a lasting change re-enters) is refused: neither regression is updated and W_a
-        is not pulled. ``history.rejected`` marks them. The readable code path.
+        is not pulled. ``history.rejected`` marks them. The extended object path.
+    forgetting : Forgetting or None
+        The forgetting as an object (:class:`~asami_prob.estimators.options.Forgetting`): per
+        observation or a half-life. Not with ``gamma`` or ``half_life`` (an error).
 
     Attributes
     ----------
@@ -219,7 +225,7 @@ class ClassicASAMI(StreamingEstimator):
         sensor: Basis,
         action: Basis,
         a0="identity",
-        gamma: float = 0.999,
+        gamma: float | None = None,
         lam: float = 1.0 / 30.0,
         t_start: float = 20.0,
         snapshot_interval: float = 10.0,
@@ -233,6 +239,7 @@ class ClassicASAMI(StreamingEstimator):
         action_constraints=None,
         divergence=None,
         robust: bool = False,
+        forgetting: Forgetting | None = None,
     ):
         self.sensor = sensor
         self.action = action
@@ -251,6 +258,7 @@ class ClassicASAMI(StreamingEstimator):
         self.action_constraints = action_constraints
         self.divergence = divergence
         self.robust = robust
+        self.forgetting = forgetting
 
     # ---- streaming -------------------------------------------------------
     def reset(self, observation_domain=None, command_domain=None) -> None:
@@ -262,16 +270,14 @@ class ClassicASAMI(StreamingEstimator):
             Domains for the sensor and action bases, where they have none.
         """
         check_units(self.units)
-        number("gamma", self.gamma, "lie in (0, 1]", lambda g: 0.0 < g <= 1.0)
         number("lam", self.lam, "lie in [0, 1]", lambda v: 0.0 <= v <= 1.0)
+        if not isinstance(self.robust, bool):
+            raise TypeError(f"robust must be True or False, got {self.robust!r} ({type(self.robust).__name__})")
         number("t_start", self.t_start, "be a nonnegative number of seconds", lambda v: math.isfinite(v) and v >= 0)
         number("snapshot_interval", self.snapshot_interval, "be positive", lambda v: v > 0)
-        number("half_life", self.half_life, "be a positive number of seconds", lambda v: math.isfinite(v) and v > 0,
-               none=True)
         number("pull_rate", self.pull_rate, "be a nonnegative rate per second", lambda v: math.isfinite(v) and v >= 0,
                none=True)
-        if self.half_life is not None and self.gamma != PAPER_GAMMA:
-            raise ValueError(f"give gamma (per observation) or half_life (seconds), not both: gamma={self.gamma!r}")
+        self._forgetting = Forgetting.resolve(self.forgetting, self.gamma, self.half_life)
         if self.pull_rate is not None and self.lam != PAPER_LAM:
             raise ValueError(f"give lam (per observation) or pull_rate (per second), not both: lam={self.lam!r}")
         self._a0 = starting_action_model(self.a0)
@@ -318,8 +324,8 @@ class ClassicASAMI(StreamingEstimator):
     def _start_steps(self, sensor, action, engine: str) -> None:
         self._bases = (sensor, action)
         self._steps = steps_for(_steps, engine)
-        self._st = _steps.new_state(pack_basis(sensor), pack_basis(action), self.t_start, self.gamma, self.lam,
-                                    self.half_life, self.pull_rate, self.snapshot_interval, self.history_.keep)
+        self._st = _steps.new_state(pack_basis(sensor), pack_basis(action), self.t_start,
+                                    self._forgetting.per_observation, self.lam, self._forgetting.half_life, self.pull_rate, self.snapshot_interval, self.history_.keep)
         if self.divergence is not None:  # the watch runs after each observation's step
             check_divergence(self.divergence)
             self.history_ = ExtendedHistory(self.history_columns, keep=self.history_.keep,
@@ -432,15 +438,15 @@ class ClassicASAMI(StreamingEstimator):
     # ---- the extended object path: drift, constraints, degree selection, robust, divergence ----
     def _start_objects(self, sensor, action) -> None:
         """The regressions as objects, for what the steps do not cover."""
-        drift = self.drift
+        drift = as_basis(self.drift, "drift", none=True)
         if drift is not None and drift.domain is None:
             grid = np.linspace(*action.domain, 61)
             m = self.t_start * max(abs(self._a0(float(c))) for c in grid)
             drift = drift.with_domain((-m, m) if m > 0 else (-1.0, 1.0))
         self._sensor_regression = DirectRegression(  # S_t, Eqs. 1-2
-            sensor, self.gamma, constraints=getattr(self, "sensor_constraints", None))
+            sensor, self._forgetting.per_observation, constraints=getattr(self, "sensor_constraints", None))
         self._action_regression = IntegratedRegression(  # A_t (+ D_t), Eq. 3
-            action, self.gamma, drift=drift, constraints=getattr(self, "action_constraints", None))
+            action, self._forgetting.per_observation, drift=drift, constraints=getattr(self, "action_constraints", None))
         self._bases = (self._sensor_regression.basis, self._action_regression.basis)
         self._last_update = {"sensor": None, "action": None, "observation": None}  # times, for the per-second forms
         self._a0_velocity = math.nan  # A_0(C)
@@ -495,11 +501,12 @@ class ClassicASAMI(StreamingEstimator):
 
     def _discount(self, which: str, rel: float):
         """gamma of this update of one regression: None (the learner's own) or 2**(-dt / half_life)."""
-        if self.half_life is None:
+        half_life = self._forgetting.half_life
+        if half_life is None:
             return None
         previous = self._last_update[which]
         self._last_update[which] = rel
-        return 1.0 if previous is None else 2.0 ** (-(rel - previous) / self.half_life)
+        return 1.0 if previous is None else 2.0 ** (-(rel - previous) / half_life)
 
     def _grow(self, dt: float) -> None:
         """Hook for subclasses: time ``dt`` passes under the held command (nothing here)."""
@@ -558,7 +565,8 @@ class ClassicASAMI(StreamingEstimator):
         if self._steps is not None:
             sensor, action = self._bases
             _steps.restart(self._st, _steps.new_state(
-                pack_basis(sensor), pack_basis(action), self.t_start, self.gamma, self.lam, self.half_life,
+                pack_basis(sensor), pack_basis(action), self.t_start, self._forgetting.per_observation, self.lam,
+                self._forgetting.half_life,
                 self.pull_rate, self.snapshot_interval, self.history_.keep))
             self._watch.restart()
             return

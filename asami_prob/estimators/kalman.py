@@ -69,6 +69,7 @@ import warnings
 import numpy as np
 
 from ..models.bases import Basis
+from ..models.spec import as_basis
 from ..models.constraints import LinearConstraints, ProjectionCache, as_constraints, linear_constraints, project_gaussian
 from ..models.gaussian import GaussianLinearModel
 from ..models.regressions import DirectRegression, IntegratedRegression, constant_and_features
@@ -84,6 +85,8 @@ from .kernels import kalman as _steps
 from .kernels.jit import plain, view
 from .kernels.linear import DUE, OK, pack_basis, supports_basis
 from .measurements import Measurement, PseudoMeasurement, ReadingMeasurement
+from .checks import number
+from .options import Noise
 from .units import check_units
 from . import noise as _noise
 from .noise import NoiseSettings
@@ -277,6 +280,7 @@ class KalmanASAMI(StreamingEstimator):
         engine: str = "auto",
         record_history: bool = True,
         divergence=None,
+        noise: Noise | None = None,
     ):
         self.sensor = sensor
         self.action = action
@@ -301,6 +305,7 @@ class KalmanASAMI(StreamingEstimator):
         self.engine = engine
         self.record_history = record_history
         self.divergence = divergence
+        self.noise = noise
 
     _STEP_MODULE = _steps
 
@@ -366,31 +371,23 @@ class KalmanASAMI(StreamingEstimator):
         check_units(self.units)
         as_constraints(getattr(self, "sensor_constraints", None))  # a TypeError for anything else
         as_constraints(getattr(self, "action_constraints", None))
-        for name in ("measurement_noise", "prior_std", "snapshot_interval"):
-            value = getattr(self, name)
-            if value is None and name == "measurement_noise":
-                continue
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be positive and finite, got {value!r}")
-        for name in ("process_noise", "coefficient_noise"):
-            value = getattr(self, name)
-            if value is None and name == "process_noise":
-                continue
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be nonnegative and finite, got {value!r}")
+        self._noise = Noise.resolve(self.noise, self.measurement_noise, self.process_noise, self.reading_noise)
+        for name in ("prior_std", "snapshot_interval", "span"):
+            number(name, getattr(self, name), "be positive and finite" if name != "span" else "be finite and nonzero",
+                   (lambda v: math.isfinite(v) and v > 0) if name != "span" else (lambda v: math.isfinite(v) and v != 0))
+        number("coefficient_noise", self.coefficient_noise, "be nonnegative and finite",
+               lambda v: math.isfinite(v) and v >= 0)
         if self.measurement not in ("reading", "state"):
             raise ValueError(f"measurement must be 'reading' or 'state', got {self.measurement!r}")
-        if self.reading_noise is not None and not (math.isfinite(self.reading_noise) and self.reading_noise > 0):
-            raise ValueError(f"reading_noise must be positive, got {self.reading_noise!r}")
         for name in ("switch_ratio", "gate"):
-            value = getattr(self, name)
-            if not value > 0:
-                raise ValueError(f"{name} must be positive, got {value!r}")
+            number(name, getattr(self, name), "be positive", lambda v: v > 0)
+        if not isinstance(self.robust, bool):
+            raise TypeError(f"robust must be True or False, got {self.robust!r} ({type(self.robust).__name__})")
         if self.gauge not in ("pinned", "prior"):
             raise ValueError(f"gauge must be 'pinned' or 'prior', got {self.gauge!r}")
 
     def _resolve_drift(self, sensor: Basis):
-        drift = self.drift
+        drift = as_basis(self.drift, "drift", none=True)
         if drift is None or drift.domain is not None:
             return drift
         slope = secant_slope(self.references_, self.span)
@@ -465,14 +462,15 @@ class KalmanASAMI(StreamingEstimator):
     def _new_state(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
         """The steps' state vector of a run starting from the prior (x, P)."""
         layout = self._layout
-        fixed = NoiseSettings(self.measurement_noise, self.process_noise, self.reading_noise,
+        noise = self._noise
+        fixed = NoiseSettings(noise.measurement, noise.process, noise.reading,
                               secant_slope(self.references_, self.span), robust=self.robust)
         low, high = layout.sensor.domain
         return _steps.new_state(
             x, p, pack_basis(layout.sensor), pack_basis(layout.action), plain(layout.offset), plain(layout.null),
             fixed.r, fixed.q, fixed.tuned, self.history_.keep,
-            READING_MODE=self.measurement == "reading", FIXED_R=self.measurement_noise,
-            FIXED_Q=self.process_noise, READING_NOISE=self.reading_noise,
+            READING_MODE=self.measurement == "reading", FIXED_R=noise.measurement,
+            FIXED_Q=noise.process, READING_NOISE=noise.reading,
             SECANT=secant_slope(self.references_, self.span), SWITCH_RATIO=self.switch_ratio, GATE=self.gate,
             ROBUST=bool(self.robust), EPS=1e-6 * (high - low), LOW=low, HIGH=high,
             COEFFICIENT_NOISE=self.coefficient_noise, MINIMUM_TRIPLES=fixed.readings.minimum,
@@ -543,7 +541,7 @@ class KalmanASAMI(StreamingEstimator):
         kf.P = p
         self.filter_ = kf
         self.noise_ = NoiseSettings(
-            self.measurement_noise, self.process_noise, self.reading_noise, secant_slope(self.references_, self.span),
+            self._noise.measurement, self._noise.process, self._noise.reading, secant_slope(self.references_, self.span),
             robust=self.robust,
         )
         self._measurement = self._make_measurement(sensor)

@@ -1,0 +1,152 @@
+"""The estimators' options as small objects passed to the constructor (the keywords build them too).
+
+* :class:`Forgetting` -- how old data fade in classic ASAMI's regressions: per observation (the
+  paper's gamma) or per second (a half-life); ``gamma=`` / ``half_life=`` are its shorthands.
+* :class:`Noise` -- the Kalman estimator's noise levels, each fixed or tuned from the log
+  (:mod:`asami_prob.estimators.noise`); ``measurement_noise=``, ``process_noise=``,
+  ``reading_noise=`` are its shorthands.
+
+An option given both ways (the object and one of its shorthands) is refused at ``reset`` /
+``fit``, naming both, as are two shorthands that contradict each other.
+
+Examples
+--------
+>>> from asami_prob.estimators import ClassicASAMI
+>>> from asami_prob.models import Polynomial
+>>> ClassicASAMI(Polynomial(3), Polynomial(4), forgetting=Forgetting(half_life=34.6)).forgetting
+Forgetting(gamma=None, half_life=34.6)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+from .checks import number
+
+__all__ = ["Forgetting", "Noise", "PAPER_GAMMA"]
+
+#: The paper's per-observation forgetting factor (Table 1).
+PAPER_GAMMA = 0.999
+
+
+class _Option:
+    """What the options share: their fields as parameters (for ``get_params(deep=True)`` and nested ``set_params``)."""
+
+    def get_params(self, deep: bool = True) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def set_params(self, **params):
+        """A copy with the given fields changed (the options are frozen)."""
+        return replace(self, **params)
+
+
+@dataclass(frozen=True)
+class Forgetting(_Option):
+    """How old data fade: a weight gamma per observation, or a half-life in seconds.
+
+    Parameters
+    ----------
+    gamma : float or None
+        Each update multiplies the earlier points' weights by gamma, in (0, 1] (the paper's
+        form; its value 0.999 when neither is given).
+    half_life : float or None
+        A point's weight halves every ``half_life`` seconds, whatever the frame rate: each
+        update discounts by 2**(-dt / half_life), dt the time since that regression's previous
+        update. The paper's gamma = 0.999 at 20 Hz is a half-life of 34.6 s.
+
+    Raises
+    ------
+    ValueError
+        For both given, or a value out of range; TypeError for a value that is not a number.
+
+    Examples
+    --------
+    >>> Forgetting().per_observation, Forgetting(half_life=30.0).half_life
+    (0.999, 30.0)
+    """
+
+    gamma: float | None = None
+    half_life: float | None = None
+
+    def __post_init__(self):
+        if self.gamma is not None and self.half_life is not None:
+            raise ValueError(f"give gamma (per observation) or half_life (seconds), not both: gamma={self.gamma!r}, "
+                             f"half_life={self.half_life!r}")
+        number("gamma", self.gamma, "lie in (0, 1]", lambda g: 0.0 < g <= 1.0, none=True)
+        number("half_life", self.half_life, "be a positive number of seconds", lambda v: math.isfinite(v) and v > 0,
+               none=True)
+
+    @property
+    def per_observation(self) -> float:
+        """gamma (the paper's 0.999 when not given); with a half-life, what degree selection's noise estimate uses."""
+        return PAPER_GAMMA if self.gamma is None else float(self.gamma)
+
+    @classmethod
+    def resolve(cls, forgetting, gamma, half_life) -> "Forgetting":
+        """The option from the ``forgetting`` object or its shorthands ``gamma`` and ``half_life`` (not both ways)."""
+        if forgetting is not None:
+            if not isinstance(forgetting, Forgetting):
+                raise TypeError(f"forgetting must be a Forgetting, got {forgetting!r} ({type(forgetting).__name__})")
+            if gamma is not None or half_life is not None:
+                raise ValueError(f"give forgetting= or its shorthands gamma= / half_life=, not both: "
+                                 f"forgetting={forgetting!r}, gamma={gamma!r}, half_life={half_life!r}")
+            return forgetting
+        return cls(gamma, half_life)
+
+
+@dataclass(frozen=True)
+class Noise(_Option):
+    """The Kalman estimator's noise levels; None: tuned from the log as it runs (:mod:`~asami_prob.estimators.noise`).
+
+    Parameters
+    ----------
+    measurement : float or None
+        Standard deviation of the pseudo-measurement S(obs) - W (units of the span D), > 0.
+    process : float or None
+        Random-walk standard deviation of W per sqrt(second) (units of D), >= 0.
+    reading : float or None
+        Standard deviation of a reading (the reading's units), > 0.
+
+    Examples
+    --------
+    >>> Noise.fixed(0.2, 0.01)
+    Noise(measurement=0.2, process=0.01, reading=None)
+    >>> Noise().self_tuned
+    True
+    """
+
+    measurement: float | None = None
+    process: float | None = None
+    reading: float | None = None
+
+    def __post_init__(self):
+        number("measurement_noise", self.measurement, "be positive and finite", lambda v: math.isfinite(v) and v > 0,
+               none=True)
+        number("process_noise", self.process, "be nonnegative and finite", lambda v: math.isfinite(v) and v >= 0,
+               none=True)
+        number("reading_noise", self.reading, "be positive", lambda v: math.isfinite(v) and v > 0, none=True)
+
+    @classmethod
+    def fixed(cls, measurement: float, process: float, reading: float | None = None) -> "Noise":
+        """r and q_W as given (and sigma_o, if given): the filter's noise is not tuned."""
+        return cls(measurement, process, reading)
+
+    @property
+    def self_tuned(self) -> bool:
+        """Whether every level is tuned from the log."""
+        return self.measurement is None and self.process is None and self.reading is None
+
+    @classmethod
+    def resolve(cls, noise, measurement_noise, process_noise, reading_noise) -> "Noise":
+        """The option from the ``noise`` object or its shorthands (not both ways)."""
+        if noise is not None:
+            if not isinstance(noise, Noise):
+                raise TypeError(f"noise must be a Noise, got {noise!r} ({type(noise).__name__})")
+            given = {k: v for k, v in (("measurement_noise", measurement_noise), ("process_noise", process_noise),
+                                       ("reading_noise", reading_noise)) if v is not None}
+            if given:
+                raise ValueError(f"give noise= or its shorthands, not both: noise={noise!r}, "
+                                 + ", ".join(f"{k}={v!r}" for k, v in given.items()))
+            return noise
+        return cls(measurement_noise, process_noise, reading_noise)
