@@ -22,7 +22,7 @@ from ..screening import FitWarning, screen_for_fit
 from ..models.bases import Basis, check_domain
 from ..models.spec import as_basis
 from .kernels import raise_status, snapshot_rows
-from .kernels.linear import CLOCK_T, CLOCK_T0, DUE, ERR_VALUE, OK
+from .kernels.linear import CLOCK_T, CLOCK_T0, DUE, OK
 from .units import action_in_units, check_units, drift_in_units, sensor_in_units, unit_map
 
 __all__ = ["Estimator", "StreamingEstimator", "History", "Snapshot", "data_domains", "clone", "replay", "as_events"]
@@ -425,6 +425,50 @@ class StreamingEstimator:
 
     #: The module of this estimator's steps (:mod:`asami_prob.estimators.kernels`), where it has one.
     _STEP_MODULE = None
+
+    # ---- the events: bound at reset on the instance (the steps, or the extended object path) ----
+    def on_command(self, t: float, command: float) -> None:
+        """The robot issues ``command`` at time ``t``; it is held until the next one."""
+        if not self._started:
+            self.reset()  # which binds the run's own event methods on the instance (the shortest path)
+        self.__dict__["on_command"](t, command)
+
+    def on_observation(self, t: float, observation: float) -> None:
+        """The robot reads ``observation`` at time ``t``."""
+        if not self._started:
+            self.reset()
+        self.__dict__["on_observation"](t, observation)
+
+    def _bind_events(self) -> None:
+        """The run's event methods, bound on the instance: the steps (watched with ``divergence``) or the objects."""
+        if self._steps is None:
+            self.on_command, self.on_observation = self._command_objects, self._observation_objects
+        else:
+            self.on_command = self._command_step
+            if getattr(self, "divergence", None) is not None:
+                self.on_observation = self._observation_watched
+            else:
+                self.on_observation = self.history_.stepper(self._steps.observation, self._st, self._snapshot_step,
+                                                            self._refused)
+
+    def _observation_watched(self, t: float, observation: float) -> None:
+        """The observation's step, then the divergence watch (which may restart) and the snapshot."""
+        status = self.history_.record_step(self._steps.observation, self._st, float(t), float(observation))
+        if status != OK and status != DUE:
+            self._refused(status, t, observation)
+        self._watch_step(float(t))
+        self.history_.fill_last(**self.history_.pending)
+        if status == DUE:
+            self._snapshot_step()
+
+    def _refused(self, status: int, t: float, observation: float) -> None:
+        raise_status(status, t, observation, "observation", self._st[CLOCK_T])
+
+    def _snapshot_step(self) -> None:
+        """A snapshot row from the steps (and the next one scheduled), kept as a snapshot."""
+        row = np.empty(self._snapshot_width())
+        self._steps.snapshot(self._st, row)
+        self._collect_snapshots(row[None])
 
     # ---- the run ---------------------------------------------------------
     def _start_run(self) -> None:

@@ -40,7 +40,7 @@ from .divergence import DisagreementGate, DisagreementWatch, DivergenceWarning, 
 from .kernels import choose_engine, raise_status, steps_for
 from .kernels import classic as _steps
 from .kernels.jit import plain, view
-from .kernels.linear import DUE, OK, pack_basis, supports_basis
+from .kernels.linear import pack_basis, supports_basis
 from .kernels.linear import RCOND as _RCOND
 from .checks import number
 from .options import PAPER_GAMMA, Forgetting
@@ -293,18 +293,6 @@ class ClassicASAMI(StreamingEstimator):
             self._start_steps(sensor, action, engine)
         self._bind_events()
 
-    def on_command(self, t: float, command: float) -> None:
-        """The robot issues ``command`` at time ``t``; it is held until the next one."""
-        if not self._started:
-            self.reset()  # which binds the run's own event methods on the instance (the shortest path)
-        self.__dict__["on_command"](t, command)
-
-    def on_observation(self, t: float, observation: float) -> None:
-        """The robot reads ``observation`` at time ``t``: one pass of Algorithm 1's observation branch."""
-        if not self._started:
-            self.reset()
-        self.__dict__["on_observation"](t, observation)
-
     # ---- the steps (both engines) ------------------------------------------
     def _steps_unsupported(self, sensor, action) -> str | None:
         """What of this configuration the steps do not cover, or None."""
@@ -325,49 +313,24 @@ class ClassicASAMI(StreamingEstimator):
         self._bases = (sensor, action)
         self._steps = steps_for(_steps, engine)
         self._st = _steps.new_state(pack_basis(sensor), pack_basis(action), self.t_start,
-                                    self._forgetting.per_observation, self.lam, self._forgetting.half_life, self.pull_rate, self.snapshot_interval, self.history_.keep)
+                                    self._forgetting.per_observation, self.lam, self._forgetting.half_life,
+                                    self.pull_rate, self.snapshot_interval, self.history_.keep)
         if self.divergence is not None:  # the watch runs after each observation's step
             check_divergence(self.divergence)
             self.history_ = ExtendedHistory(self.history_columns, keep=self.history_.keep,
                                             pending={"divergence": math.nan, "diverged": False})
             self._watch = DisagreementWatch()
 
-    def _observation_watched(self, t: float, observation: float) -> None:
-        """The observation's step, then the divergence watch (which may restart) and the snapshot."""
+    def _watch_step(self, t: float) -> None:
+        """After an observation's step, with ``divergence``: W_a (before the pull) and W_s to the watch."""
         st = self._st
-        status = self.history_.record_step(self._steps.observation, st, float(t), float(observation))
-        if status != OK and status != DUE:
-            raise_status(status, t, observation, "observation", st[_steps.T])
-        self._watch_divergence(float(t), 0.0, float(st[_steps.W_A_BEFORE]), float(st[_steps.W_S]))
-        self.history_.fill_last(**self.history_.pending)
-        if status == DUE:
-            self._snapshot_step()
-
-    def _bind_events(self) -> None:
-        """The run's event methods, bound on the instance: the steps (watched with ``divergence``) or the objects."""
-        if self._steps is None:
-            self.on_command, self.on_observation = self._command_objects, self._observation_objects
-        else:
-            self.on_command = self._command_step
-            if self.divergence is not None:
-                self.on_observation = self._observation_watched
-            else:
-                self.on_observation = self.history_.stepper(self._steps.observation, self._st, self._snapshot_step,
-                                                            self._refused)
-
-    def _refused(self, status: int, t: float, observation: float) -> None:
-        raise_status(status, t, observation, "observation", self._st[_steps.T])
+        self._watch_divergence(t, 0.0, float(st[_steps.W_A_BEFORE]), float(st[_steps.W_S]))
 
     def _command_step(self, t: float, command: float) -> None:
         command = float(command)
         status = self._steps.command(self._st, float(t), command, self._a0(command) if math.isfinite(command) else 0.0)
         if status:
             raise_status(status, t, command, "command", self._st[_steps.T])
-
-    def _snapshot_step(self) -> None:
-        row = np.empty(self._snapshot_width())
-        self._steps.snapshot(self._st, row)
-        self._collect_snapshots(row[None])
 
     def _snapshot_width(self) -> int:
         sensor, action = self._bases

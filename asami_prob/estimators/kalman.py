@@ -69,30 +69,27 @@ import warnings
 import numpy as np
 
 from ..models.bases import Basis
-from ..models.spec import as_basis
 from ..models.constraints import LinearConstraints, ProjectionCache, as_constraints, linear_constraints, project_gaussian
 from ..models.gaussian import GaussianLinearModel
 from ..models.regressions import DirectRegression, IntegratedRegression, constant_and_features
-from ..models.regressions import _feature_row as _row
 from ..models.selection import SelectsDegree
-from .base import ExtendedHistory, Snapshot, StreamingEstimator, as_events, finite, resolve_bases
+from ..models.spec import as_basis
+from .base import ExtendedHistory, Snapshot, StreamingEstimator, as_events, resolve_bases
 from .divergence import DivergenceWarning, InnovationWatch, check_divergence
 from .classic import starting_action_model
 from .gauge import default_references, pin_sensor, robust_reading_range, secant_slope
-from .layout import StateLayout, resize_posterior
+from .layout import StateLayout
 from .kernels import choose_engine, raise_status, steps_for
 from .kernels import kalman as _steps
-from .kernels.jit import plain, view
-from .kernels.linear import DUE, OK, pack_basis, supports_basis
-from .measurements import Measurement, PseudoMeasurement, ReadingMeasurement
+from .kernels.jit import plain
+from .kalman_extended import MAX_DRIFT_SUBSTEPS, KalmanObjectPath  # noqa: F401
+from .kalman_views import FilterView, NoiseView
+from .kernels.linear import pack_basis, supports_basis
 from .checks import number
 from .options import Noise
 from .units import check_units
 from . import noise as _noise
 from .noise import NoiseSettings
-
-#: Most substeps of the drift prediction over one interval between events.
-MAX_DRIFT_SUBSTEPS = 200
 
 #: Forgetting factor of the side regressions that degree selection tests (as classic ASAMI's):
 #: the filter's early state estimates, made before the models are known, fade from the test.
@@ -120,7 +117,7 @@ def action_prior(a0, action: Basis, prior_std: float) -> tuple[np.ndarray, float
     return mean, max(prior_std, 10.0 * float(np.max(np.abs(target))))
 
 
-class KalmanASAMI(StreamingEstimator):
+class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
     """Joint Kalman estimation of the state, the sensor model and the action model.
 
     Parameters
@@ -406,32 +403,6 @@ class KalmanASAMI(StreamingEstimator):
             return np.zeros(layout.n_u)
         return pin_sensor(layout.sensor, self.references_, self.span)[0]
 
-    def _make_measurement(self, sensor: Basis) -> Measurement:
-        pseudo = PseudoMeasurement(self.noise_, gate=self.gate if self.robust else None)
-        if self.measurement == "state":
-            return pseudo
-        width = sensor.domain[1] - sensor.domain[0]
-        return ReadingMeasurement(
-            pseudo,
-            self.switch_ratio,
-            self.gate,
-            secant=secant_slope(self.references_, self.span),
-            eps=1e-6 * width,
-            reject_gated=self.robust,
-        )
-
-    def on_command(self, t: float, command: float) -> None:
-        """A command issued at time ``t``, held until the next."""
-        if not self._started:
-            self.reset()  # which binds the run's own event methods on the instance (the shortest path)
-        self.__dict__["on_command"](t, command)
-
-    def on_observation(self, t: float, observation: float) -> None:
-        """A reading at time ``t``: predict to ``t``, then the measurement update."""
-        if not self._started:
-            self.reset()
-        self.__dict__["on_observation"](t, observation)
-
     # ---- the steps (both engines) ------------------------------------------
     def _steps_unsupported(self, sensor, action) -> str | None:
         """What of this configuration the steps do not cover, or None."""
@@ -480,41 +451,15 @@ class KalmanASAMI(StreamingEstimator):
             NIS_CLIP=_noise.NIS_CLIP, MAX_REJECTIONS=_noise.MAX_REJECTIONS,
         )
 
-    def _observation_watched(self, t: float, observation: float) -> None:
-        """The observation's step, then the divergence watch (which may restart) and the snapshot."""
+    def _watch_step(self, t: float) -> None:
+        """After an observation's step, with ``divergence``: its normalised innovation squared to the watch."""
         st = self._st
-        status = self.history_.record_step(self._steps.observation, st, float(t), float(observation))
-        if status != OK and status != DUE:
-            raise_status(status, t, observation, "observation", st[_steps.T])
-        self._watch_divergence(float(t), float(st[_steps.INNOVATION] ** 2 / st[_steps.INNOVATION_VARIANCE]))
-        self.history_.fill_last(**self.history_.pending)
-        if status == DUE:
-            self._snapshot_step()
-
-    def _bind_events(self) -> None:
-        """The run's event methods, bound on the instance: the steps (watched with ``divergence``) or the objects."""
-        if self._steps is None:
-            self.on_command, self.on_observation = self._command_objects, self._observation_objects
-        else:
-            self.on_command = self._command_step
-            if self.divergence is not None:
-                self.on_observation = self._observation_watched
-            else:
-                self.on_observation = self.history_.stepper(self._steps.observation, self._st, self._snapshot_step,
-                                                            self._refused)
-
-    def _refused(self, status: int, t: float, observation: float) -> None:
-        raise_status(status, t, observation, "observation", self._st[_steps.T])
+        self._watch_divergence(t, float(st[_steps.INNOVATION] ** 2 / st[_steps.INNOVATION_VARIANCE]))
 
     def _command_step(self, t: float, command: float) -> None:
         status = self._steps.command(self._st, float(t), float(command))
         if status:
             raise_status(status, t, command, "command", self._st[_steps.T])
-
-    def _snapshot_step(self) -> None:
-        row = np.empty(self._snapshot_width())
-        self._steps.snapshot(self._st, row)
-        self._collect_snapshots(row[None])
 
     def _snapshot_width(self) -> int:
         return 1 + self._layout.dim * (self._layout.dim + 1)
@@ -530,75 +475,6 @@ class KalmanASAMI(StreamingEstimator):
             return replay_steps(st, t[part], commands[part], observations[part], rows, snapshots)
 
         self._replay_steps(events, progress, chunk, self._snapshot_width())
-
-    # ---- the extended object path: drift, degree selection, divergence ----------------------
-    def _start_objects(self, sensor: Basis, x: np.ndarray, p: np.ndarray) -> None:
-        """filterpy's filter and the noise and measurement objects, for what the steps do not cover."""
-        from filterpy.kalman import KalmanFilter  # only here: importing filterpy costs a second
-
-        kf = KalmanFilter(dim_x=self._layout.dim, dim_z=1)
-        kf.x = x.reshape(-1, 1)
-        kf.P = p
-        self.filter_ = kf
-        self.noise_ = NoiseSettings(
-            self._noise.measurement, self._noise.process, self._noise.reading, secant_slope(self.references_, self.span),
-            robust=self.robust,
-        )
-        self._measurement = self._make_measurement(sensor)
-        self._eye = np.eye(self._layout.dim)
-        self._integrand = None  # [1, phi(c)] of the held command, in the filter's action basis
-        self._command = math.nan
-        self._steps = None
-        if self.divergence is not None:  # the option's history columns and detector
-            self._start_watch()
-
-    def _command_objects(self, t: float, command: float) -> None:
-        command = finite(command, "command")
-        self._predict(t)
-        self.noise_.new_command()
-        self._command = command
-        self._integrand = constant_and_features(self._layout.action, command)
-        if self._adaptive:
-            before = self._action_side.selection.n_active
-            self._action_side.set_command(command, t=self._t - self._t0)
-            if self._action_side.selection.n_active != before:
-                self._resize()
-
-    def _observation_objects(self, t: float, observation: float) -> None:
-        observation = finite(observation, "observation")
-        self._predict(t)
-        kf, layout = self.filter_, self._layout
-        rel = t - self._t0
-        w_pred = float(kf.x[0, 0])
-        w_pred_std = math.sqrt(max(kf.P[0, 0], 0.0))
-        s = layout.sensor_coefficients(kf.x[layout.iu, 0])
-        row = constant_and_features(layout.sensor, observation)
-        s_pred = float(row @ s)  # S(obs) before the update
-        self.noise_.observe(rel, observation)
-        used_reading = self._measurement.update(kf, layout, rel, observation, row, s)
-        rejected = self._measurement.rejected
-        self.noise_.after_reading(rejected is not None)
-        innovation, variance = rejected if rejected is not None else (float(kf.y[0, 0]), float(kf.S[0, 0]))
-        if self.divergence is not None:  # may restart from the prior (this reading stays recorded as it was)
-            self._watch_divergence(t, innovation**2 / variance)
-        self.history_.record(
-            t=rel,
-            state_from_action=w_pred,
-            state_from_sensor=s_pred,
-            state=float(kf.x[0, 0]),
-            state_std=math.sqrt(max(kf.P[0, 0], 0.0)),
-            innovation=innovation,
-            innovation_variance=variance,
-            reading_update=used_reading,
-            rejected=rejected is not None,
-        )
-        if rejected is None:
-            self.noise_.match(innovation**2 / variance, used_reading)
-        if self._adaptive and w_pred_std < self.noise_.r:
-            # only once the state is predicted better than one measurement tells: before that
-            # the predictions carry the prior, not the data, and would swamp the test
-            self._select_degrees(rel, observation, w_pred, s_pred)
-        self._snapshot(rel)
 
     def _undetermined(self, events) -> list[str]:
         """Coefficients the readings left where the prior put them: posterior std above 0.1 of the prior's.
@@ -681,38 +557,6 @@ class KalmanASAMI(StreamingEstimator):
         """Times (since the first event) where a divergence was declared (and, with ``"restart"``, restarted)."""
         self._require_started()
         return list(self._watch.times) if self.divergence is not None else []
-
-    # ---- degree selection ------------------------------------------------
-    def _select_degrees(self, rel: float, observation: float, w_pred: float, s_pred: float) -> None:
-        """Feed the side regressions; resize the filter if a degree changed.
-
-        As in classic ASAMI each model is judged by the other's information:
-        the sensor side regression takes the state predicted before this
-        reading (action-based), the action side regression the sensor model's
-        reading of it.
-        """
-        sensor, action = self._sensor_side, self._action_side
-        before = (sensor.selection.n_active, action.selection.n_active)
-        sensor.update(observation, w_pred, t=rel)
-        action.update(s_pred, t=rel)
-        if (sensor.selection.n_active, action.selection.n_active) != before:
-            self._resize()
-
-    def _resize(self) -> None:
-        """Carry the posterior over to the selected bases (:func:`~asami_prob.estimators.layout.resize_posterior`)."""
-        old = self._layout
-        new = self._make_layout(self._sensor_side.selection.model_basis, self._action_side.selection.model_basis)
-        x, p = resize_posterior(self.filter_.x[:, 0], self.filter_.P, old, new, self.prior_std)
-        from filterpy.kalman import KalmanFilter
-
-        kf = KalmanFilter(dim_x=new.dim, dim_z=1)
-        kf.x = x.reshape(-1, 1)
-        kf.P = p
-        self.filter_ = kf
-        self._layout = new
-        self._eye = np.eye(new.dim)
-        if not math.isnan(self._command):
-            self._integrand = constant_and_features(new.action, self._command)
 
     @property
     def degree_changes(self) -> dict[str, list[tuple[float, int]]]:
@@ -839,110 +683,3 @@ class KalmanASAMI(StreamingEstimator):
                 rows = rows.stack(linear_constraints(action_c, layout.action).embed(layout.dim, layout.ia.start))
         self._constraint_rows = (layout, rows)
         return rows
-
-    # ---- the prediction --------------------------------------------------
-    def _predict(self, t: float) -> None:
-        """Propagate the state from the previous event to ``t`` under the held command."""
-        _, dt = self._clock(t)
-        if dt == 0.0:
-            return
-        kf = self.filter_
-        if self._adaptive and self._action_side.holding_command:
-            self._action_side.advance(dt)
-        if self._drift is not None:
-            self._predict_with_drift(dt)
-            return
-        f = self._eye.copy()
-        if self._integrand is not None:
-            f[0, self._layout.ia] = dt * self._integrand  # W += dt [1, phi(c)] . a   (exact, c held)
-        q = np.zeros_like(f)
-        q[0, 0] = self.noise_.q**2 * dt  # q_W dt
-        if self.coefficient_noise > 0:
-            idx = np.arange(1, kf.dim_x)
-            q[idx, idx] = self.coefficient_noise**2 * dt  # q_c dt I
-        kf.predict(F=f, Q=q)
-
-    def _predict_with_drift(self, dt: float) -> None:
-        """The extended prediction for dW/dt = A(c) + D(W), by exponential-Euler substeps.
-
-        Over a substep h, with k = D'(W) and r = A(c) + D(W) at its start,
-        W <- W + h phi(k h) r, phi(z) = (e^z - 1) / z: exact for a linear D and
-        a held command. The Jacobian rows: dW'/dW = e^{k h} (= 1 + h k to first
-        order), dW'/da = h phi [1, phi(c)], dW'/dd = h phi psi(W). Substeps of
-        at most 0.05 in h |D'| keep the linearisation of a curved D accurate.
-        """
-        kf, layout = self.filter_, self._layout
-        ia, i_d = layout.ia, layout.id
-        x, p = kf.x[:, 0].copy(), kf.P
-        d = x[i_d]
-        width = layout.drift.domain[1] - layout.drift.domain[0]
-        eps = 1e-6 * width
-        # at most MAX_DRIFT_SUBSTEPS: the step count must not grow with a gap's length (exponential
-        # Euler is exact for a linear D over any step; a curved D over a huge gap is approximate)
-        steps = max(1, min(MAX_DRIFT_SUBSTEPS, math.ceil(abs(dt * self._drift_slope(x[0], d, eps)) / 0.05)))
-        h = dt / steps
-        q = np.zeros((layout.dim, layout.dim))
-        q[0, 0] = self.noise_.q**2 * h  # q_W h
-        if self.coefficient_noise > 0:
-            idx = np.arange(1, layout.dim)
-            q[idx, idx] = self.coefficient_noise**2 * h  # q_c h I
-        for _ in range(steps):
-            psi = np.asarray(_row(layout.drift, x[0]))
-            kh = h * self._drift_slope(x[0], d, eps)
-            gain = h * (math.expm1(kh) / kh if kh != 0.0 else 1.0)  # h phi(k h)
-            f = self._eye.copy()
-            rate = psi @ d  # D(W)
-            if self._integrand is not None:
-                rate += self._integrand @ x[ia]  # + A(c)
-                f[0, ia] = gain * self._integrand  # dW'/da
-            f[0, 0] = math.exp(kh)  # dW'/dW
-            f[0, i_d] = gain * psi  # dW'/dd
-            x[0] += gain * rate  # W <- W + h phi(k h) (A(c) + D(W))
-            p = f @ p @ f.T + q
-        kf.x = x.reshape(-1, 1)
-        kf.P = 0.5 * (p + p.T)
-
-    def _drift_slope(self, w: float, d: np.ndarray, eps: float) -> float:
-        """D'(W) by a central difference."""
-        drift = self._layout.drift
-        return float((np.asarray(_row(drift, w + eps)) - np.asarray(_row(drift, w - eps))) @ d) / (2.0 * eps)
-
-
-class FilterView:
-    """The filter of the steps' state vector, as filterpy's attributes: ``x`` (dim, 1) and ``P`` (dim, dim)
-    are views of the state (current after every event), ``y`` and ``S`` the last innovation and its variance."""
-
-    def __init__(self, st: np.ndarray):
-        self._st = st
-        self.x = view(st, _steps.X).reshape(-1, 1)
-        self.P = view(st, _steps.P)
-        self.dim_x = self.x.shape[0]
-
-    def __reduce__(self):
-        return FilterView, (self._st,)  # the views rebuilt on the (shared) state vector
-
-    @property
-    def y(self) -> np.ndarray:
-        return np.array([[self._st[_steps.INNOVATION]]])
-
-    @property
-    def S(self) -> np.ndarray:
-        return np.array([[self._st[_steps.INNOVATION_VARIANCE]]])
-
-
-class NoiseView:
-    """The noise levels of the steps' state vector (as :class:`~asami_prob.estimators.noise.NoiseSettings` names them)."""
-
-    def __init__(self, st: np.ndarray):
-        self._st = st
-
-    r = property(lambda self: float(self._st[_steps.R]), doc="The pseudo-measurement noise in use.")
-    q = property(lambda self: float(self._st[_steps.Q]), doc="The process noise q_W in use.")
-    tuned = property(lambda self: bool(self._st[_steps.TUNED]), doc="Whether r and q_W are set from sigma_o.")
-    matched = property(lambda self: bool(self._st[_steps.MATCHED]), doc="Whether q_W has been matched to NIS = 1.")
-    fixed_r = property(lambda self: not math.isnan(self._st[_steps.FIXED_R]))
-    fixed_q = property(lambda self: not math.isnan(self._st[_steps.FIXED_Q]))
-
-    def reading_std(self) -> float:
-        """sigma_o: given, or the running estimate (NaN before it exists)."""
-        return float(_steps.reading_std.py_func(self._st))
