@@ -27,7 +27,6 @@ from __future__ import annotations
 import functools
 import math
 import warnings
-from typing import Callable
 
 import numpy as np
 
@@ -43,42 +42,13 @@ from .kernels.jit import plain, view
 from .kernels.linear import pack_basis, supports_basis
 from .kernels.linear import RCOND as _RCOND
 from .checks import number
-from .options import PAPER_GAMMA, Forgetting
+from .options import PAPER_GAMMA, Forgetting, starting_action_model
 from .units import check_units
 
 __all__ = ["ClassicASAMI", "starting_action_model", "PAPER_GAMMA", "PAPER_LAM"]
 
 #: The paper's per-observation settings (Table 1): the defaults of gamma and lam.
 PAPER_LAM = 1.0 / 30.0
-
-
-def _identity(c: float) -> float:
-    return c
-
-
-def _sign(c: float) -> float:
-    return float(np.sign(c))
-
-
-def _constant(c: float) -> float:
-    return 1.0
-
-
-_A0 = {"identity": _identity, "sign": _sign, "constant": _constant}
-
-
-def starting_action_model(a0) -> Callable[[float], float]:
-    """The preset action model A_0 from its name or a callable.
-
-    ``"identity"``: A_0(c) = c; ``"sign"``: A_0(c) = sgn(c); ``"constant"``:
-    A_0(c) = 1 (the paper's three, Table 1); or any callable of one command.
-    """
-    if callable(a0):
-        return lambda c: float(a0(c))
-    try:
-        return _A0[a0]
-    except (KeyError, TypeError):
-        raise ValueError(f"a0 must be one of {sorted(_A0)} or a callable, got {a0!r}") from None
 
 
 #: Robust classic ASAMI's model-free reading gate (:class:`~asami_prob.estimators.divergence.ReadingGate`).
@@ -534,13 +504,16 @@ class ClassicASAMI(StreamingEstimator):
             self._watch.restart()
             return
         history, next_snapshot, watch = self.history_, self._next_snapshot, self._watch
-        integrand, a0_velocity = self._action_regression._integrand, self._a0_velocity
+        action = self._action_regression
+        integrand = action.integrand if action.holding_command else None
+        a0_velocity = self._a0_velocity
         self.reset(self._sensor_regression.basis.domain, self._action_regression.basis.domain)
         self.history_, self._next_snapshot = history, next_snapshot
         watch.restart()
         self._watch = watch
         self._t0 = self._t = t  # the ramp-up runs again from here
-        self._action_regression._integrand, self._a0_velocity = integrand, a0_velocity  # the command still held
+        self._action_regression.hold_integrand(integrand)  # the command still held
+        self._a0_velocity = a0_velocity
 
     @property
     def restarts_(self) -> list[float]:

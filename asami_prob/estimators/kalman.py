@@ -76,7 +76,6 @@ from ..models.selection import SelectsDegree
 from ..models.spec import as_basis
 from .base import ExtendedHistory, Snapshot, StreamingEstimator, as_events, resolve_bases
 from .divergence import DivergenceWarning, InnovationWatch, check_divergence
-from .classic import starting_action_model
 from .gauge import default_references, pin_sensor, robust_reading_range, secant_slope
 from .layout import StateLayout
 from .kernels import choose_engine, raise_status, steps_for
@@ -86,7 +85,7 @@ from .kalman_extended import MAX_DRIFT_SUBSTEPS, KalmanObjectPath  # noqa: F401
 from .kalman_views import FilterView, NoiseView
 from .kernels.linear import pack_basis, supports_basis
 from .checks import number
-from .options import Noise
+from .options import Noise, starting_action_model
 from .units import check_units
 from . import noise as _noise
 from .noise import NoiseSettings

@@ -15,8 +15,8 @@ import math
 import numpy as np
 
 from ..models.bases import Basis
-from ..models.regressions import _feature_row as _row
 from ..models.regressions import constant_and_features
+from ..models.regressions import feature_row as _row
 from .base import finite
 from .gauge import secant_slope
 from .layout import resize_posterior

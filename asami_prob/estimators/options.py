@@ -22,9 +22,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields, replace
 
+from typing import Callable
+
+import numpy as np
+
 from .checks import number
 
-__all__ = ["Forgetting", "Noise", "PAPER_GAMMA"]
+__all__ = ["Forgetting", "Noise", "PAPER_GAMMA", "starting_action_model"]
 
 #: The paper's per-observation forgetting factor (Table 1).
 PAPER_GAMMA = 0.999
@@ -150,3 +154,32 @@ class Noise(_Option):
                                  + ", ".join(f"{k}={v!r}" for k, v in given.items()))
             return noise
         return cls(measurement_noise, process_noise, reading_noise)
+
+
+def _identity(c: float) -> float:
+    return c
+
+
+def _sign(c: float) -> float:
+    return float(np.sign(c))
+
+
+def _constant(c: float) -> float:
+    return 1.0
+
+
+_A0 = {"identity": _identity, "sign": _sign, "constant": _constant}
+
+
+def starting_action_model(a0) -> Callable[[float], float]:
+    """The preset action model A_0 from its name or a callable.
+
+    ``"identity"``: A_0(c) = c; ``"sign"``: A_0(c) = sgn(c); ``"constant"``:
+    A_0(c) = 1 (the paper's three, Table 1); or any callable of one command.
+    """
+    if callable(a0):
+        return lambda c: float(a0(c))
+    try:
+        return _A0[a0]
+    except (KeyError, TypeError):
+        raise ValueError(f"a0 must be one of {sorted(_A0)} or a callable, got {a0!r}") from None

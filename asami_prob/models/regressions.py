@@ -31,15 +31,19 @@ from .constraints import ProjectionCache, as_constraints, constrained_least_squa
 from .least_squares import WeightedLeastSquares
 from .selection import SelectsDegree, selection_for
 
-__all__ = ["LinearModel", "DirectRegression", "IntegratedRegression", "integrated_features"]
+__all__ = ["LinearModel", "DirectRegression", "IntegratedRegression", "integrated_features", "feature_row",
+           "constant_and_features"]
 
 
-def _feature_row(basis: Basis, x: float):
+def feature_row(basis: Basis, x: float):
     """The features of one input: the basis's fast scalar path where it has one."""
     fast = getattr(basis, "features_one", None)
     if fast is not None:
         return fast(x)
     return basis.features(np.array([x], dtype=float))[0]
+
+
+_feature_row = feature_row  # the former name
 
 
 def constant_and_features(basis: Basis, x: float) -> np.ndarray:
@@ -50,7 +54,7 @@ def constant_and_features(basis: Basis, x: float) -> np.ndarray:
     """
     row = np.empty(basis.n_features + 1)
     row[0] = 1.0
-    row[1:] = _feature_row(basis, x)
+    row[1:] = feature_row(basis, x)
     return row
 
 
@@ -403,6 +407,11 @@ class IntegratedRegression:
         self._integrand = constant_and_features(self.basis, command)  # [1, phi(C)]
         self._velocity = None
         self.selection.new_command(self.time if t is None else t, command)
+
+    def hold_integrand(self, integrand) -> None:
+        """Hold the command whose [1, phi(C)] is ``integrand`` (None: none held), e.g. across a restart."""
+        self._integrand = None if integrand is None else np.asarray(integrand, dtype=float)
+        self._velocity = None
 
     @property
     def holding_command(self) -> bool:
