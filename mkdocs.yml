@@ -89,7 +89,7 @@ nav:
   - Design:
       - Architecture: architecture.md
       - Design notes and tests: guide/design.md
-      # - The engines' contract: engines.md
+      - "The engines' contract": engines.md
   - API reference:
       - Overview: api/index.md
       - Logs: api/log.md

@@ -110,7 +110,7 @@ def cases():
         (["fit", "{p}/huge_command.csv"], "beyond ±1e+100"),
         (["fit", "{p}/late_time.csv"], "beyond ±1e+100"),
         # fit: the flags, checked before the fit
-        (["fit", "{p}/good.csv", "--sensor", "poly:100000"], "more than the 200 allowed"),
+        (["fit", "{p}/good.csv", "--sensor", "poly:100000"], "the size must lie in 1..200, got 100000"),
         (["fit", "{p}/good.csv", "--action", "rbf:-3"], "bad basis"),
         (["fit", "{p}/good.csv", "--columns", "t=a,,"], "column mapping"),
         (["fit", "{p}/good.csv", "--units", "1:x,2:3"], "bad units"),
@@ -124,10 +124,10 @@ def cases():
         (["sweep", "{p}/fifo", "--store", "{p}/r1.sqlite"], "not a regular file"),
         (["sweep", "{p}/bad.toml", "--store", "{p}/r1.sqlite"], "bad TOML"),
         (["sweep", "{p}/neg_seed.toml", "--store", "{p}/r1.sqlite"], "seeds[0]: a seed is a non-negative integer"),
-        (["sweep", "{p}/big_basis.toml", "--store", "{p}/r1.sqlite"], "more than the 200 allowed"),
+        (["sweep", "{p}/big_basis.toml", "--store", "{p}/r1.sqlite"], "the size must lie in 1..200, got 100000"),
         (["sweep", "{p}/table_basis.toml", "--store", "{p}/r1.sqlite"], "sensor: needs a basis string"),
         (["sweep", "{p}/deep.toml", "--store", "{p}/r1.sqlite"], "nested too deep"),
-        (["sweep", "{p}/wrong_type.toml", "--store", "{p}/r1.sqlite"], "gamma: needs a number, got the string"),
+        (["sweep", "{p}/wrong_type.toml", "--store", "{p}/r1.sqlite"], "gamma must be a number and lie in (0, 1], got '0.9' (str)"),
         # sweep: the store
         (["sweep", "{p}/good.toml", "--store", "{p}/corrupt.sqlite"], "not a results store"),
         (["sweep", "{p}/good.toml", "--store", "{p}/text.sqlite"], "not a results store"),

@@ -20,8 +20,9 @@ import numpy as np
 from ..log import Events, Log
 from ..screening import FitWarning, screen_for_fit
 from ..models.bases import Basis, check_domain
-from .kernels import snapshot_rows
-from .kernels.linear import CLOCK_T, CLOCK_T0
+from ..models.spec import as_basis
+from .kernels import raise_status, snapshot_rows
+from .kernels.linear import CLOCK_T, CLOCK_T0, DUE, OK
 from .units import action_in_units, check_units, drift_in_units, sensor_in_units, unit_map
 
 __all__ = ["Estimator", "StreamingEstimator", "History", "Snapshot", "data_domains", "clone", "replay", "as_events"]
@@ -124,7 +125,22 @@ class History:
         # one float row per observation (booleans as 0/1), grown by doubling: 8 bytes a column
         self._buffer = np.empty((64 if self.keep else 0, len(self.columns)))
         self._n = 0
-        self.snapshots: list[Snapshot] = []
+        self._snapshots: list[Snapshot] = []
+        self._pending: list = []  # (build, rows): snapshot rows of a kernel, made into Snapshots when read
+
+    @property
+    def snapshots(self) -> list[Snapshot]:
+        """The models at regular times (:class:`Snapshot`; built from the kernels' rows when first read)."""
+        if self._pending:
+            pending, self._pending = self._pending, []
+            for build, rows in pending:
+                self._snapshots.extend(build(row) for row in rows)
+        return self._snapshots
+
+    def add_snapshot_rows(self, build, rows) -> None:
+        """Snapshot rows of a kernel, and ``build(row) -> Snapshot``, called only when the snapshots are read."""
+        if len(rows):
+            self._pending.append((build, np.array(rows)))
 
     def record(self, **values) -> None:
         """One observation's entries, one keyword per column (all of them); nothing when not kept."""
@@ -147,14 +163,79 @@ class History:
         self._n = n + 1
         return n
 
-    def _rows(self, n: int) -> np.ndarray:
-        """Room for ``n`` more rows, returned as a view of the buffer (for a compiled replay)."""
+    def rows(self, n: int) -> np.ndarray:
+        """Room for ``n`` more rows: the whole buffer (a kernel's replay writes from row ``len(self)``).
+
+        Without ``keep``, the empty buffer (no row is written).
+        """
+        if not self.keep:
+            return self._buffer
         need = self._n + n
         if need > self._buffer.shape[0]:
-            grown = np.empty((need, self._buffer.shape[1]))
+            grown = np.empty((max(need, 2 * self._buffer.shape[0]), self._buffer.shape[1]))
             grown[: self._n] = self._buffer[: self._n]
             self._buffer = grown
         return self._buffer
+
+    def extend(self, n: int) -> None:
+        """Count ``n`` rows a kernel wrote after the last (nothing without ``keep``)."""
+        if self.keep:
+            self._n += n
+
+    def record_step(self, step, st, t: float, value: float) -> int:
+        """Run ``step(st, buffer, row, t, value)``, which writes this observation's row; its status.
+
+        A status other than OK or DUE (the event was refused) leaves no row. (The streaming
+        call's hot path: :meth:`reserve` written out.)
+        """
+        n = self._n
+        if self.keep:
+            if n == self._buffer.shape[0]:
+                self.rows(n)  # doubles
+            self._n = n + 1
+        else:
+            n = -1
+        status = step(st, self._buffer, n, t, value)
+        if status != OK and status != DUE and n >= 0:
+            self._n = n
+        return status
+
+    def stepper(self, step, st, due, refused):
+        """A function ``(t, value)`` running ``step`` on the next row, as :meth:`record_step`: the streaming hot path.
+
+        ``due()`` is called when the step says a snapshot is due, ``refused(status, t, value)``
+        when it refused the event (no row is left then).
+        """
+        keep = self.keep
+
+        def run(t, value):
+            n = self._n if keep else -1
+            if keep:
+                if n == self._buffer.shape[0]:
+                    self.rows(n)  # doubles
+                self._n = n + 1
+            status = step(st, self._buffer, n, float(t), float(value))
+            if status:
+                if status == DUE:
+                    due()
+                else:
+                    if n >= 0:
+                        self._n = n
+                    refused(status, t, value)
+
+        return run
+
+    def fill_last(self, **values) -> None:
+        """Set columns of the last row recorded, by name (nothing when not kept)."""
+        if self.keep and self._n:
+            row = self._buffer[self._n - 1]
+            for name, value in values.items():
+                row[self.columns.index(name)] = value
+
+    @property
+    def buffer(self) -> np.ndarray:
+        """The rows recorded (a view: one row per observation, one column per name)."""
+        return self._buffer[: self._n]
 
     def __len__(self) -> int:
         return self._n
@@ -233,6 +314,7 @@ def resolve_bases(
     """
     resolved = []
     for basis, domain, what in ((sensor, observation_domain, "observation"), (action, command_domain, "command")):
+        basis = as_basis(basis, "sensor" if what == "observation" else "action")  # a basis string too
         if basis.domain is None:
             domain = check_domain(domain)
             if domain is None:
@@ -282,12 +364,24 @@ class StreamingEstimator:
             names.append(name)
         return names
 
-    def get_params(self) -> dict:
-        """The constructor arguments, by name (the estimator's whole configuration)."""
-        return {name: getattr(self, name) for name in self._param_names()}
+    def get_params(self, deep: bool = False) -> dict:
+        """The constructor arguments, by name (the estimator's whole configuration).
+
+        ``deep=True``: also the parameters of arguments that have their own (the option objects),
+        as ``name__parameter`` (scikit-learn's convention; its default is ``deep=True``, this
+        project's is the plain arguments, which its model files and sweeps record).
+        """
+        params = {name: getattr(self, name) for name in self._param_names()}
+        if deep:
+            for name, value in list(params.items()):
+                if hasattr(value, "get_params") and not isinstance(value, type):
+                    params.update({f"{name}__{key}": sub for key, sub in value.get_params(deep=True).items()})
+        return params
 
     def set_params(self, **params):
         """Change constructor arguments; they take effect at the next :meth:`reset` or :meth:`fit`.
+
+        ``name__parameter`` changes a parameter of an argument that has its own (an option object).
 
         Raises
         ------
@@ -295,15 +389,96 @@ class StreamingEstimator:
             For a name that is not a constructor argument.
         """
         valid = self._param_names()
-        for name, value in params.items():
+        for key, value in params.items():
+            name, _, nested = key.partition("__")
             if name not in valid:
                 raise ValueError(f"{type(self).__name__} has no parameter {name!r}; its parameters: {', '.join(valid)}")
-            setattr(self, name, value)
+            if nested:
+                inner = getattr(self, name)
+                if not hasattr(inner, "set_params"):
+                    raise ValueError(f"{type(self).__name__}.{name} = {inner!r} has no parameter {nested!r}")
+                changed = inner.set_params(**{nested: value})
+                setattr(self, name, inner if changed is None else changed)
+            else:
+                setattr(self, name, value)
         return self
 
     def __repr__(self) -> str:
-        args = ", ".join(f"{name}={value!r}" for name, value in self.get_params().items())
+        args = ", ".join(f"{name}={value!r}" for name, value in self.get_params(deep=False).items())
         return f"{type(self).__name__}({args})"
+
+    # ---- pickling: the run's bound event methods and steps are rebuilt, not pickled ----
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        for name in ("on_command", "on_observation"):
+            state.pop(name, None)
+        steps = state.pop("_steps", None)
+        state["_steps_engine"] = None if steps is None else steps.engine
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        engine = state.pop("_steps_engine", None)
+        self.__dict__.update(state)
+        if "_steps_engine" in state or engine is not None or self._started:
+            self._rebind(engine)
+
+    def _rebind(self, engine) -> None:
+        """After unpickling: the steps on ``engine`` (None: the object path) and the event methods."""
+        if engine is not None:
+            from .kernels import steps_for
+
+            self._steps = steps_for(self._STEP_MODULE, engine)
+        elif "_steps" not in self.__dict__ and self._started:
+            self._steps = None
+        if self._started and hasattr(self, "_bind_events"):
+            self._bind_events()
+
+    #: The module of this estimator's steps (:mod:`asami_prob.estimators.kernels`), where it has one.
+    _STEP_MODULE = None
+
+    # ---- the events: bound at reset on the instance (the steps, or the extended object path) ----
+    def on_command(self, t: float, command: float) -> None:
+        """The robot issues ``command`` at time ``t``; it is held until the next one."""
+        if not self._started:
+            self.reset()  # which binds the run's own event methods on the instance (the shortest path)
+        self.__dict__["on_command"](t, command)
+
+    def on_observation(self, t: float, observation: float) -> None:
+        """The robot reads ``observation`` at time ``t``."""
+        if not self._started:
+            self.reset()
+        self.__dict__["on_observation"](t, observation)
+
+    def _bind_events(self) -> None:
+        """The run's event methods, bound on the instance: the steps (watched with ``divergence``) or the objects."""
+        if self._steps is None:
+            self.on_command, self.on_observation = self._command_objects, self._observation_objects
+        else:
+            self.on_command = self._command_step
+            if getattr(self, "divergence", None) is not None:
+                self.on_observation = self._observation_watched
+            else:
+                self.on_observation = self.history_.stepper(self._steps.observation, self._st, self._snapshot_step,
+                                                            self._refused)
+
+    def _observation_watched(self, t: float, observation: float) -> None:
+        """The observation's step, then the divergence watch (which may restart) and the snapshot."""
+        status = self.history_.record_step(self._steps.observation, self._st, float(t), float(observation))
+        if status != OK and status != DUE:
+            self._refused(status, t, observation)
+        self._watch_step(float(t))
+        self.history_.fill_last(**self.history_.pending)
+        if status == DUE:
+            self._snapshot_step()
+
+    def _refused(self, status: int, t: float, observation: float) -> None:
+        raise_status(status, t, observation, "observation", self._st[CLOCK_T])
+
+    def _snapshot_step(self) -> None:
+        """A snapshot row from the steps (and the next one scheduled), kept as a snapshot."""
+        row = np.empty(self._snapshot_width())
+        self._steps.snapshot(self._st, row)
+        self._collect_snapshots(row[None])
 
     # ---- the run ---------------------------------------------------------
     def _start_run(self) -> None:
@@ -458,46 +633,51 @@ class StreamingEstimator:
         """Feed the events of ``fit`` (estimators with a compiled kernel replace this)."""
         replay(self, events, progress)
 
-    def _sync_clock(self, st) -> None:
+    def _clock_from(self, st) -> None:
         """The event clock from a kernel's state vector (its first two slots, ``kernels.linear.clock``)."""
         started = not math.isnan(st[CLOCK_T])
         self._t0, self._t = (float(st[CLOCK_T0]), float(st[CLOCK_T])) if started else (None, None)
 
-    def _compiled_replay(self, events: Events, progress, chunk, snapshot_width: int) -> bool:
-        """The driver of a kernel's whole-log replay, shared by the estimators that have one.
+    def _replay_steps(self, events: Events, progress, chunk, snapshot_width: int) -> None:
+        """The driver of a whole-log replay on an estimator's steps (either engine).
 
-        ``chunk(part, rows, snapshots) -> (status, n_snapshots)`` replays the events ``part`` (a
-        slice) into the history rows and snapshot rows given. The log goes in about a hundred
-        chunks when ``progress`` is given, in one otherwise. On a kernel status other than 0 the
-        run starts again on the readable code (``engine="python"``), which raises the error naming
-        the event; returns False then (it does not return when it raises).
+        ``chunk(part, rows, snapshots) -> (status, event, n_snapshots)`` replays the events
+        ``part`` (a slice) into the history rows and snapshot rows given. The log goes in about
+        a hundred chunks when ``progress`` is given, in one otherwise. A status other than OK
+        raises the error the streaming call would, naming the event (as :func:`replay`).
         """
         history = self.history_
         observed = ~np.isnan(events.observation)
         n_obs = int(np.count_nonzero(observed))
-        buffer = history._rows(n_obs) if history.keep else history._buffer
+        buffer = history.rows(n_obs)
         snapshots = np.empty((snapshot_rows(events.t, self.snapshot_interval, n_obs) if history.keep else 0,
                               snapshot_width))
         n = events.t.size
         step = max(1, n // 100) if progress is not None else max(1, n)
         for start in range(0, n, step):
             part = slice(start, min(n, start + step))
-            status, n_snap = chunk(part, buffer[history._n :], snapshots)
-            if status:  # replay the readable way, which raises the error naming the event
-                self.engine, engine = "python", self.engine
-                try:
-                    self.reset(*self._kernel_domains())
-                    replay(self, events, progress)
-                finally:
-                    self.engine = engine
-                return False
-            if history.keep:
-                history._n += int(np.count_nonzero(observed[part]))
+            status, event, n_snap = chunk(part, buffer[len(history):], snapshots)
+            done = part.stop if status == OK else start + int(event)
+            history.extend(int(np.count_nonzero(observed[start:done])))
             self._collect_snapshots(snapshots[:n_snap])
             snapshots = snapshots[n_snap:]
+            if status != OK:
+                self._raise_at(events, start + int(event), status)
             if progress is not None:
                 progress(part.stop / n)
-        return True
+
+    def _raise_at(self, events: Events, i: int, status: int) -> None:
+        """The error of a replay that stopped at event ``i`` with ``status`` (the message of :func:`replay`)."""
+        t, command, observation = float(events.t[i]), float(events.command[i]), float(events.observation[i])
+        bad_command = not (math.isnan(command) or math.isfinite(command))
+        what, value = ("command", command) if bad_command else ("observation", observation)
+        previous = float(self._st[CLOCK_T])  # the kernels' clock does not move on a refused event
+        try:
+            raise_status(status, t, value, what, previous)
+        except (ValueError, ArithmeticError) as exc:
+            named = ", ".join(f"{name} {v!r}" for name, v in (("command", command), ("observation", observation))
+                              if not math.isnan(v))
+            raise ValueError(f"event {i} at t = {t!r} s ({named}): {exc}") from exc
 
     def fit_many(self, logs, progress=None) -> list:
         """One fitted clone of this estimator per log, each the same as ``clone(self).fit(log)``.
@@ -553,7 +733,7 @@ def clone(estimator):
     >>> clone(ClassicASAMI(Polynomial(3), Polynomial(4), lam=0.05)).lam
     0.05
     """
-    return type(estimator)(**estimator.get_params())
+    return type(estimator)(**estimator.get_params(deep=False))
 
 
 def replay(estimator, events: Events, progress=None) -> None:

@@ -62,33 +62,33 @@ linear and exact.
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from ..models.bases import Basis
 from ..models.constraints import LinearConstraints, ProjectionCache, as_constraints, linear_constraints, project_gaussian
 from ..models.gaussian import GaussianLinearModel
 from ..models.regressions import DirectRegression, IntegratedRegression, constant_and_features
-from ..models.regressions import _feature_row as _row
 from ..models.selection import SelectsDegree
-from .base import ExtendedHistory, Snapshot, StreamingEstimator, as_events, finite, resolve_bases
+from ..models.spec import as_basis
+from .base import ExtendedHistory, Snapshot, StreamingEstimator, as_events, resolve_bases
 from .divergence import DivergenceWarning, InnovationWatch, check_divergence
-from .classic import starting_action_model
 from .gauge import default_references, pin_sensor, robust_reading_range, secant_slope
-from .layout import StateLayout, resize_posterior
-from .kernels import Arrays, check_engine, raise_status
-from .kernels import kalman as _kernel
+from .layout import StateLayout
+from .kernels import choose_engine, raise_status, steps_for
+from .kernels import kalman as _steps
+from .kernels.jit import plain
+from .kalman_extended import MAX_DRIFT_SUBSTEPS, KalmanObjectPath  # noqa: F401
+from .kalman_views import FilterView, NoiseView
 from .kernels.linear import pack_basis, supports_basis
-from .measurements import Measurement, PseudoMeasurement, ReadingMeasurement
+from .checks import number
+from .options import Noise, starting_action_model
 from .units import check_units
 from . import noise as _noise
 from .noise import NoiseSettings
-
-#: Most substeps of the drift prediction over one interval between events.
-MAX_DRIFT_SUBSTEPS = 200
 
 #: Forgetting factor of the side regressions that degree selection tests (as classic ASAMI's):
 #: the filter's early state estimates, made before the models are known, fade from the test.
@@ -116,7 +116,7 @@ def action_prior(a0, action: Basis, prior_std: float) -> tuple[np.ndarray, float
     return mean, max(prior_std, 10.0 * float(np.max(np.abs(target))))
 
 
-class KalmanASAMI(StreamingEstimator):
+class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
     """Joint Kalman estimation of the state, the sensor model and the action model.
 
     Parameters
@@ -276,6 +276,7 @@ class KalmanASAMI(StreamingEstimator):
         engine: str = "auto",
         record_history: bool = True,
         divergence=None,
+        noise: Noise | None = None,
     ):
         self.sensor = sensor
         self.action = action
@@ -300,6 +301,9 @@ class KalmanASAMI(StreamingEstimator):
         self.engine = engine
         self.record_history = record_history
         self.divergence = divergence
+        self.noise = noise
+
+    _STEP_MODULE = _steps
 
     history_columns = ("state_std", "innovation", "innovation_variance", "reading_update", "rejected")
 
@@ -334,24 +338,14 @@ class KalmanASAMI(StreamingEstimator):
         x[layout.ia], a_std = action_prior(self.a0, action, self.prior_std)
         variances = np.full(layout.dim, self.prior_std**2)  # W(0), u and d: prior_std
         variances[layout.ia] = a_std**2
-        kf = KalmanFilter(dim_x=layout.dim, dim_z=1)
-        kf.x = x.reshape(-1, 1)
-        kf.P = np.diag(variances)
-        self.filter_ = kf
-        self.noise_ = NoiseSettings(
-            self.measurement_noise, self.process_noise, self.reading_noise, secant_slope(self.references_, self.span),
-            robust=self.robust,
-        )
-        self._measurement = self._make_measurement(sensor)
-        self._eye = np.eye(layout.dim)
-        self._integrand = None  # [1, phi(c)] of the held command, in the filter's action basis
-        self._command = math.nan
         self._start_run()
-        if self.divergence is not None:  # the option's history columns and detector
-            self._start_watch()
-        self._kernel = check_engine(self.engine, self._kernel_unsupported(sensor, action))
-        if self._kernel:
-            self._start_kernel()
+        engine = choose_engine(self.engine, self._steps_unsupported(sensor, action))
+        self._kernel = engine == "compiled"
+        if engine is None:
+            self._start_objects(sensor, x, np.diag(variances))
+        else:
+            self._start_steps(engine, x, np.diag(variances))
+        self._bind_events()
 
     _fit_range = None
 
@@ -373,31 +367,23 @@ class KalmanASAMI(StreamingEstimator):
         check_units(self.units)
         as_constraints(getattr(self, "sensor_constraints", None))  # a TypeError for anything else
         as_constraints(getattr(self, "action_constraints", None))
-        for name in ("measurement_noise", "prior_std", "snapshot_interval"):
-            value = getattr(self, name)
-            if value is None and name == "measurement_noise":
-                continue
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be positive and finite, got {value!r}")
-        for name in ("process_noise", "coefficient_noise"):
-            value = getattr(self, name)
-            if value is None and name == "process_noise":
-                continue
-            if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be nonnegative and finite, got {value!r}")
+        self._noise = Noise.resolve(self.noise, self.measurement_noise, self.process_noise, self.reading_noise)
+        for name in ("prior_std", "snapshot_interval", "span"):
+            number(name, getattr(self, name), "be positive and finite" if name != "span" else "be finite and nonzero",
+                   (lambda v: math.isfinite(v) and v > 0) if name != "span" else (lambda v: math.isfinite(v) and v != 0))
+        number("coefficient_noise", self.coefficient_noise, "be nonnegative and finite",
+               lambda v: math.isfinite(v) and v >= 0)
         if self.measurement not in ("reading", "state"):
             raise ValueError(f"measurement must be 'reading' or 'state', got {self.measurement!r}")
-        if self.reading_noise is not None and not (math.isfinite(self.reading_noise) and self.reading_noise > 0):
-            raise ValueError(f"reading_noise must be positive, got {self.reading_noise!r}")
         for name in ("switch_ratio", "gate"):
-            value = getattr(self, name)
-            if not value > 0:
-                raise ValueError(f"{name} must be positive, got {value!r}")
+            number(name, getattr(self, name), "be positive", lambda v: v > 0)
+        if not isinstance(self.robust, bool):
+            raise TypeError(f"robust must be True or False, got {self.robust!r} ({type(self.robust).__name__})")
         if self.gauge not in ("pinned", "prior"):
             raise ValueError(f"gauge must be 'pinned' or 'prior', got {self.gauge!r}")
 
     def _resolve_drift(self, sensor: Basis):
-        drift = self.drift
+        drift = as_basis(self.drift, "drift", none=True)
         if drift is None or drift.domain is not None:
             return drift
         slope = secant_slope(self.references_, self.span)
@@ -416,99 +402,11 @@ class KalmanASAMI(StreamingEstimator):
             return np.zeros(layout.n_u)
         return pin_sensor(layout.sensor, self.references_, self.span)[0]
 
-    def _make_measurement(self, sensor: Basis) -> Measurement:
-        pseudo = PseudoMeasurement(self.noise_, gate=self.gate if self.robust else None)
-        if self.measurement == "state":
-            return pseudo
-        width = sensor.domain[1] - sensor.domain[0]
-        return ReadingMeasurement(
-            pseudo,
-            self.switch_ratio,
-            self.gate,
-            secant=secant_slope(self.references_, self.span),
-            eps=1e-6 * width,
-            reject_gated=self.robust,
-        )
-
-    def on_command(self, t: float, command: float) -> None:
-        """A command issued at time ``t``, held until the next."""
-        if not self._started:
-            self.reset()
-        if self._kernel:
-            k = self._k
-            status = _kernel.command(k.par, k.st, k.x, k.p, k.a_basis, k.integrand, k.g, k.v, float(t), float(command))
-            if status:
-                raise_status(status, t, command, "command", k.st[_kernel.T])
-            return
-        command = finite(command, "command")
-        self._predict(t)
-        self.noise_.new_command()
-        self._command = command
-        self._integrand = constant_and_features(self._layout.action, command)
-        if self._adaptive:
-            before = self._action_side.selection.n_active
-            self._action_side.set_command(command, t=self._t - self._t0)
-            if self._action_side.selection.n_active != before:
-                self._resize()
-
-    def on_observation(self, t: float, observation: float) -> None:
-        """A reading at time ``t``: predict to ``t``, then the measurement update."""
-        if not self._started:
-            self.reset()
-        if self._kernel:
-            k, history = self._k, self.history_
-            previous = k.st[_kernel.T]
-            row = history.reserve()  # before the buffer is passed: it may grow
-            status = _kernel.observation(
-                k.par, k.st, k.x, k.p, k.s_basis, k.offset, k.null, k.integrand, k.g, k.v, k.h, k.row, k.row2,
-                k.s, float(t), float(observation), history._buffer, row,
-            )
-            if status:
-                history._n -= history.keep
-                raise_status(status, t, observation, "observation", previous)
-            rel = t - k.st[_kernel.T0]
-            if rel >= self._next_snapshot:
-                self._snapshot(rel)
-            return
-        observation = finite(observation, "observation")
-        self._predict(t)
-        kf, layout = self.filter_, self._layout
-        rel = t - self._t0
-        w_pred = float(kf.x[0, 0])
-        w_pred_std = math.sqrt(max(kf.P[0, 0], 0.0))
-        s = layout.sensor_coefficients(kf.x[layout.iu, 0])
-        row = constant_and_features(layout.sensor, observation)
-        s_pred = float(row @ s)  # S(obs) before the update
-        self.noise_.observe(rel, observation)
-        used_reading = self._measurement.update(kf, layout, rel, observation, row, s)
-        rejected = self._measurement.rejected
-        self.noise_.after_reading(rejected is not None)
-        innovation, variance = rejected if rejected is not None else (float(kf.y[0, 0]), float(kf.S[0, 0]))
-        if self.divergence is not None:  # may restart from the prior (this reading stays recorded as it was)
-            self._watch_divergence(t, innovation**2 / variance)
-        self.history_.record(
-            t=rel,
-            state_from_action=w_pred,
-            state_from_sensor=s_pred,
-            state=float(kf.x[0, 0]),
-            state_std=math.sqrt(max(kf.P[0, 0], 0.0)),
-            innovation=innovation,
-            innovation_variance=variance,
-            reading_update=used_reading,
-            rejected=rejected is not None,
-        )
-        if rejected is None:
-            self.noise_.match(innovation**2 / variance, used_reading)
-        if self._adaptive and w_pred_std < self.noise_.r:
-            # only once the state is predicted better than one measurement tells: before that
-            # the predictions carry the prior, not the data, and would swamp the test
-            self._select_degrees(rel, observation, w_pred, s_pred)
-        self._snapshot(rel)
-
-    # ---- the compiled kernel -----------------------------------------------
-    def _kernel_unsupported(self, sensor, action) -> str | None:
-        """What of this configuration the kernel does not cover, or None."""
-        steps = ("on_command", "on_observation", "_predict", "_make_measurement", "_make_layout")
+    # ---- the steps (both engines) ------------------------------------------
+    def _steps_unsupported(self, sensor, action) -> str | None:
+        """What of this configuration the steps do not cover, or None."""
+        steps = ("on_command", "on_observation", "_predict", "_make_measurement", "_make_layout", "_command_objects",
+                 "_observation_objects")
         overridden = [name for name in steps if getattr(type(self), name) is not getattr(KalmanASAMI, name)]
         if overridden:  # a subclass that changes a step of the filter
             return f"{type(self).__name__}'s own {', '.join(overridden)}"
@@ -519,91 +417,63 @@ class KalmanASAMI(StreamingEstimator):
         for basis in (sensor, action):
             if not supports_basis(basis):
                 return f"the basis {type(basis).__name__}"
-        if getattr(self, "divergence", None):  # (shape constraints are fine: they act on what is read)
-            return f"divergence={self.divergence!r}"
         return None
 
-    def _start_kernel(self) -> None:
-        """The kernel's arrays: the filter's own x and P, updated in place, and the settings."""
-        layout, noise, kf = self._layout, self.noise_, self.filter_
-        kf.x = np.ascontiguousarray(kf.x, dtype=float)
-        kf.P = np.ascontiguousarray(kf.P, dtype=float)
-        par = np.full(_kernel.PARAM_SIZE, math.nan)
-        par[_kernel.READING_MODE] = float(isinstance(self._measurement, ReadingMeasurement))
-        if noise.fixed_r:
-            par[_kernel.FIXED_R] = noise.r
-        if noise.fixed_q:
-            par[_kernel.FIXED_Q] = noise.q
-        if self.reading_noise is not None:
-            par[_kernel.READING_NOISE] = self.reading_noise
-        par[_kernel.SECANT] = secant_slope(self.references_, self.span)
-        par[_kernel.SWITCH_RATIO], par[_kernel.GATE] = self.switch_ratio, self.gate
-        par[_kernel.ROBUST] = float(bool(self.robust))
+    def _start_steps(self, engine: str, x: np.ndarray, p: np.ndarray) -> None:
+        """The state vector of the steps: the prior, the pinned sensor, the settings, the noise levels."""
+        self._steps = steps_for(_steps, engine)
+        self._prior = (x, p)
+        self._st = self._new_state(x, p)
+        self.filter_ = FilterView(self._st)
+        self.noise_ = NoiseView(self._st)
+        if self.divergence is not None:  # the watch runs after each observation's step
+            self._start_watch()
+
+    def _new_state(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """The steps' state vector of a run starting from the prior (x, P)."""
+        layout = self._layout
+        noise = self._noise
+        fixed = NoiseSettings(noise.measurement, noise.process, noise.reading,
+                              secant_slope(self.references_, self.span), robust=self.robust)
         low, high = layout.sensor.domain
-        par[_kernel.EPS] = 1e-6 * (high - low)
-        par[_kernel.LOW], par[_kernel.HIGH] = low, high
-        par[_kernel.COEFFICIENT_NOISE] = self.coefficient_noise
-        par[_kernel.MINIMUM_TRIPLES] = noise.readings.minimum
-        if noise.readings.clip is not None:
-            par[_kernel.CLIP] = noise.readings.clip
-        par[_kernel.SNAPSHOT_INTERVAL] = self.snapshot_interval
-        par[_kernel.N_U] = layout.n_u
-        for name in ("R_RATIO", "Q_RATIO", "ADAPT_RATE", "NIS_CLIP", "MAX_REJECTIONS"):
-            par[getattr(_kernel, name)] = getattr(_noise, name)  # read now: a change reaches the cached kernel
-        dim, n_s = layout.dim, layout.n_s
-        self._k = Arrays(
-            par=par, st=_kernel.new_state(noise.r, noise.q, noise.tuned), x=kf.x, p=kf.P,
-            s_basis=pack_basis(layout.sensor), a_basis=pack_basis(layout.action),
-            offset=np.ascontiguousarray(layout.offset, dtype=float), null=np.ascontiguousarray(layout.null, dtype=float),
-            integrand=np.zeros(layout.n_a), g=np.zeros(dim), v=np.zeros(dim), h=np.zeros(dim),
-            row=np.zeros(n_s), row2=np.zeros(n_s), s=np.zeros(n_s),
+        return _steps.new_state(
+            x, p, pack_basis(layout.sensor), pack_basis(layout.action), plain(layout.offset), plain(layout.null),
+            fixed.r, fixed.q, fixed.tuned, self.history_.keep,
+            READING_MODE=self.measurement == "reading", FIXED_R=noise.measurement,
+            FIXED_Q=noise.process, READING_NOISE=noise.reading,
+            SECANT=secant_slope(self.references_, self.span), SWITCH_RATIO=self.switch_ratio, GATE=self.gate,
+            ROBUST=bool(self.robust), EPS=1e-6 * (high - low), LOW=low, HIGH=high,
+            COEFFICIENT_NOISE=self.coefficient_noise, MINIMUM_TRIPLES=fixed.readings.minimum,
+            CLIP=fixed.readings.clip, SNAPSHOT_INTERVAL=self.snapshot_interval,
+            # read now, not frozen into the compiled code: a change of noise.py reaches the steps
+            R_RATIO=_noise.R_RATIO, Q_RATIO=_noise.Q_RATIO, ADAPT_RATE=_noise.ADAPT_RATE,
+            NIS_CLIP=_noise.NIS_CLIP, MAX_REJECTIONS=_noise.MAX_REJECTIONS,
         )
 
-    def _sync(self) -> None:
-        """Copy the kernel's scalars into the readable objects (``noise_``, ``filter_``, the clock)."""
-        if not (self._started and self._kernel):
-            return
-        k, st, noise = self._k, self._k.st, self.noise_
-        noise.r, noise.q, noise.tuned = float(st[_kernel.R]), float(st[_kernel.Q]), bool(st[_kernel.TUNED])
-        noise._first_t = None if math.isnan(st[_kernel.FIRST_T]) else float(st[_kernel.FIRST_T])
-        noise._last_t = None if math.isnan(st[_kernel.LAST_T]) else float(st[_kernel.LAST_T])
-        noise._n = int(st[_kernel.N_READINGS])
-        noise.rejection_run = int(st[_kernel.REJECTION_RUN])
-        noise.matched = bool(st[_kernel.MATCHED])
-        readings = noise.readings
-        readings.count, readings._sum = int(st[_kernel.NOISE_COUNT]), float(st[_kernel.NOISE_SUM])
-        triple = st[_kernel.TRIPLE : _kernel.TRIPLE + 6].tolist()
-        readings._last = [(triple[2 * j], triple[2 * j + 1]) for j in range(int(st[_kernel.TRIPLE_LENGTH]))]
-        if isinstance(self._measurement, ReadingMeasurement):
-            switch = st[_kernel.SWITCH_TIME]
-            self._measurement.switch_time = None if math.isnan(switch) else float(switch)
-        self.filter_.y = np.array([[st[_kernel.INNOVATION]]])
-        self.filter_.S = np.array([[st[_kernel.INNOVATION_VARIANCE]]])
-        self._integrand = k.integrand.copy() if st[_kernel.HOLDING] else None
-        self._sync_clock(st)
+    def _watch_step(self, t: float) -> None:
+        """After an observation's step, with ``divergence``: its normalised innovation squared to the watch."""
+        st = self._st
+        self._watch_divergence(t, float(st[_steps.INNOVATION] ** 2 / st[_steps.INNOVATION_VARIANCE]))
 
-    def _require_started(self) -> None:
-        super()._require_started()
-        self._sync()
+    def _command_step(self, t: float, command: float) -> None:
+        status = self._steps.command(self._st, float(t), float(command))
+        if status:
+            raise_status(status, t, command, "command", self._st[_steps.T])
+
+    def _snapshot_width(self) -> int:
+        return 1 + self._layout.dim * (self._layout.dim + 1)
 
     def _replay(self, events, progress=None) -> None:
-        """``fit``'s replay: the whole log in compiled code where the kernel runs."""
-        if not self._kernel:
+        """``fit``'s replay: the whole log through the steps' replay (or event by event on the object path)."""
+        if self._steps is None or self.divergence is not None:  # event by event (the watch between events)
             return super()._replay(events, progress)
-        k = self._k
-        dim = k.x.shape[0]
-        t = np.ascontiguousarray(events.t, dtype=float)
+        t, commands, observations = plain(events.t), plain(events.command), plain(events.observation)
+        st, replay_steps = self._st, self._steps.replay
 
         def chunk(part, rows, snapshots):
-            status, _, n_snap = _kernel.replay(
-                k.par, k.st, k.x, k.p, k.s_basis, k.a_basis, k.offset, k.null, k.integrand, k.g, k.v, k.h, k.row,
-                k.row2, k.s, t[part], events.command[part], events.observation[part], rows, snapshots,
-            )
-            return status, n_snap
+            return replay_steps(st, t[part], commands[part], observations[part], rows, snapshots)
 
-        k.st[_kernel.NEXT_SNAPSHOT] = self._next_snapshot
-        if self._compiled_replay(events, progress, chunk, 1 + dim + dim * dim):
-            self._next_snapshot = float(k.st[_kernel.NEXT_SNAPSHOT])
+        self._replay_steps(events, progress, chunk, self._snapshot_width())
 
     def _undetermined(self, events) -> list[str]:
         """Coefficients the readings left where the prior put them: posterior std above 0.1 of the prior's.
@@ -612,7 +482,6 @@ class KalmanASAMI(StreamingEstimator):
         0.0024 for the cubic sensor and quartic action; 0.57 for ``Polynomial(50)`` on the Aibo's
         45 distinct readings, and about 1 on a run of a few events.
         """
-        self._sync()
         messages = []
         layout, p = self._layout, self.filter_.P
         prior = np.full(layout.dim, self.prior_std)  # W(0), u (and d): prior_std; a: as the prior set it
@@ -627,22 +496,23 @@ class KalmanASAMI(StreamingEstimator):
                 )
         return messages
 
-    def _kernel_domains(self):
-        return self._layout.sensor.domain, self._layout.action.domain
-
     def _collect_snapshots(self, rows) -> None:
-        layout = self._layout
+        self.history_.add_snapshot_rows(functools.partial(self._snapshot_from_row, self._layout), rows)
+        if self._rows_on_x(self._layout) is not None:  # constrained: projected as they come (n_projections_ counts)
+            self.history_.snapshots
+
+    def _snapshot_from_row(self, layout, row) -> Snapshot:
+        """A snapshot from a row of the steps, [rel, x, P] (:func:`~asami_prob.estimators.kernels.kalman.snapshot`)."""
         dim = layout.dim
-        for row in rows:
-            x, p = row[1 : 1 + dim], row[1 + dim :].reshape(dim, dim)
-            x = self._reported_mean(x, p)  # projected where there are shape constraints
-            s = layout.sensor_coefficients(x[layout.iu])
-            sensor = GaussianLinearModel(
-                layout.sensor, s[0], s[1:], covariance=layout.null @ p[layout.iu, layout.iu] @ layout.null.T
-            )
-            a = x[layout.ia]
-            action = GaussianLinearModel(layout.action, a[0], a[1:], covariance=p[layout.ia, layout.ia])
-            self.history_.snapshots.append(Snapshot(float(row[0]), sensor, action))
+        x, p = row[1 : 1 + dim], row[1 + dim :].reshape(dim, dim)
+        x = self._reported_mean(x, p)  # projected where there are shape constraints
+        s = layout.sensor_coefficients(x[layout.iu])
+        sensor = GaussianLinearModel(
+            layout.sensor, s[0], s[1:], covariance=layout.null @ p[layout.iu, layout.iu] @ layout.null.T
+        )
+        a = x[layout.ia]
+        action = GaussianLinearModel(layout.action, a[0], a[1:], covariance=p[layout.ia, layout.ia])
+        return Snapshot(float(row[0]), sensor, action)
 
     # ---- divergence ------------------------------------------------------
     def _start_watch(self) -> None:
@@ -656,7 +526,7 @@ class KalmanASAMI(StreamingEstimator):
         """Feed the detector; restart from the prior if it fires in ``"restart"`` mode."""
         watch = self._watch
         if watch.origin is None:
-            watch.origin = self._t0
+            watch.origin = self._t0 if self._steps is None else float(self._st[_steps.T0])
         diverged = watch.detector.update(nis)
         self.history_.pending.update(divergence=watch.detector.level, diverged=diverged)
         if not diverged:
@@ -668,7 +538,10 @@ class KalmanASAMI(StreamingEstimator):
             + ("; restarting from the prior" if restart else ""),
             DivergenceWarning, stacklevel=2,
         )
-        if restart:
+        if restart and self._steps is not None:
+            _steps.restart(self._st, self._new_state(*self._prior))
+            watch.detector.reset()
+        elif restart:
             saved = self.history_, self._next_snapshot, self._t0, self._t, self._command
             self.reset(self._layout.sensor.domain, self._layout.action.domain)
             self.history_, self._next_snapshot, self._t0, self._t, command = saved
@@ -684,36 +557,6 @@ class KalmanASAMI(StreamingEstimator):
         self._require_started()
         return list(self._watch.times) if self.divergence is not None else []
 
-    # ---- degree selection ------------------------------------------------
-    def _select_degrees(self, rel: float, observation: float, w_pred: float, s_pred: float) -> None:
-        """Feed the side regressions; resize the filter if a degree changed.
-
-        As in classic ASAMI each model is judged by the other's information:
-        the sensor side regression takes the state predicted before this
-        reading (action-based), the action side regression the sensor model's
-        reading of it.
-        """
-        sensor, action = self._sensor_side, self._action_side
-        before = (sensor.selection.n_active, action.selection.n_active)
-        sensor.update(observation, w_pred, t=rel)
-        action.update(s_pred, t=rel)
-        if (sensor.selection.n_active, action.selection.n_active) != before:
-            self._resize()
-
-    def _resize(self) -> None:
-        """Carry the posterior over to the selected bases (:func:`~asami_prob.estimators.layout.resize_posterior`)."""
-        old = self._layout
-        new = self._make_layout(self._sensor_side.selection.model_basis, self._action_side.selection.model_basis)
-        x, p = resize_posterior(self.filter_.x[:, 0], self.filter_.P, old, new, self.prior_std)
-        kf = KalmanFilter(dim_x=new.dim, dim_z=1)
-        kf.x = x.reshape(-1, 1)
-        kf.P = p
-        self.filter_ = kf
-        self._layout = new
-        self._eye = np.eye(new.dim)
-        if not math.isnan(self._command):
-            self._integrand = constant_and_features(new.action, self._command)
-
     @property
     def degree_changes(self) -> dict[str, list[tuple[float, int]]]:
         """(time, new degree) of each change, per model, for bases that select their degree."""
@@ -727,7 +570,7 @@ class KalmanASAMI(StreamingEstimator):
 
     # ---- models ----------------------------------------------------------
     @property
-    def filter(self) -> KalmanFilter:
+    def filter(self):
         """The filter (``filter_``)."""
         self._require_started()
         return self.filter_
@@ -736,6 +579,9 @@ class KalmanASAMI(StreamingEstimator):
     def switch_time_(self) -> float | None:
         """When the reading measurement started (seconds since the first event), or None."""
         self._require_started()
+        if self._steps is not None:
+            switch = self._st[_steps.SWITCH_TIME]
+            return None if math.isnan(switch) else float(switch)
         return getattr(self._measurement, "switch_time", None)
 
     def _sensor_model_raw(self) -> GaussianLinearModel:
@@ -773,6 +619,25 @@ class KalmanASAMI(StreamingEstimator):
 
     def _snapshot_models(self):
         return self._sensor_model_raw(), self._action_model_raw()
+
+    def joint_posterior(self) -> tuple[np.ndarray, np.ndarray]:
+        """The filter's posterior over [W, s, a (, d)], the state and all model coefficients, in its own units.
+
+        s = s_p + N u are the sensor's coefficients ([intercept, coefficients] of ``sensor_model``),
+        whatever the filter's internal parametrisation u of the gauge; the covariance is singular
+        along the two directions the references pin. Shapes (1 + n_s + n_a (+ n_d),) and its square.
+        """
+        self._require_started()
+        layout = self._layout
+        x, p = self.filter_.x[:, 0], self.filter_.P
+        n_s = layout.null.shape[0]
+        t = np.zeros((x.size - layout.n_u + n_s, x.size))  # [W, u, a, d] -> [W, s, a, d]
+        t[0, 0] = 1.0
+        t[1 : 1 + n_s, layout.iu] = layout.null
+        t[1 + n_s :, layout.iu.stop :] = np.eye(x.size - layout.iu.stop)
+        mean = t @ x
+        mean[1 : 1 + n_s] += layout.offset
+        return mean, t @ p @ t.T
 
     # ---- shape constraints on the reported models -------------------------
     _projection = None  # (key of the posterior, its constrained mean)
@@ -817,70 +682,3 @@ class KalmanASAMI(StreamingEstimator):
                 rows = rows.stack(linear_constraints(action_c, layout.action).embed(layout.dim, layout.ia.start))
         self._constraint_rows = (layout, rows)
         return rows
-
-    # ---- the prediction --------------------------------------------------
-    def _predict(self, t: float) -> None:
-        """Propagate the state from the previous event to ``t`` under the held command."""
-        _, dt = self._clock(t)
-        if dt == 0.0:
-            return
-        kf = self.filter_
-        if self._adaptive and self._action_side.holding_command:
-            self._action_side.advance(dt)
-        if self._drift is not None:
-            self._predict_with_drift(dt)
-            return
-        f = self._eye.copy()
-        if self._integrand is not None:
-            f[0, self._layout.ia] = dt * self._integrand  # W += dt [1, phi(c)] . a   (exact, c held)
-        q = np.zeros_like(f)
-        q[0, 0] = self.noise_.q**2 * dt  # q_W dt
-        if self.coefficient_noise > 0:
-            idx = np.arange(1, kf.dim_x)
-            q[idx, idx] = self.coefficient_noise**2 * dt  # q_c dt I
-        kf.predict(F=f, Q=q)
-
-    def _predict_with_drift(self, dt: float) -> None:
-        """The extended prediction for dW/dt = A(c) + D(W), by exponential-Euler substeps.
-
-        Over a substep h, with k = D'(W) and r = A(c) + D(W) at its start,
-        W <- W + h phi(k h) r, phi(z) = (e^z - 1) / z: exact for a linear D and
-        a held command. The Jacobian rows: dW'/dW = e^{k h} (= 1 + h k to first
-        order), dW'/da = h phi [1, phi(c)], dW'/dd = h phi psi(W). Substeps of
-        at most 0.05 in h |D'| keep the linearisation of a curved D accurate.
-        """
-        kf, layout = self.filter_, self._layout
-        ia, i_d = layout.ia, layout.id
-        x, p = kf.x[:, 0].copy(), kf.P
-        d = x[i_d]
-        width = layout.drift.domain[1] - layout.drift.domain[0]
-        eps = 1e-6 * width
-        # at most MAX_DRIFT_SUBSTEPS: the step count must not grow with a gap's length (exponential
-        # Euler is exact for a linear D over any step; a curved D over a huge gap is approximate)
-        steps = max(1, min(MAX_DRIFT_SUBSTEPS, math.ceil(abs(dt * self._drift_slope(x[0], d, eps)) / 0.05)))
-        h = dt / steps
-        q = np.zeros((layout.dim, layout.dim))
-        q[0, 0] = self.noise_.q**2 * h  # q_W h
-        if self.coefficient_noise > 0:
-            idx = np.arange(1, layout.dim)
-            q[idx, idx] = self.coefficient_noise**2 * h  # q_c h I
-        for _ in range(steps):
-            psi = np.asarray(_row(layout.drift, x[0]))
-            kh = h * self._drift_slope(x[0], d, eps)
-            gain = h * (math.expm1(kh) / kh if kh != 0.0 else 1.0)  # h phi(k h)
-            f = self._eye.copy()
-            rate = psi @ d  # D(W)
-            if self._integrand is not None:
-                rate += self._integrand @ x[ia]  # + A(c)
-                f[0, ia] = gain * self._integrand  # dW'/da
-            f[0, 0] = math.exp(kh)  # dW'/dW
-            f[0, i_d] = gain * psi  # dW'/dd
-            x[0] += gain * rate  # W <- W + h phi(k h) (A(c) + D(W))
-            p = f @ p @ f.T + q
-        kf.x = x.reshape(-1, 1)
-        kf.P = 0.5 * (p + p.T)
-
-    def _drift_slope(self, w: float, d: np.ndarray, eps: float) -> float:
-        """D'(W) by a central difference."""
-        drift = self._layout.drift
-        return float((np.asarray(_row(drift, w + eps)) - np.asarray(_row(drift, w - eps))) @ d) / (2.0 * eps)

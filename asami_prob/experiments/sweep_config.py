@@ -40,10 +40,8 @@ _BASIS_FORMS = 'a basis string: "poly:D", "auto", "auto:D" or "rbf:N"'
 
 
 def _parse_basis(text: str):
-    try:  # the basis syntax moves to models.spec (issue 21); either home will do
-        from ..models.spec import parse_basis
-    except ImportError:
-        from ..cli import parse_basis
+    from ..models.spec import parse_basis
+
     return parse_basis(text)
 
 

@@ -19,11 +19,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ...models.bases import RBF, Polynomial
+from .jit import step
 
-__all__ = ["pack_basis", "supports_basis", "clock", "features", "series", "wls_update", "wls_solve", "RCOND"]
+__all__ = ["pack_basis", "supports_basis", "clock", "features", "series", "wls_update", "wls_solve", "next_snapshot", "RCOND"]
 
 #: As in :mod:`asami_prob.models.least_squares`: a squared Cholesky pivot below RCOND times the
 #: largest diagonal entry of the normal matrix counts as singular.
@@ -31,8 +31,10 @@ RCOND = 1e-12
 
 POLYNOMIAL, RADIAL = 0.0, 1.0
 
-#: The kernels' status codes (``kernels.raise_status`` turns one into the readable code's error).
-OK, ERR_TIME, ERR_BACKWARDS, ERR_VALUE, ERR_ARITHMETIC = 0, 1, 2, 3, 4
+#: The kernels' status codes (``kernels.raise_status`` turns one into the readable code's error);
+#: ``DUE``: the event went well and a snapshot of the models is due; ``ERR_FEATURES``: a regression's
+#: features or target are not finite (a reading that overflows the basis).
+OK, ERR_TIME, ERR_BACKWARDS, ERR_VALUE, ERR_ARITHMETIC, DUE, ERR_FEATURES = 0, 1, 2, 3, 4, 5, 6
 
 #: The event clock's slots, first in every kernel's state vector: the run's first and latest event times.
 CLOCK_T0, CLOCK_T = 0, 1
@@ -53,7 +55,16 @@ def pack_basis(basis) -> np.ndarray:
     raise TypeError(f"no kernel for the basis {type(basis).__name__}")
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@step
+def next_snapshot(rel, interval):
+    """The time of the snapshot after one taken at ``rel``: the next multiple of ``interval`` (one per interval reached)."""
+    following = interval * (math.floor(rel / interval) + 1.0)
+    if following <= rel:  # rounding at an exact multiple
+        following += interval
+    return following
+
+
+@step
 def clock(st, t):
     """Move the event clock to ``t`` (``StreamingEstimator._clock``): (status, previous event time).
 
@@ -72,8 +83,8 @@ def clock(st, t):
     return OK, previous
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def features(basis, x, out, start=0):
+@step(inline=True)
+def features(basis, x, out, start):
     """phi_1(x) .. phi_n(x) into ``out[start : start + n]`` (``Polynomial.features_one`` / ``RBF.features_one``)."""
     n = int(basis[1])
     if basis[0] == POLYNOMIAL:
@@ -91,7 +102,7 @@ def features(basis, x, out, start=0):
             out[start + j] = math.exp(-0.5 * u * u)  # exp(-(x - c_j)**2 / (2 width**2))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@step
 def series(basis, coefficients, x):
     """c_0 + sum_j c_j phi_j(x): a model's value at one input, the features never stored."""
     n = int(basis[1])
@@ -112,7 +123,7 @@ def series(basis, coefficients, x):
     return total
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@step
 def wls_update(mean, comoment, scalars, features_and_target, weight, gamma):
     """One point into the running sums (``WeightedLeastSquares.update``), in place.
 
@@ -144,30 +155,26 @@ def wls_update(mean, comoment, scalars, features_and_target, weight, gamma):
     return True
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def wls_solve(mean, comoment, k, solution):
+@step
+def wls_solve(mean, comoment, k, solution, work):
     """Eq. 4 on the first ``k`` features into ``solution`` = [alpha, beta_1 .. beta_k].
 
     beta = (M^T D M)^-1 M^T D Y by Cholesky; where a squared pivot is below ``RCOND`` of the
     largest diagonal entry (fewer distinct points than unknowns), the minimum-norm least-squares
-    beta; alpha = ybar - vbar . beta.
+    beta; alpha = ybar - vbar . beta. ``work``: room for k * (k + 1) floats (no allocation here).
     """
     m = comoment.shape[0]
-    a = np.empty((k, k))
-    b = np.empty(k)
     largest = -np.inf
     for i in range(k):
-        b[i] = comoment[i, m - 1]
-        for j in range(k):
-            a[i, j] = comoment[i, j]
-        if a[i, i] > largest:
-            largest = a[i, i]
-    # Cholesky, upper: A = U^T U (as LAPACK's dposv)
-    u = np.zeros((k, k))
+        if comoment[i, i] > largest:
+            largest = comoment[i, i]
+    # Cholesky, upper: A = U^T U (as LAPACK's dposv), A = M^T D M = comoment[:k, :k], b = M^T D Y = comoment[:k, -1]
+    u = work[: k * k].reshape((k, k))
+    y = work[k * k : k * k + k]
     ok = True
     smallest = np.inf
     for j in range(k):
-        s = a[j, j]
+        s = comoment[j, j]
         for p in range(j):
             s -= u[p, j] * u[p, j]
         if not s > 0.0:
@@ -177,14 +184,13 @@ def wls_solve(mean, comoment, k, solution):
         if u[j, j] < smallest:
             smallest = u[j, j]
         for i in range(j + 1, k):
-            s = a[j, i]
+            s = comoment[j, i]
             for p in range(j):
                 s -= u[p, j] * u[p, i]
             u[j, i] = s / u[j, j]
     if ok and smallest * smallest > RCOND * largest:
-        y = np.empty(k)
         for i in range(k):  # U^T y = b
-            s = b[i]
+            s = comoment[i, m - 1]
             for p in range(i):
                 s -= u[p, i] * y[p]
             y[i] = s / u[i, i]
@@ -194,6 +200,8 @@ def wls_solve(mean, comoment, k, solution):
                 s -= u[i, p] * solution[1 + p]
             solution[1 + i] = s / u[i, i]
     else:
+        a = np.ascontiguousarray(comoment[:k, :k])
+        b = np.ascontiguousarray(comoment[:k, m - 1])
         beta = np.linalg.lstsq(a, b, rcond=RCOND)[0]  # singular, or nearly
         for i in range(k):
             solution[1 + i] = beta[i]
