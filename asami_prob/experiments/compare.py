@@ -34,7 +34,7 @@ from ..evaluation import floors
 from ..models.bases import RBF, Polynomial
 from ..models.selection import AutoPolynomial
 from ..sims.aibo import Aibo
-from .protocol import Condition, build_estimator, condition_summary, run_protocol, write_json
+from .protocol import Condition, build_estimator, condition_summary, oracle_pair, run_protocol, write_json
 from .trials import MISSING, format_number
 
 __all__ = [
@@ -143,7 +143,7 @@ def format_compare(comparison: Comparison) -> str:
         f"floors (best possible): sensor {fs:.1f} {us}, action {fa:.1f} {ua}",
         "",
         f"{'estimator':<14}{'A0':<16}{'time':>5}  {'sensor (' + us + ')':<16}{'action (' + ua + ')':<16}"
-        f"{'success':<9}{'scale consist.':<16}{'x floor (S, A)':<16}{'S at 60 s (x floor)'}",
+        f"{'success':<9}{'scale consist.':<16}{'x floor (S, A)':<16}{'S at 60 s (x floor)':<21}{'x oracle (S, A)'}",
     ]
     merged_any = False
     for name, entry in comparison.estimators.items():
@@ -159,7 +159,7 @@ def format_compare(comparison: Comparison) -> str:
             rest = (
                 f"{format(c['sensor_error']):<16}"
                 f"{format(c['action_error']):<16}{str(c['successes']) + '/' + str(c['trials']):<9}"
-                f"{format(c['scale_consistency'], '.2f'):<16}{ratio:<16}{at60}"
+                f"{format(c['scale_consistency'], '.2f'):<16}{ratio:<16}{at60:<21}{oracle_pair(c)}"
             )
             rows.append((c["label"], c["duration"], rest))
         # rows that say the same thing (an estimator that does not use A0, as the batch optimum) once
@@ -185,6 +185,8 @@ def format_compare(comparison: Comparison) -> str:
                                            for t in grid))
     lines.append("")
     lines.append("errors: mean ± sample std over the successful trials; scale consistency: | |k|/|b| - 1 |; "
+                 "x oracle: median over all trials of the error's ratio to the oracle's (the same bases fitted "
+                 "to the same log with the true state known; 1 when the data limit the fit); "
                  f"{MISSING}: no successful trial (or, for a spread, only one)")
     if merged_any:
         lines.append("* any A0: the rows of these starting models were identical to the printed digits (the "

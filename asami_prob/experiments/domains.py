@@ -23,7 +23,13 @@ JSON form (``write_domains_json``)::
                "sensor_error", "action_error", "sensor_ratio_to_floor", "action_ratio_to_floor",
                "early_sensor_ratio_to_floor", "sensor_percent_of_range", "nis", "time_constant": {"mean", "std", "n"},
                "time_constant_median", "true_time_constant": float,
+               "sensor_oracle_ratio_median", "sensor_oracle_ratio_p90", "action_oracle_ratio_median",
+               "action_oracle_ratio_p90", "oracle_trials",
                "per_trial": [...]}, ...]}
+
+The oracle ratios (:func:`~asami_prob.experiments.protocol.oracle_figures`) are over all trials,
+diverged ones included: each trial's error over that of the same bases fitted to the same log with
+the true state known, 1 when the data, not the estimator, limit the fit.
 """
 
 from __future__ import annotations
@@ -37,7 +43,7 @@ from ..estimators import BatchASAMI, ClassicASAMI, KalmanASAMI
 from ..evaluation import drift_time_constant, floors
 from ..models.bases import Polynomial
 from ..sims import Aibo, Tank, Temperature, Throttle
-from .protocol import Fresh, build_estimator, write_json
+from .protocol import Fresh, build_estimator, oracle_figures, write_json
 from .trials import MISSING, TrialSpec, batches, format_number, run_batch, summarise, trial_seeds
 
 __all__ = ["DOMAIN_SETTINGS", "LAG_SETTINGS", "default_domain_estimators", "run_domains", "format_domains", "write_domains_json"]
@@ -175,12 +181,19 @@ def run_domains(
                     "nis": summarise(r.extra["nis"] for r in res if "nis" in r.extra),
                     "sensor_percent_of_range": summarise(100 * r.evaluation.sensor_error / truth.state_range for r in ok),
                     "true_time_constant": tau,
+                    **oracle_figures(res),
                     "per_trial": [
-                        {**r.evaluation.to_dict(), **r.extra, "n_observations": r.n_observations} for r in res
+                        {**r.evaluation.to_dict(), **r.extra, "n_observations": r.n_observations,
+                         "oracle_reason": r.oracle_reason}
+                        for r in res
                     ],
                 }
             )
     return DomainsTable(protocol={"trials": trials, "seed": seed, "sensor": repr(sensor), "action": repr(action)}, rows=rows)
+
+
+def _ratio_text(x: float) -> str:
+    return "inf" if x == math.inf else format_number(x, ".2f")
 
 
 def _median(values) -> float:
@@ -200,7 +213,8 @@ def format_domains(table: DomainsTable) -> str:
         f"action {p['action']}; identical logs per domain; defaults only",
         "",
         f"{'domain':<30}{'estimator':<15}{'success':>8}  {'S x floor':>10}{'S % range':>10}{'A x floor':>10}"
-        f"{'S x floor at 40 %':>19}{'NIS':>6}  {'tau (s): median':>16}{'true':>7}",
+        f"{'S x floor at 40 %':>19}{'NIS':>6}  {'tau (s): median':>16}{'true':>7}"
+        f"{'S x oracle':>12}{'A x oracle':>12}",
     ]
     for row in table.rows:
         tau = row["time_constant_median"]
@@ -210,6 +224,7 @@ def format_domains(table: DomainsTable) -> str:
             f"{_fmt(row['sensor_ratio_to_floor']):>10}{_fmt(row['sensor_percent_of_range']):>10}"
             f"{_fmt(row['action_ratio_to_floor']):>10}{_fmt(row['early_sensor_ratio_to_floor']):>19}"
             f"{_fmt(row['nis']):>6}  {format_number(tau, '.0f'):>16}{format_number(true_tau, '.0f'):>7}"
+            f"{_ratio_text(row['sensor_oracle_ratio_median']):>12}{_ratio_text(row['action_oracle_ratio_median']):>12}"
         )
     lines += ["", "floors (cubic sensor, quartic action):"]
     seen = set()
@@ -225,6 +240,8 @@ def format_domains(table: DomainsTable) -> str:
         "error as a percentage of the measured state range; NIS: mean normalised innovation squared over the "
         "second half of each run, averaged over the trials (1 for a consistent filter); tau: median over all "
         "trials of -1/D' of the learned linear drift (negative: a learned rate growing with the state); "
+        "S, A x oracle: median over all trials of the final error over the oracle's (the same bases fitted by "
+        "least squares to the same log with the true state known: 1 when the data limit the fit); "
         f"{MISSING}: no successful trial, no such figure for the estimator (NIS: a filter's), or no drift model"
     )
     return "\n".join(lines)

@@ -19,9 +19,10 @@ import numpy as np
 
 from ..estimators.base import clone
 from ..evaluation import Floors
-from .trials import TrialResult, TrialSpec, batches, run_batch, summarise, trial_seeds
+from .trials import TrialResult, TrialSpec, batches, median, quantile, run_batch, summarise, trial_seeds
 
-__all__ = ["Condition", "Fresh", "build_estimator", "run_protocol", "condition_summary", "mean_curve", "write_json", "jsonable"]
+__all__ = ["Condition", "Fresh", "build_estimator", "run_protocol", "condition_summary", "mean_curve", "write_json",
+           "jsonable", "oracle_figures", "oracle_pair"]
 
 
 @dataclass(frozen=True)
@@ -49,8 +50,48 @@ def mean_curve(results: Sequence[TrialResult]) -> dict:
     return {"t": t.tolist(), "sensor_error": sensor.tolist(), "action_error": action.tolist()}
 
 
+def oracle_figures(results: Sequence[TrialResult]) -> dict:
+    """Median and 90th percentile of the oracle ratios over every trial (diverged ones included).
+
+    Keys ``sensor_oracle_ratio_median``, ``sensor_oracle_ratio_p90``, ``action_oracle_ratio_median``,
+    ``action_oracle_ratio_p90`` and ``oracle_trials`` (the trials with an oracle). Unlike the floor
+    ratios (over the successful trials), these are over all trials: the oracle ratio means the
+    same on every domain, and a diverged trial's ratio (inf for a model that is not finite) is
+    part of what an estimator does. NaN where no trial has an oracle (see
+    :attr:`~asami_prob.experiments.trials.TrialResult.oracle_reason`).
+    """
+    s = [r.evaluation.sensor_oracle_ratio for r in results]
+    a = [r.evaluation.action_oracle_ratio for r in results]
+    return {
+        "sensor_oracle_ratio_median": median(s),
+        "sensor_oracle_ratio_p90": quantile(s, 0.9),
+        "action_oracle_ratio_median": median(a),
+        "action_oracle_ratio_p90": quantile(a, 0.9),
+        "oracle_trials": sum(1 for r in results if not r.oracle_reason),
+    }
+
+
+def oracle_pair(figures: dict) -> str:
+    """``"S, A"``: the median oracle ratios of :func:`oracle_figures` as a table prints them
+    (``n/a`` for figures without them, as a summary read from an older JSON)."""
+    from .trials import format_number
+
+    s = figures.get("sensor_oracle_ratio_median", math.nan)
+    a = figures.get("action_oracle_ratio_median", math.nan)
+    if all(math.isnan(x) for x in (s, a)):
+        return format_number(math.nan)
+    return f"{_ratio_text(s)}, {_ratio_text(a)}"
+
+
+def _ratio_text(x: float) -> str:
+    from .trials import format_number
+
+    return "inf" if x == math.inf else format_number(x, ".2f")
+
+
 def condition_summary(condition: Condition, results: Sequence[TrialResult], floor: Floors, paper=None) -> dict:
-    """Figures of one condition: means ± sample std over the successful trials, per-trial rows, curves."""
+    """Figures of one condition: means ± sample std over the successful trials, oracle ratios
+    (:func:`oracle_figures`, over all trials), per-trial rows, curves."""
     ok = [r for r in results if r.evaluation.success]
     return {
         "a0": condition.a0,
@@ -63,9 +104,11 @@ def condition_summary(condition: Condition, results: Sequence[TrialResult], floo
         "scale_consistency": summarise(r.evaluation.scale_consistency for r in ok),
         "sensor_ratio_to_floor": summarise(r.evaluation.sensor_error / floor.sensor for r in ok),
         "action_ratio_to_floor": summarise(r.evaluation.action_error / floor.action for r in ok),
+        **oracle_figures(results),
         "paper": paper,
         "per_trial": [
-            {**r.evaluation.to_dict(), "fit_seconds": r.fit_seconds, "n_observations": r.n_observations}
+            {**r.evaluation.to_dict(), "fit_seconds": r.fit_seconds, "n_observations": r.n_observations,
+             "oracle_reason": r.oracle_reason}
             for r in results
         ],
         "curve": mean_curve(results),

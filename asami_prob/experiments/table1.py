@@ -18,10 +18,13 @@ JSON form (``to_json``)::
          "sensor_error": {"mean", "std", "n"}, "action_error": {...},
          "scale_consistency": {...},
          "sensor_ratio_to_floor": {...}, "action_ratio_to_floor": {...},
+         "sensor_oracle_ratio_median", "sensor_oracle_ratio_p90",        # over all trials
+         "action_oracle_ratio_median", "action_oracle_ratio_p90", "oracle_trials",
          "paper": {"sensor_error": [mean, std], "action_error": [mean, std], "successes"},
          "per_trial": [{"sensor_error", "action_error", "action_scale", "sensor_offset",
                         "sensor_scale", "scale_consistency", "success", "reason",
-                        "fit_seconds", "n_observations"}, ...],
+                        "sensor_oracle_error", "action_oracle_error", "sensor_oracle_ratio",
+                        "action_oracle_ratio", "fit_seconds", "n_observations", "oracle_reason"}, ...],
          "curve": {"t": [...], "sensor_error": [...], "action_error": [...]}}   # trial means
      ]}
 
@@ -37,7 +40,7 @@ from ..estimators.classic import ClassicASAMI
 from ..evaluation import floors
 from ..models.bases import Polynomial
 from ..sims.aibo import Aibo
-from .protocol import Condition, condition_summary, run_protocol, write_json
+from .protocol import Condition, condition_summary, oracle_pair, run_protocol, write_json
 from .trials import MISSING
 
 __all__ = ["CONDITIONS", "PAPER_TABLE1", "run_table1", "format_table1", "to_json", "Table1"]
@@ -114,7 +117,8 @@ def format_table1(table: Table1) -> str:
     p = table.protocol
     header = (
         f"{'A0':<16}{'time':>5}  {'sensor (' + us + ')':<15}{'paper':<13}{'action (' + ua + ')':<16}"
-        f"{'paper':<13}{'success':<9}{'paper':<7}{'scale consist.':<15}{'paper':<13}{'x floor (S, A)'}"
+        f"{'paper':<13}{'success':<9}{'paper':<7}{'scale consist.':<15}{'paper':<13}{'x floor (S, A)':<16}"
+        f"{'x oracle (S, A)'}"
     )
     lines = [
         f"Table 1 on the simulated {p['domain']}: {p['trials']} trials per condition, seed {p['seed']}; "
@@ -138,12 +142,13 @@ def format_table1(table: Table1) -> str:
             f"{(f'{ps[0]} ± {ps[1]}' if ps else MISSING):<13}{format(c['action_error']):<16}"
             f"{(f'{pa[0]} ± {pa[1]}' if pa else MISSING):<13}{str(c['successes']) + '/' + str(c['trials']):<9}"
             f"{(str(paper['successes']) + '/15') if paper else MISSING:<7}"
-            f"{format(c['scale_consistency'], '.2f'):<15}{psc:<13}{ratio}"
+            f"{format(c['scale_consistency'], '.2f'):<15}{psc:<13}{ratio:<16}{oracle_pair(c)}"
         )
     lines.append("")
     lines.append(
         "errors: mean ± sample std over the successful trials; scale consistency: | |k|/|b| - 1 |; "
-        "x floor: mean ratio of error to the basis's floor"
+        "x floor: mean ratio of error to the basis's floor; x oracle: median over all trials of the error's ratio "
+        "to the oracle's (the same bases fitted to the same log with the true state known)"
     )
     for c in table.conditions:
         for i, t in enumerate(c["per_trial"]):

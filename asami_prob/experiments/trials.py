@@ -9,10 +9,12 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from ..evaluation import Evaluation, SuccessCriteria, evaluate
+from ..evaluation import Evaluation, SuccessCriteria, evaluate, oracle_fit
+from ..models.bases import Basis
 from ..sims.base import Domain
 
-__all__ = ["TrialSpec", "TrialResult", "run_trial", "run_batch", "batches", "trial_seeds", "summarise", "Summary"]
+__all__ = ["TrialSpec", "TrialResult", "run_trial", "run_batch", "batches", "trial_seeds", "summarise", "Summary",
+           "trial_oracle", "median", "quantile"]
 
 
 def trial_seeds(seed: int, n: int) -> list[np.random.SeedSequence]:
@@ -66,6 +68,9 @@ class TrialResult:
     fit_seconds : float
         Wall time spent in the estimator (not the simulator).
     n_observations : int
+    oracle_reason : str
+        Why the final evaluation has no oracle figures ('' when it has them: see
+        :func:`trial_oracle`).
     """
 
     label: str
@@ -76,6 +81,39 @@ class TrialResult:
     fit_seconds: float = math.nan
     n_observations: int = 0
     extra: dict = field(default_factory=dict)
+    oracle_reason: str = ""
+
+
+def trial_oracle(log, estimator):
+    """The oracle of a fitted estimator on its log: (Oracle or None, why not).
+
+    The learned models' bases (``estimator.sensor_model.basis``, ``estimator.action_model.basis``,
+    their domains set from this log's observations and commands) fitted by least squares to the
+    same log with its true state known (:func:`~asami_prob.evaluation.oracle_fit`); with a drift
+    option, the drift basis as configured (``get_params()["drift"]``, without a domain, so the
+    oracle sets it on the true states: the learned drift basis's domain is in the estimator's
+    units). One least-squares fit per model: a few milliseconds on a trial's log, against a
+    second or so of fitting (``benchmarks/random_machines_sweep.py --oracle-cost``).
+
+    Returns
+    -------
+    oracle : Oracle or None
+        None when the log has no true state, a model has no basis, or the log gives too few rows.
+    reason : str
+        Why there is no oracle ('' when there is).
+    """
+    if not getattr(log, "has_state", False):
+        return None, "the log has no true state"
+    sensor_basis = getattr(estimator.sensor_model, "basis", None)
+    action_basis = getattr(estimator.action_model, "basis", None)
+    if not (isinstance(sensor_basis, Basis) and isinstance(action_basis, Basis)):
+        return None, "the learned models have no basis to fit an oracle with"
+    drift = estimator.get_params().get("drift") if hasattr(estimator, "get_params") else None
+    drift = drift if isinstance(drift, Basis) else None
+    try:
+        return oracle_fit(log, sensor_basis, action_basis, drift), ""
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        return None, f"no oracle: {exc}"
 
 
 def run_trial(spec: TrialSpec) -> TrialResult:
@@ -127,8 +165,9 @@ def batches(items, size: int) -> list[list]:
 
 
 def _result(spec: TrialSpec, log, estimator, truth, fit_seconds: float) -> TrialResult:
-    """Evaluate one fitted estimator: the final models and each snapshot's."""
-    evaluation = evaluate(estimator.sensor_model, estimator.action_model, truth, spec.criteria)
+    """Evaluate one fitted estimator: the final models (with the oracle of the log) and each snapshot's."""
+    oracle, oracle_reason = trial_oracle(log, estimator)
+    evaluation = evaluate(estimator.sensor_model, estimator.action_model, truth, spec.criteria, oracle=oracle)
     times, sensor, action = [], [], []
     history = getattr(estimator, "history", None)
     snapshots = [(s.t, s.sensor_model, s.action_model) for s in (history.snapshots if history is not None else [])]
@@ -155,6 +194,7 @@ def _result(spec: TrialSpec, log, estimator, truth, fit_seconds: float) -> Trial
         fit_seconds=fit_seconds,
         n_observations=log.n_observations,
         extra=spec.measure(estimator) if spec.measure is not None else {},
+        oracle_reason=oracle_reason,
     )
 
 
@@ -199,6 +239,44 @@ class Summary:
 
 def _finite_or_none(x):
     return float(x) if x is not None and math.isfinite(x) else None
+
+
+def median(values: Iterable[float]) -> float:
+    """The median of the non-NaN values (inf counts: a learned model that is not finite); NaN when none.
+
+    Examples
+    --------
+    >>> median([1.0, float("nan"), 3.0, float("inf")])
+    3.0
+    """
+    return quantile(values, 0.5)
+
+
+def quantile(values: Iterable[float], q: float) -> float:
+    """The q-quantile of the non-NaN values, inf included (ranked last); NaN when none.
+
+    numpy's default ("linear") quantile, with a position between a finite value and inf read as
+    inf (numpy's gives NaN there).
+
+    Examples
+    --------
+    >>> quantile([1.0, 2.0, 3.0, 4.0, float("inf")], 0.5), quantile([1.0, 2.0, float("inf")], 0.9)
+    (3.0, inf)
+    >>> quantile([], 0.9)
+    nan
+    """
+    if not 0.0 <= q <= 1.0:
+        raise ValueError(f"q must lie in [0, 1], got {q!r}")
+    values = np.sort(np.asarray([v for v in values if not math.isnan(v)], dtype=float))
+    if values.size == 0:
+        return math.nan
+    h = (values.size - 1) * q
+    lo, hi = int(math.floor(h)), int(math.ceil(h))
+    if lo == hi:
+        return float(values[lo])
+    if math.isinf(values[hi]):
+        return math.inf
+    return float(values[lo] + (h - lo) * (values[hi] - values[lo]))
 
 
 def summarise(values: Iterable[float]) -> Summary:
