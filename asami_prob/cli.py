@@ -248,7 +248,9 @@ def _sweep(args) -> int:
         f"{sweep.n_trials} trials in {args.store}; diverged: final models failing the success criteria "
         f"(Wilson 95 % interval); converged: sensor error within {args.threshold:g} x floor from a snapshot on "
         f"(median and quartiles over the converged trials); S, A x floor: mean final error ratios of the "
-        f"successful trials; n/a: no successful or converged trial"
+        f"successful trials; S, A x oracle: median over all trials of the final error over the oracle's (the "
+        f"same bases fitted to the same log with the true state known); random machines by sensor family "
+        f"and over all (\"all\"); n/a: no successful or converged trial"
     )
     return 0
 

@@ -10,6 +10,10 @@ Schema (``SCHEMA``)::
            sensor_floor REAL, action_floor REAL,
            fit_seconds REAL, trial_seconds REAL, n_observations INTEGER,
            success INTEGER, reason TEXT, finished_at TEXT,
+           family TEXT,                                  -- a random machine's sensor family ('' otherwise)
+           sensor_oracle_error REAL, action_oracle_error REAL,
+           sensor_oracle_ratio REAL, action_oracle_ratio REAL,   -- the final models' (inf kept)
+           oracle_reason TEXT,                           -- why a trial has no oracle ('' when it has)
            UNIQUE(configuration, settings, domain, state_dependent, domain_repr, seed, duration))
     snapshots(trial_id INTEGER REFERENCES trials(id), snapshot INTEGER, final INTEGER,
               t REAL, sensor_error REAL, action_error REAL, scale_consistency REAL, success INTEGER,
@@ -22,7 +26,12 @@ finished trial and leaves no half-written one. The UNIQUE key makes a
 second write of a finished trial a no-op (``INSERT OR IGNORE``), so two
 sweeps may share a file: it is opened in WAL mode with a busy timeout, and
 each write is a short ``BEGIN IMMEDIATE`` transaction. Non-finite errors are
-stored as NULL (NaN when read back).
+stored as NULL (NaN when read back), except the oracle ratios, where inf (a
+learned model that is not finite) is kept: a quantile over trials counts it.
+
+The columns after ``finished_at`` (``ADDED_TRIAL_COLUMNS``) came with the
+oracle ratios; a store written before them is given them when opened (NULL
+for its trials), and a trial written without them stores NULL.
 """
 
 from __future__ import annotations
@@ -33,7 +42,7 @@ import sqlite3
 import time
 from pathlib import Path
 
-__all__ = ["ResultStore", "StoreError", "SCHEMA", "KEY_COLUMNS"]
+__all__ = ["ResultStore", "StoreError", "SCHEMA", "KEY_COLUMNS", "ADDED_TRIAL_COLUMNS"]
 
 
 class StoreError(sqlite3.DatabaseError, ValueError):
@@ -60,6 +69,17 @@ TRIAL_COLUMNS = KEY_COLUMNS + (
     "success",
     "reason",
 )
+#: Trial columns added after the first schema (``ALTER TABLE ... ADD COLUMN`` on an older store): name -> type.
+ADDED_TRIAL_COLUMNS = {
+    "family": "TEXT",
+    "sensor_oracle_error": "REAL",
+    "action_oracle_error": "REAL",
+    "sensor_oracle_ratio": "REAL",
+    "action_oracle_ratio": "REAL",
+    "oracle_reason": "TEXT",
+}
+#: Columns whose infinities are stored as such (a ratio of a learned model that is not finite).
+KEEP_INFINITY = ("sensor_oracle_ratio", "action_oracle_ratio")
 SNAPSHOT_COLUMNS = ("snapshot", "final", "t", "sensor_error", "action_error", "scale_consistency", "success")
 
 SCHEMA = """
@@ -81,6 +101,12 @@ CREATE TABLE IF NOT EXISTS trials (
     success INTEGER,
     reason TEXT,
     finished_at TEXT,
+    family TEXT,
+    sensor_oracle_error REAL,
+    action_oracle_error REAL,
+    sensor_oracle_ratio REAL,
+    action_oracle_ratio REAL,
+    oracle_reason TEXT,
     UNIQUE (configuration, settings, domain, state_dependent, domain_repr, seed, duration)
 );
 CREATE TABLE IF NOT EXISTS snapshots (
@@ -100,14 +126,14 @@ CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT);
 SCHEMA_VERSION = "1"
 
 
-def _sql(value):
-    """A value for SQLite: non-finite floats as NULL, numpy scalars as Python ones."""
+def _sql(value, keep_infinity: bool = False):
+    """A value for SQLite: non-finite floats as NULL (inf kept with ``keep_infinity``), numpy scalars as Python ones."""
     if value is None:
         return None
     if hasattr(value, "item"):  # numpy scalar
         value = value.item()
     if isinstance(value, float) and not math.isfinite(value):
-        return None
+        return value if keep_infinity and math.isinf(value) else None
     return value
 
 
@@ -188,7 +214,15 @@ class ResultStore:
         if version is None or version[0] != SCHEMA_VERSION:
             raise sqlite3.DatabaseError(f"a results store of schema version {version and version[0]!r}; "
                                         f"this library reads version {SCHEMA_VERSION!r}")
-        for table, needed in (("trials", TRIAL_COLUMNS), ("snapshots", SNAPSHOT_COLUMNS)):
+        have = {row[1] for row in self._db.execute("PRAGMA table_info(trials)")}
+        added = [c for c in ADDED_TRIAL_COLUMNS if c not in have]
+        if added and {"configuration", "seed"} <= have:  # a store written before these columns: give it them
+            with self._transaction():
+                have = {row[1] for row in self._db.execute("PRAGMA table_info(trials)")}  # under the lock
+                for c in ADDED_TRIAL_COLUMNS:
+                    if c not in have:
+                        self._db.execute(f"ALTER TABLE trials ADD COLUMN {c} {ADDED_TRIAL_COLUMNS[c]}")
+        for table, needed in (("trials", TRIAL_COLUMNS + tuple(ADDED_TRIAL_COLUMNS)), ("snapshots", SNAPSHOT_COLUMNS)):
             have = {row[1] for row in self._db.execute(f"PRAGMA table_info({table})")}
             missing = [c for c in needed if c not in have]
             if missing:
@@ -214,11 +248,14 @@ class ResultStore:
     def write_trial(self, trial: dict, snapshots: list[dict]) -> bool:
         """Write one finished trial and its snapshots in one transaction.
 
-        Returns False (and writes nothing) when the trial is already stored.
+        Returns False (and writes nothing) when the trial is already stored. ``trial`` needs every
+        ``TRIAL_COLUMNS`` key; an ``ADDED_TRIAL_COLUMNS`` key it lacks is stored as NULL.
         """
-        columns = TRIAL_COLUMNS + ("finished_at",)
+        added = tuple(ADDED_TRIAL_COLUMNS)
+        columns = TRIAL_COLUMNS + ("finished_at",) + added
         now = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-        values = [_sql(trial[c]) for c in TRIAL_COLUMNS] + [now]
+        values = ([_sql(trial[c]) for c in TRIAL_COLUMNS] + [now]
+                  + [_sql(trial.get(c), keep_infinity=c in KEEP_INFINITY) for c in added])
         with self._transaction() as db:
             cursor = db.execute(
                 f"INSERT OR IGNORE INTO trials ({', '.join(columns)}) VALUES ({', '.join('?' * len(columns))})",
@@ -246,7 +283,7 @@ class ResultStore:
 
     def rows(self) -> list[dict]:
         """Every snapshot of every trial joined with its trial's columns, in trial then snapshot order."""
-        trial_cols = ", ".join(f"tr.{c}" for c in TRIAL_COLUMNS)
+        trial_cols = ", ".join(f"tr.{c}" for c in TRIAL_COLUMNS + tuple(ADDED_TRIAL_COLUMNS))
         snap_cols = ", ".join(f"s.{c} AS snap_{c}" for c in SNAPSHOT_COLUMNS)
         cursor = self._db.execute(
             f"SELECT tr.id, {trial_cols}, {snap_cols} FROM trials tr JOIN snapshots s ON s.trial_id = tr.id "

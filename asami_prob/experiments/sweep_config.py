@@ -218,6 +218,9 @@ def sweep_from_config(config: dict) -> Sweep:
     if not _is_int(seed) or seed < 0:
         raise ValueError(f"seed: the master seed is a non-negative integer, got {_kind(seed)}")
     duration = config.get("duration")
+    if duration is not None and any(isinstance(d, dict) and d.get("name") == "random" for d in domains):
+        raise ValueError("duration: random machines run their own drawn log length, each in its own time unit; "
+                         "leave duration out of a sweep file with a random domain")
     if duration is not None and not (_is_number(duration) and math.isfinite(duration) and 0 < duration <= 1e7):
         raise ValueError(f"duration: needs a positive number of seconds (at most 1e7), got {_kind(duration)}")
     snapshots = config.get("snapshots", 15)

@@ -10,25 +10,79 @@ from typing import Callable, Iterator, Sequence
 import numpy as np
 
 from ..evaluation import SuccessCriteria, floors
-from ..sims import DOMAINS, get_domain
+from ..sims import DOMAINS, RandomMachine, get_domain
 from .protocol import Fresh, build_estimator
 from .store import KEY_COLUMNS, ResultStore
 from .sweep_keys import describe, params_key, seed_key, settings_key
 from .sweep_running import _Task, execute, progress_reporter, task_batches
 from .sweep_summary import _frame, _group_rows
 
-__all__ = ["Sweep", "TrialSeeds", "RunCount"]
+__all__ = ["Sweep", "TrialSeeds", "RunCount", "random_machines", "RANDOM"]
+
+
+#: The domain table of random machines: ``{name = "random", first = 6000, count = 500}``.
+RANDOM = "random"
+
+#: The most random machines one domain table may name (each is a plan, built before any trial).
+MAX_MACHINES = 100_000
+
+
+def random_machines(first: int, count: int) -> list:
+    """(machine, key) of ``RandomMachine(first)`` ... ``RandomMachine(first + count - 1)``.
+
+    The key, ``"RandomMachine(SEED)"``, is the trial key's ``domain_repr``: a machine is its seed.
+
+    Examples
+    --------
+    >>> [key for _, key in random_machines(6000, 2)]
+    ['RandomMachine(6000)', 'RandomMachine(6001)']
+    """
+    for name, value in (("first", first), ("count", count)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            raise ValueError(f"domain {RANDOM!r}: {name} needs an integer, got {value!r}")
+    if first < 0:
+        raise ValueError(f"domain {RANDOM!r}: first is a non-negative machine seed, got {first}")
+    if not 1 <= count <= MAX_MACHINES:
+        raise ValueError(f"domain {RANDOM!r}: count must lie in 1..{MAX_MACHINES}, got {count}")
+    return [(RandomMachine(int(seed)), f"RandomMachine({int(seed)})") for seed in range(first, first + count)]
+
+
+def _resolve_domains(domain) -> list:
+    """[(domain object, its key or None)] of one ``domains`` entry: an object, a name, a table
+    ``{"name": ..., setting: value}``, or the random machines' table (see :func:`random_machines`)."""
+    if isinstance(domain, dict) and domain.get("name") == RANDOM:
+        settings = dict(domain)
+        settings.pop("name")
+        unknown = sorted(set(settings) - {"first", "count"})
+        if unknown or "first" not in settings or "count" not in settings:
+            raise ValueError(f"domain {RANDOM!r}: needs first = SEED and count = N (machines RandomMachine(first) "
+                             f"... RandomMachine(first + count - 1)), and nothing else; got {sorted(settings)}")
+        return random_machines(settings["first"], settings["count"])
+    return [(_resolve_domain(domain), None)]
+
+
+def _domain_key(domain, key) -> str:
+    """The trial key's ``domain_repr``: ``key`` when given; a random machine by its drawn spec (its repr
+    abbreviates); else :func:`describe`."""
+    if key is not None:
+        return key
+    name = getattr(domain, "name", type(domain).__name__.lower())
+    if isinstance(domain, RandomMachine):
+        return f"RandomMachine(spec={describe(domain.spec, f'domain {name!r}')})"
+    return describe(domain, f"domain {name!r}")
 
 
 def _resolve_domain(domain):
     """A domain object from an object, a name, or a table ``{"name": ..., setting: value}``."""
     if isinstance(domain, str):
+        if domain == RANDOM:
+            raise ValueError(f"domain {RANDOM!r} is a table: {{name = \"random\", first = 6000, count = 500}}")
         return get_domain(domain)
     if isinstance(domain, dict):
         settings = dict(domain)
         name = settings.pop("name", None)
         if not isinstance(name, str) or name not in DOMAINS:
-            raise ValueError(f"unknown domain {name!r}; known: {sorted(DOMAINS)}")
+            raise ValueError(f"unknown domain {name!r}; known: {sorted(DOMAINS) + [RANDOM]}")
         try:
             return DOMAINS[name](**settings)
         except TypeError as exc:
@@ -141,7 +195,11 @@ class Sweep:
         whatever built the prototype. A parameter value with no stable
         description (an unnamed lambda given as ``a0``) is refused here.
     domains : sequence
-        Simulators, names (``"aibo"``) or tables ``{"name": "temperature", "state_dependent": True}``.
+        Simulators, names (``"aibo"``) or tables ``{"name": "temperature", "state_dependent": True}``;
+        ``{"name": "random", "first": 6000, "count": 500}`` is the 500 random machines
+        ``RandomMachine(6000)`` ... ``RandomMachine(6499)`` (:func:`random_machines`), each a domain
+        keyed by its seed, run for its own drawn log length (in its own time unit) unless
+        ``duration`` is given, its ``family`` recorded.
     seeds : int or sequence
         n: the seeds ``trial_seeds(seed, n)``, made as they are run
         (:class:`TrialSeeds`); or explicit non-negative integer seeds (or
@@ -196,7 +254,9 @@ class Sweep:
         if len(set(labels)) != len(labels):
             raise ValueError(f"configuration labels must be unique, got {labels}")
         self.configurations = configurations
-        self.domains = [_resolve_domain(d) for d in domains]
+        resolved = [entry for d in domains for entry in _resolve_domains(d)]
+        self.domains = [d for d, _ in resolved]
+        self._domain_keys = [k for _, k in resolved]
         if not self.domains:
             raise ValueError("a sweep needs at least one domain")
         if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
@@ -235,7 +295,7 @@ class Sweep:
     def _build_plans(self) -> list[_Plan]:
         plans = []
         for label, factory in self.configurations:
-            for domain in self.domains:
+            for domain, domain_key in zip(self.domains, self._domain_keys):
                 duration = float(self.duration if self.duration is not None else domain.trial_duration)
                 prototype = build_estimator(label, factory)
                 interval = self._interval(duration)
@@ -255,9 +315,11 @@ class Sweep:
                     sensor_floor = action_floor = math.nan
                 name = getattr(domain, "name", type(domain).__name__.lower())
                 state_dependent = bool(getattr(domain, "state_dependent", False))
-                prefix = (label, settings, name, state_dependent, describe(domain, f"domain {name!r}"))
+                prefix = (label, settings, name, state_dependent, _domain_key(domain, domain_key))
+                family = getattr(domain, "family", "")
                 plans.append(_Plan(label, domain, Fresh(prototype), duration, prefix,
-                                   dict(params=params, sensor_floor=sensor_floor, action_floor=action_floor)))
+                                   dict(params=params, sensor_floor=sensor_floor, action_floor=action_floor,
+                                        family=family if isinstance(family, str) else "")))
         return plans
 
     def _seed_keys(self) -> Iterator[str]:

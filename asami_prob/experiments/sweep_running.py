@@ -69,7 +69,9 @@ def run_task(task: _Task) -> tuple[dict, list[dict]]:
         final = dict(snapshot=0, final=True, t=float(task.duration), sensor_error=nan, action_error=nan,
                      scale_consistency=nan, success=False)
         trial = dict(task.trial, fit_seconds=nan, trial_seconds=time.perf_counter() - start, n_observations=0,
-                     success=False, reason=f"the trial raised {type(exc).__name__}: {exc}")
+                     success=False, reason=f"the trial raised {type(exc).__name__}: {exc}",
+                     sensor_oracle_error=nan, action_oracle_error=nan, sensor_oracle_ratio=nan,
+                     action_oracle_ratio=nan, oracle_reason="the trial raised")
         return trial, [final]
     return _rows(task, result, time.perf_counter() - start)
 
@@ -110,7 +112,10 @@ def _rows(task: _Task, result, trial_seconds: float) -> tuple[dict, list[dict]]:
              success=bool(e.success))
     )
     trial = dict(task.trial, fit_seconds=result.fit_seconds, trial_seconds=trial_seconds,
-                 n_observations=int(result.n_observations), success=bool(e.success), reason=e.reason)
+                 n_observations=int(result.n_observations), success=bool(e.success), reason=e.reason,
+                 sensor_oracle_error=_finite(e.sensor_oracle_error), action_oracle_error=_finite(e.action_oracle_error),
+                 sensor_oracle_ratio=float(e.sensor_oracle_ratio), action_oracle_ratio=float(e.action_oracle_ratio),
+                 oracle_reason=result.oracle_reason)
     return trial, snapshots
 
 
