@@ -82,6 +82,7 @@ nav:
       - Notebooks: guide/notebooks.md
       # - Validation: validation.md
       # - Random machines: random_machines.md
+      - "Random machines: the defaults' report": random_machines_report.md
   - Design:
       - Architecture: architecture.md
       - Design notes and tests: guide/design.md

@@ -209,30 +209,44 @@ def causes(rows, k: int = 4) -> list[str]:
 
 
 def oracle_cost(seeds=range(5000, 5010)) -> list[str]:
-    """The oracle's share of a trial: run_trial with and without it on tuning-set machines."""
+    """The oracle's cost on tuning-set machines: against the Kalman fit, and against the whole trial.
+
+    A trial here is what the sweep does with one machine: simulate the log, fit, evaluate the
+    final models (snapshots left out: the sweep's 15 add evaluations, so the share there is lower).
+    """
     from functools import partial
 
     from asami_prob.estimators import KalmanASAMI
     from asami_prob.evaluation import evaluate, oracle_fit
     from asami_prob.models import Polynomial
 
-    lines = [f"{'seed':>6}{'rows':>8}{'fit (s)':>10}{'oracle (ms)':>13}{'share':>8}"]
-    shares = []
+    lines = [f"{'seed':>6}{'rows':>8}{'simulate (s)':>14}{'fit (s)':>10}{'oracle (ms)':>13}{'of fit':>8}{'of trial':>10}"]
+    of_fit, of_trial = [], []
     make = partial(KalmanASAMI, Polynomial(3), Polynomial(4))
-    make().fit(RandomMachine(seeds[0]).simulate(10.0 * RandomMachine(seeds[0]).sample_interval * 20, 0))  # compile
+    warm = RandomMachine(seeds[0])
+    make().fit(warm.simulate(warm.trial_duration / 20, 0))  # compile the kernels first
     for seed in seeds:
         machine = RandomMachine(seed)
+        start = time.perf_counter()
         log = machine.simulate(machine.trial_duration, 0)
+        truth = machine.ground_truth()
+        simulate = time.perf_counter() - start
         start = time.perf_counter()
         estimator = make().fit(log)
         fit = time.perf_counter() - start
         start = time.perf_counter()
+        evaluate(estimator.sensor_model, estimator.action_model, truth)
+        plain = time.perf_counter() - start
+        start = time.perf_counter()
         oracle = oracle_fit(log, estimator.sensor_model.basis, estimator.action_model.basis)
-        evaluate(estimator.sensor_model, estimator.action_model, machine.ground_truth(), oracle=oracle)
-        cost = time.perf_counter() - start
-        shares.append(cost / fit)
-        lines.append(f"{seed:>6}{log.t.size:>8}{fit:>10.2f}{1000 * cost:>13.1f}{cost / fit:>8.1%}")
-    lines.append(f"median share of the fit time: {np.median(shares):.1%} (tuning-set machines {seeds[0]}-{seeds[-1]})")
+        evaluate(estimator.sensor_model, estimator.action_model, truth, oracle=oracle)
+        cost = time.perf_counter() - start - plain
+        of_fit.append(cost / fit)
+        of_trial.append(cost / (simulate + fit + plain + cost))
+        lines.append(f"{seed:>6}{log.t.size:>8}{simulate:>14.2f}{fit:>10.2f}{1000 * cost:>13.1f}{cost / fit:>8.0%}"
+                     f"{of_trial[-1]:>10.0%}")
+    lines.append(f"median: the oracle adds {np.median(of_fit):.0%} of the fit time, {np.median(of_trial):.0%} of the "
+                 f"trial (tuning-set machines {seeds[0]}-{seeds[-1]})")
     return lines
 
 
