@@ -250,7 +250,7 @@ def _sweep(args) -> int:
         f"(median and quartiles over the converged trials); S, A x floor: mean final error ratios of the "
         f"successful trials; S, A x oracle: median over all trials of the final error over the oracle's (the "
         f"same bases fitted to the same log with the true state known); random machines by sensor family "
-        f"and over all (\"all\"); n/a: no successful or converged trial"
+        f"and over all (\"all\"), their convergence times in % of each trial; n/a: no successful or converged trial"
     )
     return 0
 

@@ -184,3 +184,22 @@ def test_a_store_written_before_the_oracle_columns_opens_and_reads(tmp_path):
     assert math.isnan(frame["sensor_oracle_ratio"].iloc[0]) and frame["oracle_reason"].iloc[0] == ""
     summary = summarise_sweep(frame)
     assert math.isnan(summary["sensor_oracle_ratio_median"].iloc[0]) and summary["oracle_trials"].iloc[0] == 0
+
+
+def test_random_machines_are_summarised_by_family_with_convergence_in_fractions_of_each_trial():
+    """Two machines of one family, logs of 20 and 100 time units, each converging at half its log."""
+    rows = []
+    for seed, duration, ratio in (("a", 20.0, 1.0), ("b", 100.0, math.inf)):
+        for i, r in enumerate([5.0, 1.5, 1.2]):
+            rows.append(dict(configuration="k", settings="K()", domain="random-machine", state_dependent=False,
+                             domain_repr=f"RandomMachine({seed})", duration=duration, seed="0/0", snapshot=i,
+                             final=i == 2, t=duration * i / 2, sensor_ratio=r, action_ratio=r, success=i == 2,
+                             fit_seconds=1.0, family="power", sensor_oracle_ratio=ratio if i == 2 else math.nan,
+                             action_oracle_ratio=2.0 if i == 2 else math.nan))
+    summary = summarise_sweep(pd.DataFrame(rows))
+    assert list(summary["family"]) == ["power", "all"]
+    row = summary.iloc[0]
+    assert row.trials == 2 and row.converged == 2 and row.convergence_median == 0.5
+    assert row.sensor_oracle_ratio_median == math.inf  # of 1 and inf: numpy's linear median, inf read as inf
+    assert row.action_oracle_ratio_median == 2.0 and math.isnan(row.duration)
+    assert "50% [50-50%]" in format_summary(summary)

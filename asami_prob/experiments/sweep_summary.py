@@ -189,7 +189,9 @@ def summarise_sweep(frame, threshold: float = 2.0):
     Rows: one per ``GROUP`` (configuration, domain, state_dependent, duration) of the
     ordinary domains; for random machines (a non-empty ``family``: each has its own duration),
     one per configuration, domain and family, and one over all families (``family`` ``"all"``),
-    with ``duration`` NaN. Column ``family`` is '' for the ordinary rows.
+    with ``duration`` NaN and the convergence times as fractions of each trial's duration (the
+    machines' logs are in different units of time and of different lengths). Column ``family`` is
+    '' for the ordinary rows.
 
     Columns: ``trials``, ``successes``, ``divergences``, ``divergence_rate``
     (of the final models) with its Wilson 95 % interval ``divergence_low``,
@@ -219,19 +221,22 @@ def summarise_sweep(frame, threshold: float = 2.0):
             parts = list(by_label.groupby("family", sort=True)) + [("all", by_label)]
             for family, group in parts:
                 out.append({"configuration": label[0], "domain": label[1], "state_dependent": False,
-                            "duration": math.nan, "family": family, **_group_summary(group, threshold)})
+                            "duration": math.nan, "family": family,
+                            **_group_summary(group, threshold, relative=True)})
     return pd.DataFrame(out)
 
 
-def _group_summary(group, threshold: float) -> dict:
-    """The summary figures of one group's trials (see :func:`summarise_sweep`)."""
+def _group_summary(group, threshold: float, relative: bool = False) -> dict:
+    """The summary figures of one group's trials (see :func:`summarise_sweep`); with ``relative``,
+    convergence times as fractions of each trial's duration."""
     import pandas as pd
 
     group = group.sort_values("snapshot", kind="stable")
     per_trial = group.groupby(["settings", "domain_repr", "seed", "duration"], sort=False)
     times, finals = [], []
-    for _, trial in per_trial:
-        times.append(convergence_time(trial["t"], trial["sensor_ratio"], threshold))
+    for (_, _, _, duration), trial in per_trial:
+        t = convergence_time(trial["t"], trial["sensor_ratio"], threshold)
+        times.append(t / duration if relative else t)
         finals.append(trial[trial["final"]].iloc[-1])
     finals = pd.DataFrame(finals)
     n = len(finals)
@@ -310,8 +315,10 @@ def format_summary(summary) -> str:
         family = getattr(row, "family", "") or ""
         domain = row.domain + (", state-dependent" if row.state_dependent else "") + (f", {family}" if family else "")
         rate = f"{row.divergence_rate:.0%} ({row.divergence_low:.0%}-{row.divergence_high:.0%})"
-        conv = (f"{row.convergence_median:.0f} [{row.convergence_q25:.0f}-{row.convergence_q75:.0f}]"
-                if math.isfinite(row.convergence_median) else MISSING)
+        unit = "%" if family else ""  # random machines: fractions of each trial's duration
+        scale = 100.0 if family else 1.0
+        conv = (f"{scale * row.convergence_median:.0f}{unit} [{scale * row.convergence_q25:.0f}-"
+                f"{scale * row.convergence_q75:.0f}{unit}]" if math.isfinite(row.convergence_median) else MISSING)
         s = f"{row.sensor_ratio_mean:.2f}" if math.isfinite(row.sensor_ratio_mean) else MISSING
         a = f"{row.action_ratio_mean:.2f}" if math.isfinite(row.action_ratio_mean) else MISSING
         so = _ratio_text(getattr(row, "sensor_oracle_ratio_median", math.nan))
