@@ -11,6 +11,7 @@ then::
     python benchmarks/random_machines_sweep.py random_machines.sqlite            # the tables
     python benchmarks/random_machines_sweep.py random_machines.sqlite --json f.json
     python benchmarks/random_machines_sweep.py random_machines.sqlite --causes 4  # and the worst, diagnosed
+    python benchmarks/random_machines_sweep.py random_machines.sqlite --drift random_machines_drift.sqlite
     python benchmarks/random_machines_sweep.py --oracle-cost                      # what the oracle adds
 
 Success is the store's ``success`` (``asami_prob.evaluation``'s criteria, the same fractions on every
@@ -250,11 +251,40 @@ def oracle_cost(seeds=range(5000, 5010)) -> list[str]:
     return lines
 
 
+def drift_diagnosis(rows, drift_rows) -> list[str]:
+    """Kalman with and without a linear drift model on the machines both stores hold, by the machine's drift."""
+    base = {r["seed"]: r for r in rows if r["estimator"] == "kalman"}
+    drift = {r["seed"]: r for r in drift_rows if r["estimator"] == "kalman+drift"}
+    seeds = sorted(set(base) & set(drift))
+    if not seeds:
+        return ["no machine in both stores"]
+    lines = [f"machines {seeds[0]}-{seeds[-1]} in both stores: {len(seeds)}; kalman+drift median trial "
+             f"{np.median([drift[x]['trial_seconds'] for x in seeds]):.2f} s, kalman "
+             f"{np.median([base[x]['trial_seconds'] for x in seeds]):.2f} s",
+             f"{'drift':<8}{'n':>4}{'success':>9}{'+drift':>8}{'oracle ok':>11}{'+drift':>8}{'S/oracle med':>14}"
+             f"{'+drift':>8}{'S % range med':>15}{'+drift':>8}"]
+    for kind in ("none", "linear", "sqrt"):
+        s = [x for x in seeds if base[x]["drift"] == kind]
+        if not s:
+            continue
+
+        def med(table, key):
+            return _text(quantile([table[x][key] for x in s], 0.5))
+
+        lines.append(f"{kind:<8}{len(s):>4}{sum(base[x]['success'] for x in s):>9}{sum(drift[x]['success'] for x in s):>8}"
+                     f"{sum(base[x]['oracle_ok'] for x in s):>11}{sum(drift[x]['oracle_ok'] for x in s):>8}"
+                     f"{med(base, 'sensor_ratio'):>14}{med(drift, 'sensor_ratio'):>8}"
+                     f"{med(base, 'sensor_percent'):>15}{med(drift, 'sensor_percent'):>8}")
+    return lines
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("store", nargs="?", help="the sweep's store (random_machines.sqlite)")
     parser.add_argument("--json", help="write every trial's row here")
     parser.add_argument("--oracle-cost", action="store_true", help="measure what the oracle adds to a trial")
+    parser.add_argument("--drift", metavar="STORE",
+                        help="the store of random_machines_drift_sweep.toml: Kalman with and without a drift model")
     parser.add_argument("--causes", type=int, default=0, metavar="K",
                         help="rerun each estimator's K worst trials with one cause removed at a time")
     args = parser.parse_args(argv)
@@ -273,6 +303,9 @@ def main(argv=None) -> int:
     print("\n".join(reasons(rows)))
     print("\nthe largest sensor oracle ratios:")
     print("\n".join(worst(rows)))
+    if args.drift:
+        print("\nKalman with a linear drift model (a diagnosis), against the defaults:")
+        print("\n".join(drift_diagnosis(rows, machine_rows(args.drift))))
     if args.causes:
         print("\nthe worst trials rerun with one cause removed at a time:")
         print("\n".join(causes(rows, args.causes)))
