@@ -86,6 +86,7 @@ nav:
       - Is my model any good? (validation): validation.md
       - What kind of machine is this? (structure): structure.md
       - Random machines: random_machines.md
+      - "Random machines: the defaults' report": random_machines_report.md
   - Design:
       - Architecture: architecture.md
       - Design notes and tests: guide/design.md
