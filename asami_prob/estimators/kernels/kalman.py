@@ -30,6 +30,7 @@ instead was worse (up to 5.6e-2 of the action range on a 60 s log).
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 
@@ -81,7 +82,18 @@ def new_state(x, p, s_basis, a_basis, offset, null, r, q, tuned, keep, **setting
     return st
 
 
-@step
+#: The state's arrays as one argument (built once per call from Python, once per replay).
+Views = namedtuple("Views", "x p g v h row row2 s integrand offset null s_basis a_basis")
+
+
+@step(inline=True)
+def views(st):
+    """The arrays of the state vector, as :data:`Views` (no copy)."""
+    return Views(vec(st, X), mat(st, P), vec(st, G), vec(st, V), vec(st, H), vec(st, ROW), vec(st, ROW2), vec(st, S),
+                 vec(st, INTEGRAND), vec(st, OFFSET), mat(st, NULL), vec(st, S_BASIS), vec(st, A_BASIS))
+
+
+@step(inline=True)
 def _times(p, h, out):
     """out = P h."""
     for i in range(h.size):
@@ -91,7 +103,7 @@ def _times(p, h, out):
         out[i] = acc
 
 
-@step
+@step(inline=True)
 def _dot(a, b):
     """a . b, in order."""
     total = 0.0
@@ -100,7 +112,7 @@ def _dot(a, b):
     return total
 
 
-@step
+@step(inline=True)
 def _quadratic(p, h):
     """h^T P h."""
     total = 0.0
@@ -112,19 +124,18 @@ def _quadratic(p, h):
     return total
 
 
-@step
-def _predict(st, t):
-    """Propagate from the previous event to ``t`` under the held command (the clock included)."""
+@step(inline=True)
+def _predict(st, a, t):
+    """Propagate from the previous event to ``t`` under the held command (the clock included); ``a``: the views."""
     status, previous = clock(st, t)
     if status != OK:
         return status
     dt = t - previous
     if dt == 0.0:
         return OK
-    x, p, g, v = vec(st, X), mat(st, P), vec(st, G), vec(st, V)
-    integrand = vec(st, INTEGRAND)
+    x, p, g, v, integrand = a.x, a.p, a.g, a.v, a.integrand
     dim = x.size
-    ia = 1 + mat(st, NULL).shape[1]
+    ia = 1 + a.null.shape[1]
     g[:] = 0.0
     g[0] = 1.0
     if st[HOLDING] != 0.0:
@@ -146,7 +157,7 @@ def _predict(st, t):
     return OK
 
 
-@step
+@step(inline=True)
 def _kalman_update(st, x, p, h, z, r, u):
     """One scalar measurement z = h . x + noise(r) (Joseph form), O(dim^2)."""
     dim = x.size
@@ -165,16 +176,15 @@ def _kalman_update(st, x, p, h, z, r, u):
     st[INNOVATION_VARIANCE] = s_var
 
 
-@step
+@step(inline=True)
 def _sensor_slope(s_basis, s, o, eps):
     """S'(o) by a central difference."""
     return (series(s_basis, s, o + eps) - series(s_basis, s, o - eps)) / (2.0 * eps)
 
 
-@step
-def invert(st, s, w, start):
+@step(inline=True)
+def invert(st, s_basis, s, w, start):
     """o with S(o) = w by Newton's method from ``start``; NaN if none (no root near the domain)."""
-    s_basis = vec(st, S_BASIS)
     low, high = st[LOW], st[HIGH]
     width = high - low
     eps = st[EPS]
@@ -192,7 +202,7 @@ def invert(st, s, w, start):
     return math.nan
 
 
-@step
+@step(inline=True)
 def reading_std(st):
     """sigma_o: given, or the running estimate from reading triples (NaN before it exists)."""
     if not math.isnan(st[READING_NOISE]):
@@ -202,7 +212,7 @@ def reading_std(st):
     return math.nan
 
 
-@step
+@step(inline=True)
 def _observe_noise(st, t, o):
     """A reading into the triples (sigma_o), then r and q_W from sigma_o once it is known (noise.tuned_levels)."""
     n = int(st[TRIPLE_LENGTH])
@@ -242,10 +252,10 @@ def _observe_noise(st, t, o):
     st[TUNED] = 1.0
 
 
-@step
-def _pseudo(st, x, p, row, h, u):
+@step(inline=True)
+def _pseudo(st, a):
     """0 = S(obs) - W + e, i.e. -psi . s_p = [-1, psi . N] . [W, u] + e; True when the robust gate refused it."""
-    offset, null = vec(st, OFFSET), mat(st, NULL)
+    x, p, row, h, u, offset, null = a.x, a.p, a.row, a.h, a.v, a.offset, a.null
     h[:] = 0.0
     h[0] = -1.0  # -W
     for k in range(null.shape[1]):  # + psi . N u
@@ -266,20 +276,20 @@ def _pseudo(st, x, p, row, h, u):
     return False
 
 
-@step
-def _reading(st, x, p, s, t, obs, h, u, enforce):
+@step(inline=True)
+def _reading(st, a, t, obs, enforce):
     """The reading update obs = S^{-1}(W) + n, linearised about o_hat: 1 made, 0 not applicable, 2 gated."""
     sigma = reading_std(st)
     if not sigma > 0:
         return 0
-    o_hat = invert(st, s, x[0], obs)  # o_hat = S^{-1}(W_hat)
+    x, p, s, h, u, s_basis = a.x, a.p, a.s, a.h, a.v, a.s_basis
+    o_hat = invert(st, s_basis, s, x[0], obs)  # o_hat = S^{-1}(W_hat)
     if math.isnan(o_hat):
         return 0
-    s_basis = vec(st, S_BASIS)
     slope = _sensor_slope(s_basis, s, o_hat, st[EPS])
     if slope * st[SECANT] <= 0:  # not monotonic like the pinned secant
         return 0
-    row2, null = vec(st, ROW2), mat(st, NULL)
+    row2, null = a.row2, a.null
     row2[0] = 1.0
     features(s_basis, o_hat, row2, 1)  # row2 = [1, psi(o_hat)]
     h[:] = 0.0
@@ -306,15 +316,19 @@ def _reading(st, x, p, s, t, obs, h, u, enforce):
 @step
 def command(st, t, c):
     """A command ``c`` at ``t``: predict to ``t``, then hold [1, phi(c)]."""
+    return _command(st, views(st), t, c)
+
+
+@step(inline=True)
+def _command(st, a, t, c):
     if not math.isfinite(c):
         return ERR_VALUE
-    status = _predict(st, t)
+    status = _predict(st, a, t)
     if status != OK:
         return status
     st[TRIPLE_LENGTH] = 0.0  # no reading triple across a command change
-    integrand = vec(st, INTEGRAND)
-    integrand[0] = 1.0
-    features(vec(st, A_BASIS), c, integrand, 1)
+    a.integrand[0] = 1.0
+    features(a.a_basis, c, a.integrand, 1)
     st[HOLDING] = 1.0
     return OK
 
@@ -322,13 +336,17 @@ def command(st, t, c):
 @step
 def observation(st, history, hrow, t, obs):
     """A reading at ``t``: predict, the measurement update, the noise tuning; the history row (hrow >= 0)."""
+    return _observation(st, views(st), history, hrow, t, obs)
+
+
+@step
+def _observation(st, a, history, hrow, t, obs):
     if not math.isfinite(obs):
         return ERR_VALUE
-    status = _predict(st, t)
+    status = _predict(st, a, t)
     if status != OK:
         return status
-    x, p, s, row, h, v = vec(st, X), mat(st, P), vec(st, S), vec(st, ROW), vec(st, H), vec(st, V)
-    offset, null = vec(st, OFFSET), mat(st, NULL)
+    x, p, s, row, offset, null = a.x, a.p, a.s, a.row, a.offset, a.null
     rel = t - st[T0]
     w_pred = x[0]
     for j in range(s.size):  # s = s_p + N u
@@ -337,7 +355,7 @@ def observation(st, history, hrow, t, obs):
             acc += null[j, k] * x[1 + k]
         s[j] = acc
     row[0] = 1.0
-    features(vec(st, S_BASIS), obs, row, 1)  # row = [1, psi(obs)]
+    features(a.s_basis, obs, row, 1)  # row = [1, psi(obs)]
     s_pred = _dot(row, s)  # S(obs) before the update
     _observe_noise(st, rel, obs)
     used = False
@@ -345,13 +363,13 @@ def observation(st, history, hrow, t, obs):
     done = 0
     if st[READING_MODE] != 0.0:
         enforce = st[ROBUST] == 0.0 or st[REJECTION_RUN] < st[MAX_REJECTIONS]
-        done = _reading(st, x, p, s, rel, obs, h, v, enforce)
+        done = _reading(st, a, rel, obs, enforce)
     if done == 1:
         used = True
     elif done == 2 and st[ROBUST] != 0.0:
         rejected = True  # robust: a gated reading is not used at all
     else:
-        rejected = _pseudo(st, x, p, row, h, v)
+        rejected = _pseudo(st, a)
     innovation, variance = st[INNOVATION], st[INNOVATION_VARIANCE]
     st[REJECTION_RUN] = st[REJECTION_RUN] + 1.0 if rejected else 0.0
     if hrow >= 0:
@@ -401,15 +419,16 @@ def replay(st, times, commands, observations, history, snapshots):
     keep = history.shape[0] > 0
     hrow = 0
     n_snap = 0
+    a = views(st)
     for i in range(times.size):
         c = commands[i]
         if not math.isnan(c):
-            status = command(st, times[i], c)
+            status = _command(st, a, times[i], c)
             if status != OK:
                 return status, i, n_snap
         o = observations[i]
         if not math.isnan(o):
-            status = observation(st, history, hrow if keep else -1, times[i], o)
+            status = _observation(st, a, history, hrow if keep else -1, times[i], o)
             if status == DUE and snapshots.shape[0] > 0:
                 snapshot(st, snapshots[n_snap])
                 n_snap += 1

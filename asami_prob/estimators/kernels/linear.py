@@ -64,7 +64,7 @@ def next_snapshot(rel, interval):
     return following
 
 
-@step
+@step(inline=True)
 def clock(st, t):
     """Move the event clock to ``t`` (``StreamingEstimator._clock``): (status, previous event time).
 
@@ -102,7 +102,7 @@ def features(basis, x, out, start):
             out[start + j] = math.exp(-0.5 * u * u)  # exp(-(x - c_j)**2 / (2 width**2))
 
 
-@step
+@step(inline=True)
 def series(basis, coefficients, x):
     """c_0 + sum_j c_j phi_j(x): a model's value at one input, the features never stored."""
     n = int(basis[1])
