@@ -20,8 +20,8 @@ from asami_prob.sims import Aibo
 ROOT = Path(__file__).resolve().parents[1]
 
 #: numba finds no place to cache (no writable NUMBA_CACHE_DIR, package directory or home): its
-#: locators all refuse, which is what this does, before the library is imported. (The simulators'
-#: own compiled loop, ``asami_prob.sims.compiled``, is not imported here.)
+#: locators all refuse, which is what this does, before the library is imported. The simulators'
+#: own compiled loop (``asami_prob.sims.compiled``) is imported too: it compiles the same way.
 NO_CACHE = """
 import warnings
 import numba.core.caching as caching
@@ -32,6 +32,7 @@ with warnings.catch_warnings(record=True) as caught:
     from asami_prob import Log
     from asami_prob.estimators import ClassicASAMI, KalmanASAMI
     from asami_prob.estimators.kernels.jit import CacheWarning
+    from asami_prob.sims import compiled  # its loops are set up at import, through the same fallback
     from asami_prob.models import Polynomial
     t = np.arange(600) * 0.05  # 30 s: a sine of a state, read through a cubic, commands every 2 s
     command = np.where(np.arange(600) % 40 == 0, np.sin(t / 3.0), np.nan)

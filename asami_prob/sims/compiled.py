@@ -41,8 +41,8 @@ import math
 import types
 
 import numpy as np
-from numba import njit
 
+from ..compiling import cached_njit
 from ..log import Log
 from . import physics, plant
 from .physics import ADC_FULL_SCALE, ADC_MAX, TIMER_MAX_TICKS, ZERO_CELSIUS_K  # noqa: F401 (public here too)
@@ -119,7 +119,7 @@ def jit_functions(module, names) -> dict:
     namespace = dict(vars(module))
     for name in names:
         f = getattr(module, name)
-        namespace[name] = njit(cache=True)(types.FunctionType(f.__code__, namespace, name, f.__defaults__, f.__closure__))
+        namespace[name] = cached_njit(types.FunctionType(f.__code__, namespace, name, f.__defaults__, f.__closure__))
     return {name: namespace[name] for name in names}
 
 
@@ -354,7 +354,7 @@ def _capacity(duration: float, sample_interval: float, sample_jitter: float, hol
 
 
 # ---- the event loop ---------------------------------------------------------------------
-@njit(cache=True)
+@cached_njit
 def explore_kernel(kind, p, policy_kind, q, duration, low, high, sample_interval, sample_jitter, noise_std,
                    noise_time, sensor_lag, rng, capacity, known_x, known_f):
     """:func:`.base.explore`, compiled: the same events, the same draws in the same order.
@@ -454,7 +454,7 @@ def explore_kernel(kind, p, policy_kind, q, duration, low, high, sample_interval
             ledger[2][:calls].copy(), ledger[3][:calls].copy())
 
 
-@njit(cache=True)
+@cached_njit
 def _ledger_value(x, guess, ledger):
     """The value of the domain's numpy function at ``x`` for this call: the known one, else ``guess``; recorded."""
     known_x, known_f, seen_x, used_f, calls = ledger
@@ -467,7 +467,7 @@ def _ledger_value(x, guess, ledger):
 
 
 # ---- dispatch on the domain and the policy ------------------------------------------------
-@njit(cache=True)
+@cached_njit
 def _velocity(kind, p, command, ledger):
     """The domain's ``state_velocity(command)``: the rate the actuator is driven towards."""
     if kind == AIBO:
@@ -486,7 +486,7 @@ def _velocity(kind, p, command, ledger):
     return throttle_velocity(command, u, tanh_ku, p[V_TANH_SHAPE], p[V_DRIVE], p[V_BRAKE], p[V_BRAKE_EXPONENT])
 
 
-@njit(cache=True)
+@cached_njit
 def _step(kind, p, state, lagged, target, wobble, dt):
     """The domain's ``_step``: the exact (or RK4) motion over ``dt``."""
     if kind == AIBO:
@@ -499,7 +499,7 @@ def _step(kind, p, state, lagged, target, wobble, dt):
                          p[V_MAX_STEP])
 
 
-@njit(cache=True)
+@cached_njit
 def _read(kind, p, state, rng, ledger):
     """The domain's ``read``: one raw reading at ``state``."""
     if kind == AIBO:
@@ -514,7 +514,7 @@ def _read(kind, p, state, rng, ledger):
     return throttle_read(state, rng, p[V_PITCH], p[V_FREQUENCY], p[V_OVERFLOW], p[V_NOISE])
 
 
-@njit(cache=True)
+@cached_njit
 def _draw(policy_kind, q, direction, rng, previous):
     """The policy's next command (:func:`~asami_prob.sims.policy.next_command`): the ``draw`` of
     :class:`BackAndForth`, :class:`Constant` or :class:`RandomLevels`, :meth:`Ramp.next_command`."""
@@ -529,7 +529,7 @@ def _draw(policy_kind, q, direction, rng, previous):
     return direction * q[P_MAX_COMMAND] * rng.uniform()
 
 
-@njit(cache=True)
+@cached_njit
 def _turn(policy_kind, q, direction, reading):
     """The policy's ``turn``: :meth:`BackAndForth.turn` (and :meth:`Ramp.turn`), or no turn."""
     if policy_kind == CONSTANT or policy_kind == RANDOM_LEVELS or math.isnan(reading):

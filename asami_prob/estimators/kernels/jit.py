@@ -16,20 +16,13 @@ memory, with one :class:`CacheWarning`, rather than fail.
 from __future__ import annotations
 
 import types
-import warnings
 
 import numpy as np
-from numba import njit
 from numba.core.dispatcher import Dispatcher
 
+from ...compiling import CacheWarning, cached_njit
+
 __all__ = ["step", "readable", "allocate", "vec", "mat", "view", "plain", "CacheWarning", "ARRAY_SLOTS"]
-
-
-class CacheWarning(UserWarning):
-    """No writable place for numba's cache: the kernels compile in memory at every start."""
-
-
-_warned = False
 
 
 def step(fn=None, *, inline: bool = False):
@@ -37,23 +30,13 @@ def step(fn=None, *, inline: bool = False):
 
     ``inline=True`` for a small helper called with constant slot numbers: numba would otherwise
     compile one specialisation per constant (its literal typing); inlined, it compiles none.
-    A step is compiled once, lazily, on its first call (a kernel's first use).
+    A step is compiled once, lazily, on its first call (a kernel's first use). Without a
+    writable cache it compiles in memory (:func:`asami_prob.compiling.cached_njit`).
     """
     if fn is None:
         return lambda f: step(f, inline=inline)
-    global _warned
     options = dict(error_model="numpy", inline="always") if inline else dict(error_model="numpy")
-    try:
-        return njit(cache=True, **options)(fn)
-    except RuntimeError as exc:  # "cannot cache function ...: no locator available"
-        if not _warned:
-            _warned = True
-            warnings.warn(
-                f"asami_prob: numba finds no writable cache directory ({exc}); the kernels are compiled in "
-                "memory at each start (set NUMBA_CACHE_DIR to a writable directory to keep them)",
-                CacheWarning, stacklevel=2,
-            )
-        return njit(cache=False, **options)(fn)
+    return cached_njit(fn, **options)
 
 
 _readable: dict[int, types.FunctionType] = {}
