@@ -181,7 +181,7 @@ def _calibrate(args) -> int:
 def _table1(args) -> int:
     from .experiments.table1 import format_table1, run_table1, to_json
 
-    with _executor_map(args.jobs) as map_fn:
+    with _executor_map(args.jobs, "table1") as map_fn:
         table = run_table1(args.trials, args.seed, map_fn=map_fn)
     return _report(args, format_table1(table), lambda path: to_json(table, path))
 
@@ -191,17 +191,31 @@ def _ignore_interrupt() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _executor_map(jobs: int):
-    """A ``map`` over ``jobs`` worker processes (the builtin map for 1), as a context manager."""
+def _with_progress(map_fn, desc: str):
+    """``map_fn`` that draws a tqdm bar of its finished tasks on stderr (where stderr is a terminal)."""
+    from tqdm import tqdm
+
+    def run(fn, items):
+        items = list(items)
+        with tqdm(total=len(items), desc=desc, unit="batch", file=sys.stderr, disable=not sys.stderr.isatty()) as bar:
+            for result in map_fn(fn, items):
+                bar.update()
+                yield result
+
+    return run
+
+
+def _executor_map(jobs: int, desc: str = "trials"):
+    """A ``map`` over ``jobs`` worker processes (the builtin map for 1), with a progress bar, as a context manager."""
     from contextlib import contextmanager
 
     @contextmanager
     def context():
         if jobs <= 1:
-            yield map
+            yield _with_progress(map, desc)
             return
         with ProcessPoolExecutor(max_workers=jobs, initializer=_ignore_interrupt) as pool:
-            yield lambda f, xs: pool.map(f, xs, chunksize=1)
+            yield _with_progress(lambda f, xs: pool.map(f, xs, chunksize=1), desc)
 
     return context()
 
@@ -210,7 +224,7 @@ def _compare(args) -> int:
     from .experiments.compare import format_backend_table, format_compare, run_compare, write_compare_json
 
     comparisons = []
-    with _executor_map(args.jobs) as map_fn:
+    with _executor_map(args.jobs, "compare") as map_fn:
         for backend in args.backend:
             comparison = run_compare(args.trials, args.seed, map_fn=map_fn, backend=backend)
             print(format_compare(comparison))
@@ -223,7 +237,7 @@ def _compare(args) -> int:
 def _domains(args) -> int:
     from .experiments.domains import format_domains, run_domains, write_domains_json
 
-    with _executor_map(args.jobs) as map_fn:
+    with _executor_map(args.jobs, "domains") as map_fn:
         table = run_domains(args.trials, args.seed, map_fn=map_fn)
     return _report(args, format_domains(table), lambda path: write_domains_json(table, path))
 
@@ -614,6 +628,10 @@ ABOUT = {
     "domains": ("Every estimator, with and without the drift option, on every simulated domain, with and without "
                 "state-dependent rates.",
                 "asami-prob domains --trials 3 --jobs 2"),
+    "warmup": ("Compile the estimators' and the simulators' kernels now and cache them on disk, so that no "
+               "later command waits for a first compile: a short fit of each estimator on each engine and a short "
+               "log of each domain. Prints what it compiled and the CPU time it took.",
+               "asami-prob warmup"),
     "sweep": ("Run configurations x domains x seeds from a TOML file (its keys: docs/sweep_file.md), each trial "
               "stored in an SQLite file as it finishes; rerun the same command to resume; Ctrl-C keeps what is "
               "done. Prints success rates with 95 % intervals and convergence times.",
@@ -728,12 +746,56 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=_jobs, default=1, help="worker processes (process, local dask; default 1)")
     p.add_argument("--threshold", type=_positive_float, default=2.0, help="convergence: sensor error within this x floor (default 2)")
     p.set_defaults(run=_sweep)
+
+    p = sub.add_parser("warmup", help="compile every numerical kernel now (once per install), not at the first fit")
+    p.set_defaults(run=_warmup)
     for command, sub_parser in sub.choices.items():
         if command in ABOUT:
             sub_parser.description, example = ABOUT[command]
             sub_parser.epilog = "example:\n  " + example
             sub_parser.formatter_class = argparse.RawDescriptionHelpFormatter
     return parser
+
+
+#: Commands that compile the kernels on their first use.
+_COMPILING = frozenset({"simulate", "fit", "validate", "table1", "compare", "domains", "sweep"})
+
+
+def _compile_notice(command: str) -> None:
+    """One line before a command's first compile of the kernels, so a first run does not wait in silence."""
+    from .compiling import cache_is_warm
+    from .estimators.kernels import classic, kalman
+
+    if command in _COMPILING and not all(cache_is_warm(m.__file__) for m in (classic, kalman)):
+        print(
+            f"asami-prob {command}: compiling the numerical kernels on first use (about 20-30 s of CPU, once per "
+            "install; `asami-prob warmup` does it ahead)",
+            file=sys.stderr, flush=True,
+        )
+
+
+def _warmup(args) -> int:
+    """asami-prob warmup: compile (and cache) every kernel a command would compile on first use."""
+    import time
+
+    from .estimators import ClassicASAMI, KalmanASAMI
+    from .models import Polynomial
+    from .sims import DOMAINS
+
+    start = time.process_time()
+    for name, domain in DOMAINS.items():
+        domain().simulate(10.0, 0)
+        print(f"simulator: {name}", flush=True)
+    log = DOMAINS["aibo"]().simulate(30.0, 0)
+    for cls in (ClassicASAMI, KalmanASAMI):
+        estimator = cls(Polynomial(3), Polynomial(4), t_start=5.0) if cls is ClassicASAMI else cls(Polynomial(3), Polynomial(4))
+        estimator.fit(log)
+        estimator.reset(*(m.basis.domain for m in (estimator.sensor_model, estimator.action_model)))
+        estimator.on_command(0.0, 100.0)
+        estimator.on_observation(0.05, 30.0)  # the streaming steps, compiled apart from the replay
+        print(f"estimator: {cls.__name__}", flush=True)
+    print(f"compiled in {time.process_time() - start:.1f} s of CPU; cached for later runs")
+    return 0
 
 
 def _one_line(text) -> str:
@@ -762,6 +824,7 @@ def main(argv=None) -> int:
         warnings.showwarning = show
         try:
             _check_outputs(args)
+            _compile_notice(args.command)
             return args.run(args)
         except KeyboardInterrupt:
             print(f"{name}: interrupted", file=sys.stderr)

@@ -14,7 +14,7 @@ import warnings
 
 from numba import njit
 
-__all__ = ["CacheWarning", "cached_njit"]
+__all__ = ["CacheWarning", "cached_njit", "cache_is_warm"]
 
 
 class CacheWarning(UserWarning):
@@ -43,3 +43,25 @@ def cached_njit(fn=None, **options):
                 CacheWarning, stacklevel=2,
             )
         return njit(cache=False, **options)(fn)
+
+
+def cache_is_warm(source_file) -> bool:
+    """Whether numba's disk cache holds compiled code of ``source_file`` (its index files, ``*.nbi``).
+
+    Looked for where numba puts them: the ``__pycache__`` beside the source, and under
+    ``NUMBA_CACHE_DIR`` when set. A heuristic for saying so before a first compile: numba's
+    user-wide fallback cache (an unwritable install) is not looked in, so there it answers False.
+
+    Parameters
+    ----------
+    source_file : str or path
+        A module's file, e.g. ``asami_prob.estimators.kernels.classic.__file__``.
+    """
+    import os
+    from pathlib import Path
+
+    path = Path(source_file)
+    places = [path.parent / "__pycache__"]
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        places.append(Path(os.environ["NUMBA_CACHE_DIR"]))
+    return any(next(place.rglob(f"{path.stem}.*.nbi"), None) is not None for place in places if place.is_dir())

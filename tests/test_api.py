@@ -137,3 +137,28 @@ def test_a_dataframe_log_fits_like_the_csv_one(tmp_path):
     from_csv = ClassicASAMI(Polynomial(3), Polynomial(4)).fit(read_log(tmp_path / "log.csv"))
     from_frame = ClassicASAMI(Polynomial(3), Polynomial(4)).fit(Log.from_dataframe(log.to_dataframe()))
     np.testing.assert_array_equal(from_csv.sensor_model.coefficients, from_frame.sensor_model.coefficients)
+
+
+def test_fit_takes_a_dataframe_and_the_history_gives_one_back():
+    """A DataFrame log fits as its Log does, to the bit; History.to_frame has every recorded column."""
+    import numpy as np
+
+    from asami_prob import Aibo, KalmanASAMI, Polynomial
+
+    log = Aibo().simulate(30.0, seed=3)
+    frame = log.to_dataframe()
+    from_frame = KalmanASAMI(Polynomial(3), Polynomial(4)).fit(frame)
+    from_log = KalmanASAMI(Polynomial(3), Polynomial(4)).fit(log)
+    assert from_frame.sensor_model.coefficients.tobytes() == from_log.sensor_model.coefficients.tobytes()
+    history = from_log.history.to_frame()
+    assert list(history.columns) == list(from_log.history.columns) and len(history) == len(from_log.history)
+    assert np.array_equal(history["state"].to_numpy(), from_log.history.state)
+
+
+def test_fit_refuses_what_is_no_log():
+    import pytest
+
+    from asami_prob import ClassicASAMI, Polynomial
+
+    with pytest.raises(TypeError, match="expected a Log, its Events or a pandas DataFrame"):
+        ClassicASAMI(Polynomial(3), Polynomial(4)).fit([1.0, 2.0])

@@ -132,3 +132,41 @@ def test_fit_refuses_a_bad_log_in_one_line(heater_csv, tmp_path, capsys):
     missing = tmp_path / "nope.csv"
     assert main(["fit", str(missing)]) == 2
     assert "No such file" in capsys.readouterr().err
+
+
+def test_warmup_compiles_every_kernel_and_says_so(capsys):
+    assert main(["warmup"]) == 0
+    out = capsys.readouterr().out
+    for name in ("aibo", "temperature", "throttle", "tank", "ClassicASAMI", "KalmanASAMI", "s of CPU"):
+        assert name in out
+
+
+@pytest.mark.parametrize("warm", [False, True])
+def test_a_first_compile_is_announced_in_one_line(tmp_path, capsys, monkeypatch, warm):
+    """Before the kernels' first compile a command says so on stderr; with a warm cache it says nothing."""
+    import asami_prob.compiling
+
+    monkeypatch.setattr(asami_prob.compiling, "cache_is_warm", lambda source: warm)
+    assert main(["simulate", "aibo", "--duration", "1", "--seed", "0", "--out", str(tmp_path / "x.csv")]) == 0
+    err = capsys.readouterr().err
+    assert ("compiling the numerical kernels on first use" in err) is (not warm)
+
+
+def test_cache_is_warm_reads_numba_index_files(tmp_path, monkeypatch):
+    from asami_prob.compiling import cache_is_warm
+
+    source = tmp_path / "kernel.py"
+    source.write_text("")
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    assert not cache_is_warm(source)
+    (tmp_path / "__pycache__").mkdir()
+    (tmp_path / "__pycache__" / "kernel.step-12.py311.nbi").write_bytes(b"")
+    assert cache_is_warm(source)
+
+
+def test_protocols_map_through_a_progress_bar():
+    """The fixed protocols' map draws a bar and hands back every result, in order."""
+    from asami_prob.cli import _executor_map
+
+    with _executor_map(1, "compare") as map_fn:
+        assert list(map_fn(lambda x: x * x, range(5))) == [0, 1, 4, 9, 16]

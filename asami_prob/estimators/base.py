@@ -248,6 +248,25 @@ class History:
         values = self._buffer[: self._n, columns.index(name)]
         return values.astype(bool) if name in self._BOOLEAN else values.copy()
 
+    def to_frame(self):
+        """The history as a :class:`pandas.DataFrame`: one row per observation, one column per name recorded.
+
+        Returns
+        -------
+        pandas.DataFrame, shape (n, len(columns))
+            ``t`` first, then the other columns in :attr:`columns` order (booleans as bool).
+
+        Examples
+        --------
+        >>> h = History(extra=("state_std",))
+        >>> h.record(t=0.0, state_from_action=1.0, state_from_sensor=float("nan"), state=1.0, state_std=0.5)
+        >>> h.to_frame()[["t", "state", "state_std"]].to_numpy().tolist()
+        [[0.0, 1.0, 0.5]]
+        """
+        import pandas as pd
+
+        return pd.DataFrame({name: getattr(self, name) for name in self.columns})
+
     def normalised_innovation_squared(self) -> np.ndarray:
         """y_k**2 / S_k at each observation: chi-square with 1 degree of freedom if the filter is consistent."""
         return self.innovation**2 / self.innovation_variance
@@ -707,6 +726,9 @@ class StreamingEstimator:
 def as_events(log) -> Events:
     """The events of a :class:`~asami_prob.Log` (or of anything with ``events()``), or ``Events`` as given.
 
+    A :class:`pandas.DataFrame` with the columns ``t``, ``command``, ``observation`` (and
+    optionally ``state``) is read as :meth:`Log.from_dataframe` reads it.
+
     Raises
     ------
     TypeError
@@ -714,9 +736,11 @@ def as_events(log) -> Events:
     """
     if isinstance(log, Events):
         return log
+    if type(log).__module__.startswith("pandas") and type(log).__name__ == "DataFrame":
+        log = Log.from_dataframe(log)  # columns t, command, observation (and state, never read)
     events = getattr(log, "events", None)
     if events is None:
-        raise TypeError(f"expected a Log or its Events, got {type(log).__name__}")
+        raise TypeError(f"expected a Log, its Events or a pandas DataFrame of one, got {type(log).__name__}")
     events = events()
     if not isinstance(events, Events):
         raise TypeError(f"{type(log).__name__}.events() returned {type(events).__name__}, not Events")
