@@ -768,7 +768,7 @@ def _compile_notice(command: str) -> None:
 
     if command in _COMPILING and not all(cache_is_warm(m.__file__) for m in (classic, kalman)):
         print(
-            f"asami-prob {command}: compiling the numerical kernels on first use (about 20-30 s of CPU, once per "
+            f"asami-prob {command}: compiling the numerical kernels on first use (15-45 s of CPU, once per "
             "install; `asami-prob warmup` does it ahead)",
             file=sys.stderr, flush=True,
         )
