@@ -121,7 +121,8 @@ def plot_learned_sensor(estimator, log, ax=None, sigmas: float = 2.0, n: int = 2
 
     Returns
     -------
-    matplotlib.figure.Figure
+    matplotlib.axes.Axes
+        The axes drawn into (``ax``, or a new figure's), as every helper that takes ``ax`` returns.
     """
     from .diagnostics import fitted_events, history_states
 
@@ -140,7 +141,7 @@ def plot_learned_sensor(estimator, log, ax=None, sigmas: float = 2.0, n: int = 2
     ax.set_ylabel("state")
     ax.set_title("sensor model")
     ax.legend(fontsize="small")
-    return ax.figure
+    return ax
 
 
 def plot_learned_action(estimator, log, ax=None, sigmas: float = 2.0, n: int = 200):
@@ -160,7 +161,8 @@ def plot_learned_action(estimator, log, ax=None, sigmas: float = 2.0, n: int = 2
 
     Returns
     -------
-    matplotlib.figure.Figure
+    matplotlib.axes.Axes
+        The axes drawn into (``ax``, or a new figure's), as every helper that takes ``ax`` returns.
     """
     from .diagnostics import fitted_events, segment_velocities
 
@@ -180,7 +182,7 @@ def plot_learned_action(estimator, log, ax=None, sigmas: float = 2.0, n: int = 2
     ax.set_ylabel("state velocity (per s)")
     ax.set_title("action model")
     ax.legend(fontsize="small")
-    return ax.figure
+    return ax
 
 
 def plot_state_estimates(estimator, log, ax=None, sigmas: float = 2.0):
@@ -201,7 +203,8 @@ def plot_state_estimates(estimator, log, ax=None, sigmas: float = 2.0):
 
     Returns
     -------
-    matplotlib.figure.Figure
+    matplotlib.axes.Axes
+        The axes drawn into (``ax``, or a new figure's), as every helper that takes ``ax`` returns.
     """
     from .diagnostics import history_states
 
@@ -220,7 +223,7 @@ def plot_state_estimates(estimator, log, ax=None, sigmas: float = 2.0):
     ax.set_ylabel("state")
     ax.set_title("state estimates")
     ax.legend(fontsize="small")
-    return ax.figure
+    return ax
 
 
 def plot_innovations(estimator, log, ax=None, sigmas: float = 2.0):
@@ -242,7 +245,8 @@ def plot_innovations(estimator, log, ax=None, sigmas: float = 2.0):
 
     Returns
     -------
-    matplotlib.figure.Figure
+    matplotlib.axes.Axes
+        The axes drawn into (``ax``, or a new figure's), as every helper that takes ``ax`` returns.
     """
     ax = _ax_or_new(ax)
     h = estimator.history
@@ -264,7 +268,7 @@ def plot_innovations(estimator, log, ax=None, sigmas: float = 2.0):
     ax.set_xlabel("time (s)")
     ax.set_title("innovations")
     ax.legend(fontsize="small")
-    return ax.figure
+    return ax
 
 
 def plot_diagnosis(estimator, log, fig=None, diagnosis=None):

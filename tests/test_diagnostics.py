@@ -386,7 +386,7 @@ def test_the_diagnostic_plots_need_no_truth(tmp_path, aibo_log, name):
     plt.close(fig)
     fig, axes = plt.subplots(1, 4)
     for plot, ax in zip((plot_learned_sensor, plot_learned_action, plot_state_estimates, plot_innovations), axes):
-        assert plot(est, log, ax=ax) is fig
+        assert plot(est, log, ax=ax) is ax  # every helper that takes ax returns it
     bands = len(axes[0].collections)  # a band only where the model has a std: the Kalman one
     assert bands == (1 if name == "kalman" else 0)
     commands, velocities = segment_velocities(est, log)
