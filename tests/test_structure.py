@@ -83,7 +83,7 @@ def test_fit_takes_a_log_or_its_events(cls, log):
     a = cls(Polynomial(3), Polynomial(4)).fit(log)
     b = cls(Polynomial(3), Polynomial(4)).fit(log.events())
     assert a.sensor_model.coefficients.tobytes() == b.sensor_model.coefficients.tobytes()
-    with pytest.raises(TypeError, match="expected a Log or its Events"):
+    with pytest.raises(TypeError, match="expected a Log, its Events or a pandas DataFrame of one"):
         cls(Polynomial(3), Polynomial(4)).fit(np.zeros((10, 3)))
 
 
