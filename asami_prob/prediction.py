@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .log import Events
+from .screening import second_difference_noise
 
 __all__ = ["Plant", "Prediction", "predict", "plant_of", "reading_noise_estimate", "invert_sensor_on_grid", "INIT_READINGS"]
 
@@ -348,10 +349,9 @@ def reading_noise_estimate(t, observation, command) -> float:
         d2 = (o[2:] - 2.0 * o[1:-1] + o[:-2])[same]
     else:
         d2 = np.zeros(0)
-    if d2.size >= 3:
-        sigma = 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) / math.sqrt(6.0)
-        if sigma > 0:
-            return sigma
+    sigma = second_difference_noise(d2)  # 0.0 for fewer than 3
+    if sigma > 0:
+        return sigma
     steps = np.abs(np.diff(np.unique(o))) if o.size > 1 else np.zeros(0)
     steps = steps[steps > 0]
     if steps.size:

@@ -340,6 +340,15 @@ def _repeated_time_readings(t: np.ndarray, has_reading: np.ndarray) -> np.ndarra
     return repeat
 
 
+def second_difference_noise(d2: np.ndarray) -> float:
+    """The reading noise sigma from second differences o_1 - 2 o_2 + o_3 (variance 6 sigma**2 for white
+    noise on a smooth state): their robust scale, 1.4826 MAD, over sqrt 6; 0.0 for fewer than 3."""
+    d2 = np.asarray(d2, dtype=float)
+    if d2.size < 3:
+        return 0.0
+    return 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) / float(np.sqrt(6.0))
+
+
 def quantisation(values: np.ndarray) -> tuple[float, float]:
     """(step, noise) of a sequence of readings: the smallest step between distinct values, and a
     robust noise scale (1.4826 MAD of second differences / sqrt 6; 0 when most are 0)."""
@@ -349,9 +358,7 @@ def quantisation(values: np.ndarray) -> tuple[float, float]:
     width = float(unique[-1] - unique[0]) if unique.size else 0.0
     steps = steps[steps > 1e-9 * max(width, 1e-300)]
     step = float(steps.min()) if steps.size else 0.0
-    d2 = values[2:] - 2.0 * values[1:-1] + values[:-2]
-    noise = 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) / np.sqrt(6.0) if d2.size >= 3 else 0.0
-    return step, noise
+    return step, second_difference_noise(values[2:] - 2.0 * values[1:-1] + values[:-2])
 
 
 def stuck_runs(t, observation, command, has_reading, screening: "Screening") -> np.ndarray:
