@@ -170,7 +170,6 @@ def command_to_reach(models, from_reading: float, to_reading: float, duration: f
     for reading in (from_reading, to_reading):
         state_from_reading(models, reading)  # refuses readings outside the learned range, first
     low, high = models.action_model.basis.domain
-    commands = np.linspace(low, high, COMMAND_GRID)
 
     def miss(c: float) -> float:  # the rate needed, against the rate the command gives (no drift: exact)
         try:
@@ -178,17 +177,8 @@ def command_to_reach(models, from_reading: float, to_reading: float, duration: f
         except PlanningError:
             return -1.0 / duration  # never gets there: infinitely slow
 
-    values = np.array([miss(c) for c in commands])
-    roots = []
-    for i in range(commands.size - 1):
-        if values[i] == 0.0:
-            roots.append(commands[i])
-        elif values[i] * values[i + 1] < 0:
-            roots.append(brentq(miss, commands[i], commands[i + 1], xtol=1e-12 * (high - low)))
-    if values[-1] == 0.0:
-        roots.append(commands[-1])
     # a bracket across a sign change of the velocity itself is not a solution: keep real ones
-    roots = [c for c in roots if abs(miss(c)) <= 1e-9 / duration]
+    roots = [c for c in _roots(miss, low, high, COMMAND_GRID) if abs(miss(c)) <= 1e-9 / duration]
     if not roots:
         raise PlanningError(
             f"no command in the learned range {low:g} to {high:g} brings the reading from {from_reading:g} "
