@@ -690,7 +690,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", help="CSV log (the format: docs/guide/log-format.md)")
     p.add_argument(
         "--columns", type=_columns, default=None, metavar="t=NAME,command=NAME,observation=NAME",
-        help="the file's names for the log's columns (other columns are ignored)",
+        help="the file's names for the log's columns (other columns are ignored); several sensors: "
+        "observations.NAME=COLUMN for each",
     )
     p.add_argument("--estimator", choices=["classic", "kalman", "batch"], default="kalman",
                    help="default kalman; batch: the offline optimum (BatchASAMI)")
@@ -724,7 +725,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", metavar="LOG.csv", help="a log of the same machine, best one not fitted on")
     p.add_argument(
         "--columns", type=_columns, default=None, metavar="t=NAME,command=NAME,observation=NAME",
-        help="the file's names for the log's columns (other columns are ignored)",
+        help="the file's names for the log's columns (other columns are ignored); several sensors: "
+        "observations.NAME=COLUMN for each",
     )
     p.add_argument("--k", type=_positive_float, default=None,
                    help="the k-step horizon in the log's time unit (default max(20 reading intervals, 1 %% of the log))")

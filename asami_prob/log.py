@@ -60,6 +60,29 @@ of them: ``read_log(path, columns={"t": "Time", "command": "Q1",
 "observation": "T1"})`` reads those three file columns (``"state"`` may be
 mapped too) and ignores the rest. :func:`parse_column_mapping` turns the
 command-line form ``t=Time,command=Q1,observation=T1`` into that mapping.
+
+Several sensors
+---------------
+A machine with several sensors of one state logs one column per sensor, named
+by the sensor, each empty where that sensor did not read::
+
+    t,command,camera,ir
+    0.0,150.0,31,
+    0.05,,31,612.5
+    0.08,,,618.0
+
+A header with ``t`` and ``command`` but no ``observation`` names its other
+columns as sensors (``state`` stays the truth's). A sensor's name is an ASCII
+identifier (letters, digits, ``_``, not starting with a digit) other than the
+reserved ``t``, ``command``, ``observation``, ``observations``, ``state``;
+names are distinct ignoring case; every sensor reads at least once. The
+sensors read at their own rates and times. With a mapping, the sensors are
+named under ``"observations"``: ``read_log(path, columns={"t": "time",
+"command": "pwm", "observations": {"camera": "cam_px", "ir": "ir_mv"}})``
+(on the command line ``observations.camera=cam_px,observations.ir=ir_mv``).
+A log knows its sensors (:attr:`Log.sensor_names`); :meth:`Log.sensor_events`
+gives its events one reading at a time with the sensor that read. A log of one
+sensor is the log of before: its sensor is named ``observation``.
 """
 
 from __future__ import annotations
@@ -75,11 +98,12 @@ import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["Log", "Events", "LogFormatError", "LogFormatWarning", "read_log", "parse_column_mapping", "MAX_BYTES",
+__all__ = ["Log", "Events", "SensorEvents", "LogFormatError", "LogFormatWarning", "read_log", "parse_column_mapping", "MAX_BYTES",
            "MAX_MAGNITUDE"]
 
 #: The largest file :func:`read_log` reads by default (bytes): 256 MiB, about ten million events.
@@ -99,6 +123,30 @@ def _fold(name: str) -> str:
 
 COLUMNS = ("t", "command", "observation", "state")
 REQUIRED = ("t", "command", "observation")
+#: The key of a ``columns=`` mapping that names several sensors' file columns.
+SENSORS_KEY = "observations"
+#: Names a sensor may not have.
+RESERVED = COLUMNS + (SENSORS_KEY,)
+_SENSOR_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def is_sensor_name(name) -> bool:
+    """Whether ``name`` may name a sensor: an ASCII identifier, not a reserved column name (ignoring case)."""
+    return isinstance(name, str) and bool(_SENSOR_NAME.fullmatch(name)) and _fold(name) not in RESERVED
+
+
+def _check_sensor_names(names, error) -> None:
+    """Refuse names that are not sensor names or that repeat ignoring case; ``error(message)`` makes the exception."""
+    bad = [name for name in names if not is_sensor_name(name)]
+    if bad:
+        raise error(
+            f"sensor name(s) {bad} refused: a sensor's name is an ASCII identifier (letters, digits, '_', not"
+            f" starting with a digit) other than {list(RESERVED)}"
+        )
+    folded = [_fold(name) for name in names]
+    twice = sorted({name for name, low in zip(names, folded) if folded.count(low) > 1})
+    if twice:
+        raise error(f"duplicated sensor name(s) {twice} (names are matched ignoring case)")
 
 
 def _where(path, line, column=None) -> str:
@@ -175,6 +223,37 @@ class Events(NamedTuple):
     observation: np.ndarray
 
 
+class SensorEvents(NamedTuple):
+    """A log's events one reading at a time, with the sensor that read (no state field either).
+
+    Row ``j`` is the event at ``t[j]``: the command ``command[j]`` (NaN: none) issued first, then
+    the reading ``observation[j]`` of the sensor ``names[sensor[j]]`` (``sensor[j]`` = -1 and
+    ``observation[j]`` NaN: no reading). A log row where several sensors read becomes as many rows
+    at its time, in the order of ``names``, the command on the first.
+
+    Attributes
+    ----------
+    t, command, observation : ndarray, shape (m,)
+    sensor : ndarray of int, shape (m,)
+        Index into ``names``; -1 where no sensor read.
+    names : tuple of str
+        The sensors, in the log's order.
+    """
+
+    t: np.ndarray
+    command: np.ndarray
+    observation: np.ndarray
+    sensor: np.ndarray
+    names: tuple
+
+    def of(self, name: str) -> Events:
+        """The events of one sensor: every row, the others' readings left out (NaN)."""
+        if name not in self.names:
+            raise KeyError(f"no sensor {name!r}; the sensors are {list(self.names)}")
+        k = self.names.index(name)
+        return Events(self.t, self.command, np.where(self.sensor == k, self.observation, np.nan))
+
+
 def _frozen(values, name: str) -> np.ndarray:
     try:
         array = np.array(values, dtype=float)
@@ -219,25 +298,58 @@ class Log:
 
     t: np.ndarray
     command: np.ndarray
-    observation: np.ndarray
+    observation: np.ndarray | None = None
     state: np.ndarray | None = None
+    sensors: Mapping[str, np.ndarray] | None = None
 
     def __post_init__(self):
+        if self.sensors is not None:
+            if self.observation is not None:
+                raise LogFormatError("give observation (one sensor) or sensors (several), not both")
+            if not isinstance(self.sensors, Mapping) or not self.sensors:
+                raise LogFormatError(f"sensors must be a non-empty mapping of names to readings, got {self.sensors!r}")
+            names = list(self.sensors)
+            _check_sensor_names(names, LogFormatError)
+            readings = {name: _frozen(self.sensors[name], name) for name in names}
+            object.__setattr__(self, "sensors", MappingProxyType(readings))
+            object.__setattr__(self, "observation", readings[names[0]])
+        elif self.observation is None:
+            raise LogFormatError("a log needs observation (one sensor's readings) or sensors (several)")
         for name in ("t", "command", "observation") + (("state",) if self.state is not None else ()):
             object.__setattr__(self, name, _frozen(getattr(self, name), name))
+        if self.sensors is not None:
+            object.__setattr__(self, "observation", self.sensors[names[0]])  # the first sensor's, one array
         n = self.t.size
-        for name in ("command", "observation", "state"):
-            array = getattr(self, name)
+        for name, array in (("command", self.command), ("state", self.state), *self.readings.items()):
             if array is not None and array.size != n:
                 raise LogFormatError(f"{name} has {array.size} entries but t has {n}")
-        validate_events(self.t, self.command, self.observation, self.state)
+        validate_events(self.t, self.command, self.observation, self.state,
+                        sensors=None if self.sensors is None else dict(self.sensors))
 
     def __len__(self) -> int:
         return int(self.t.size)
 
+    def __reduce__(self):  # the read-only view of the sensors does not pickle: rebuild from a dict
+        if self.sensors is None:
+            return (Log, (self.t, self.command, self.observation, self.state))
+        return (Log, (self.t, self.command, None, self.state, dict(self.sensors)))
+
+    @property
+    def sensor_names(self) -> tuple[str, ...]:
+        """The sensors' names, in the log's order: ``("observation",)`` for a log of one unnamed sensor."""
+        return ("observation",) if self.sensors is None else tuple(self.sensors)
+
+    @property
+    def readings(self) -> Mapping[str, np.ndarray]:
+        """Each sensor's readings by name, shape (n,) each, NaN where it did not read (read-only)."""
+        if self.sensors is None:
+            return MappingProxyType({"observation": self.observation})
+        return self.sensors
+
     @property
     def n_observations(self) -> int:
-        return int(np.count_nonzero(~np.isnan(self.observation)))
+        """The number of readings, of all sensors together."""
+        return int(sum(np.count_nonzero(~np.isnan(values)) for values in self.readings.values()))
 
     @property
     def duration(self) -> float:
@@ -248,8 +360,49 @@ class Log:
         return self.state is not None
 
     def events(self) -> Events:
-        """Times, commands and observations: the only view estimators get."""
+        """Times, commands and observations: the only view estimators get.
+
+        For a log of several sensors, the observations are the first sensor's (a one-sensor
+        estimator learns that sensor); :meth:`sensor_events` has every sensor's.
+        """
         return Events(self.t, self.command, self.observation)
+
+    def sensor_events(self) -> SensorEvents:
+        """Every sensor's readings one at a time, with the sensor that read (:class:`SensorEvents`).
+
+        Examples
+        --------
+        >>> log = Log(t=[0.0, 0.05], command=[1.0, np.nan],
+        ...           sensors={"camera": [30.0, 31.0], "ir": [np.nan, 600.0]})
+        >>> events = log.sensor_events()
+        >>> events.names, events.sensor.tolist(), events.observation.tolist()
+        (('camera', 'ir'), [0, 0, 1], [30.0, 31.0, 600.0])
+        """
+        names = self.sensor_names
+        values = np.column_stack([self.readings[name] for name in names])  # (n, K)
+        read = ~np.isnan(values)
+        count = np.maximum(read.sum(axis=1), 1)  # rows per event: one per reading, one if none
+        row = np.repeat(np.arange(len(self)), count)
+        first = np.concatenate(([0], np.cumsum(count)[:-1]))  # each event's first row
+        rank = np.arange(row.size) - first[row]  # 0, 1, ... within an event
+        order = np.argsort(~read, axis=1, kind="stable")  # the sensors that read first, in name order
+        sensor = order[row, rank]
+        has = read[row, sensor]
+        sensor = np.where(has, sensor, -1)
+        observation = np.where(has, values[row, np.maximum(sensor, 0)], np.nan)
+        command = np.where(rank == 0, self.command[row], np.nan)
+        return SensorEvents(self.t[row], command, observation, sensor.astype(np.int64), names)
+
+    def _columns_out(self) -> list[tuple[str, str, np.ndarray]]:
+        """(kind, project name, array) of each column written: t, command, the readings, state."""
+        out = [("t", "t", self.t), ("command", "command", self.command)]
+        if self.sensors is None:
+            out.append(("observation", "observation", self.observation))
+        else:
+            out.extend((SENSORS_KEY, name, values) for name, values in self.sensors.items())
+        if self.has_state:
+            out.append(("state", "state", self.state))
+        return out
 
     def to_csv(self, path, columns=None) -> None:
         """Write the log as CSV; :func:`read_log` reads it back bit for bit (with the same ``columns``).
@@ -261,13 +414,19 @@ class Log:
         (e.g. ``{"t": "Time", "command": "Q1", "observation": "T1"}``); names it leaves
         out keep their own.
         """
-        columns_out = ["t", "command", "observation"] + (["state"] if self.has_state else [])
-        arrays = [getattr(self, name) for name in columns_out]
+        columns_out = self._columns_out()
+        arrays = [array for _, _, array in columns_out]
         mapping = dict(columns or {})
-        unknown = sorted(set(mapping) - set(COLUMNS))
+        keys = COLUMNS if self.sensors is None else ("t", "command", "state", SENSORS_KEY)
+        unknown = sorted(set(mapping) - set(keys))
         if unknown:
-            raise ValueError(f"columns= has unknown key(s) {unknown}; the keys are {list(COLUMNS)}")
-        header = [str(mapping.get(name, name)).strip() for name in columns_out]
+            raise ValueError(f"columns= has unknown key(s) {unknown}; the keys are {list(keys)}")
+        named = dict(mapping.pop(SENSORS_KEY, None) or {})
+        if set(named) - set(self.sensor_names):
+            raise ValueError(f"columns[{SENSORS_KEY!r}] names sensor(s) {sorted(set(named) - set(self.sensor_names))}"
+                             f" the log does not have; its sensors are {list(self.sensor_names)}")
+        header = [str((named if kind == SENSORS_KEY else mapping).get(name, name)).strip()
+                  for kind, name, _ in columns_out]
         # read_log matches names ignoring case and reads the header as CSV: refuse what would not read back.
         if len({_fold(h) for h in header}) != len(header) or any(
             not h or h.startswith('"') or any(c in h for c in ",\r\n") for h in header
@@ -287,8 +446,8 @@ class Log:
         Returns
         -------
         pandas.DataFrame, shape (n, 3) or (n, 4)
-            Columns ``t``, ``command``, ``observation`` and, for a simulated log,
-            ``state``; NaN where a cell is absent. The arrays are copies, so editing
+            Columns ``t``, ``command``, ``observation`` (or one per sensor, named by it) and,
+            for a simulated log, ``state``; NaN where a cell is absent. The arrays are copies, so editing
             the frame leaves the log as it was. :meth:`from_dataframe` reads it back.
 
         Examples
@@ -299,8 +458,7 @@ class Log:
         """
         import pandas as pd
 
-        names = ["t", "command", "observation"] + (["state"] if self.has_state else [])
-        return pd.DataFrame({name: np.array(getattr(self, name)) for name in names})
+        return pd.DataFrame({name: np.array(array) for _, name, array in self._columns_out()})
 
     @classmethod
     def from_dataframe(cls, frame, columns: Mapping[str, str] | None = None) -> "Log":
@@ -336,19 +494,37 @@ class Log:
         (2, 2)
         """
         available = [str(name) for name in frame.keys()]
+        sensors: list[str] = []  # several sensors: their names, each also a key of mapping
         if columns is None:
             unexpected = sorted(set(available) - set(COLUMNS))
-            if unexpected:
+            if unexpected and "observation" not in available and {"t", "command"} <= set(available) and all(
+                is_sensor_name(name) for name in unexpected
+            ):
+                sensors = [name for name in available if name not in COLUMNS]  # t, command, camera, ir
+                _check_sensor_names(sensors, LogFormatError)
+            elif unexpected:
                 raise LogFormatError(
                     f"the frame has column(s) {unexpected} besides {list(COLUMNS)}: name the ones to use"
                     " with columns={'t': ..., 'command': ..., 'observation': ...}"
                 )
-            mapping = {name: name for name in COLUMNS if name in available}
+            mapping = {name: name for name in (*COLUMNS, *sensors) if name in available}
+            if sensors:
+                mapping["observation"] = sensors[0]  # checked as present below, read as the sensor
         else:
-            unknown = sorted(set(columns) - set(COLUMNS))
+            unknown = sorted(set(columns) - set(RESERVED))
             if unknown:
-                raise LogFormatError(f"columns= has unknown key(s) {unknown}; the keys are {list(COLUMNS)}")
-            mapping = {key: str(value) for key, value in columns.items()}
+                raise LogFormatError(f"columns= has unknown key(s) {unknown}; the keys are {list(COLUMNS)}"
+                                     f" (and {SENSORS_KEY!r} for several sensors)")
+            named = dict(columns.get(SENSORS_KEY) or {})
+            if SENSORS_KEY in columns and ("observation" in columns or not named):
+                raise LogFormatError("columns= names one sensor ('observation') or several ('observations': a"
+                                     " non-empty mapping of sensor names to columns), not both")
+            sensors = list(named)
+            _check_sensor_names(sensors, LogFormatError)
+            mapping = {key: str(value) for key, value in columns.items() if key != SENSORS_KEY}
+            mapping.update((name, str(column)) for name, column in named.items())
+            if sensors:
+                mapping["observation"] = mapping[sensors[0]]  # checked as present below, read as the sensor
         for name in REQUIRED:
             if name not in mapping:
                 raise LogFormatError(f"the frame has no {name!r} column (its columns: {available})")
@@ -366,12 +542,18 @@ class Log:
                     arrays[name] = np.array([np.nan if v is None else v for v in values], dtype=float)
             except (TypeError, ValueError) as exc:
                 raise LogFormatError(f"column {column!r} ({name}) must be numeric: {exc}") from None
+        if sensors:
+            arrays.pop("observation", None)
+            arrays["sensors"] = {name: arrays.pop(name) for name in sensors}
         return cls(**arrays)
 
 
 def validate_events(t, command, observation, state=None, line_of=None, path=None, columns=None,
-                    max_magnitude: float = math.inf) -> None:
+                    max_magnitude: float = math.inf, sensors=None) -> None:
     """Check event arrays.
+
+    ``sensors``: for a log of several sensors, each sensor's readings by name (``observation`` is
+    then the first's); each is checked as ``observation`` is, and must read at least once.
 
     For messages about a file: ``line_of(i)`` maps an event index to its line, and ``columns``
     maps the project's names to ``(1-based number, header name)`` of the file's columns.
@@ -406,7 +588,8 @@ def validate_events(t, command, observation, state=None, line_of=None, path=None
         raise error(
             f"time goes backwards: {float(t[i])!r} s after {float(t[i - 1])!r} s{on_line} (event {i})", i, "t"
         )
-    for name, array in (("command", command), ("observation", observation), ("state", state)):
+    readings = (("observation", observation),) if sensors is None else tuple(sensors.items())
+    for name, array in (("command", command), *readings, ("state", state)):
         if array is None:
             continue
         inf = np.flatnonzero(np.isinf(array))
@@ -421,8 +604,11 @@ def validate_events(t, command, observation, state=None, line_of=None, path=None
                         " square and sum the values, so rescale the column (other units)", i, name)
     if np.isnan(command).all():
         raise error("the log has no command at all")
-    if np.isnan(observation).all():
+    if sensors is None and np.isnan(observation).all():
         raise error("the log has no observation at all")
+    for name, array in (sensors or {}).items():
+        if np.isnan(array).all():
+            raise error(f"the sensor {name!r} has no reading at all")
 
 
 # Unambiguous, so that a long cell that does not match fails in linear time (no backtracking).
@@ -498,7 +684,9 @@ def parse_column_mapping(text: str) -> dict[str, str]:
     Returns
     -------
     dict
-        ``{name: column}``, in the order given, for ``read_log(path, columns=...)``.
+        ``{name: column}``, in the order given, for ``read_log(path, columns=...)``;
+        items ``observations.NAME=column`` (several sensors) gather into
+        ``{"observations": {NAME: column, ...}}``.
         The names are not checked here: :func:`read_log` does that.
 
     Raises
@@ -511,6 +699,8 @@ def parse_column_mapping(text: str) -> dict[str, str]:
     --------
     >>> parse_column_mapping("t=Time, command=Q1, observation=T1")
     {'t': 'Time', 'command': 'Q1', 'observation': 'T1'}
+    >>> parse_column_mapping("t=time,command=pwm,observations.camera=cam_px,observations.ir=ir_mv")
+    {'t': 'time', 'command': 'pwm', 'observations': {'camera': 'cam_px', 'ir': 'ir_mv'}}
     >>> parse_column_mapping("t=Time,command")
     Traceback (most recent call last):
     ...
@@ -531,6 +721,16 @@ def parse_column_mapping(text: str) -> dict[str, str]:
             )
         if key in mapping:
             raise ValueError(f"{key!r} is given twice in the column mapping {text!r}")
+        if key.startswith(SENSORS_KEY + "."):  # observations.camera=cam_px: a sensor of several
+            sensors = mapping.setdefault(SENSORS_KEY, {})
+            if not isinstance(sensors, dict):
+                raise ValueError(f"{SENSORS_KEY!r} is given both as a column and as sensors in {text!r}")
+            name = key[len(SENSORS_KEY) + 1 :].strip()
+            if not name or name in sensors:
+                raise ValueError(f"malformed column mapping item {item.strip()!r}: name each sensor once"
+                                 f" after '{SENSORS_KEY}.'")
+            sensors[name] = column
+            continue
         mapping[key] = column
     return mapping
 
@@ -544,13 +744,32 @@ def _check_mapping(columns, path) -> dict[str, str]:
         raise TypeError(
             f"columns must be a mapping of names to file columns, got {type(columns).__name__}"
         )
-    unknown = [key for key in columns if key not in COLUMNS]
+    unknown = [key for key in columns if key not in RESERVED]
     if unknown:
         raise LogFormatError(
-            f"columns= has unknown key(s) {unknown}; the keys are {list(COLUMNS)}", None, path
+            f"columns= has unknown key(s) {unknown}; the keys are {list(COLUMNS)} (and {SENSORS_KEY!r} for several"
+            " sensors)", None, path
         )
+    columns = dict(columns)
+    if SENSORS_KEY in columns:  # several sensors: {"observations": {"camera": "cam_px", "ir": "ir_mv"}}
+        named = columns.pop(SENSORS_KEY)
+        if not isinstance(named, Mapping) or not named:
+            raise TypeError(
+                f"columns[{SENSORS_KEY!r}] must be a non-empty mapping of sensor names to file columns, got {named!r}"
+            )
+        if "observation" in columns:
+            raise LogFormatError(
+                f"columns= names one sensor ('observation') and several ({SENSORS_KEY!r}): give one of them",
+                None, path,
+            )
+        _check_sensor_names(list(named), lambda message: LogFormatError(f"columns[{SENSORS_KEY!r}]: {message}",
+                                                                        None, path))
+        columns.update(named)
+        columns["observation"] = None  # stands for the sensors in the check of what is named
     mapping: dict[str, str] = {}
     for key, column in columns.items():
+        if key == "observation" and column is None:
+            continue
         if not isinstance(column, str):
             raise TypeError(f"columns[{key!r}] must be a file column name (str), got {column!r}")
         if not column.strip():
@@ -569,10 +788,11 @@ def _check_mapping(columns, path) -> dict[str, str]:
                 path,
             )
         seen[_fold(column)] = (key, column)
-    missing = [name for name in REQUIRED if name not in mapping]
+    missing = [name for name in REQUIRED if name not in mapping and name not in columns]
     if missing:
         raise LogFormatError(
-            f"columns= does not name {missing}; it must map each of {list(REQUIRED)}", None, path
+            f"columns= does not name {missing}; it must map each of {list(REQUIRED)}"
+            f" (or name the sensors under {SENSORS_KEY!r} instead of 'observation')", None, path
         )
     return mapping
 
@@ -761,8 +981,15 @@ def read_log(path, columns: Mapping[str, str] | None = None, max_bytes: int | No
         raise LogFormatError("the file is empty", None, path)
     folded = [_fold(name) for name in header]
     unnamed: list[int] = []  # columns without a name: each cell must be empty
+    sensors: list[str] = []  # several sensors: their names, in the header's order
     if mapping is None:
         unknown = [name for name, low in zip(header, folded) if name and low not in COLUMNS]
+        if unknown and "observation" not in folded and {"t", "command"} <= set(folded) and all(
+            is_sensor_name(name) for name in unknown
+        ):  # t,command,camera,ir: the other columns are sensors
+            _check_sensor_names(unknown, lambda message: LogFormatError(message, header_line, path))
+            sensors = unknown
+            unknown = []
         if unknown:
             raise LogFormatError(
                 f"unknown column(s) {unknown}; a log has the columns {list(COLUMNS)} (name the file's own "
@@ -774,12 +1001,13 @@ def read_log(path, columns: Mapping[str, str] | None = None, max_bytes: int | No
         if duplicated:
             indices = [i for i, low in enumerate(folded) if low in duplicated]
             raise LogFormatError(f"duplicated column(s) {_same_names(header, indices)}", header_line, path)
-        missing = [name for name in REQUIRED if name not in folded]
+        missing = [name for name in REQUIRED if name not in folded and not (name == "observation" and sensors)]
         if missing:
             raise LogFormatError(f"missing column(s) {missing} in the header", header_line, path)
         unnamed = [i for i, name in enumerate(header) if not name]
-        used = [(low, i, "") for i, low in enumerate(folded) if low]
+        used = [(header[i] if header[i] in sensors else low, i, "") for i, low in enumerate(folded) if low]
     else:
+        sensors = [key for key in mapping if key not in COLUMNS]
         matches = {
             key: [i for i, low in enumerate(folded) if low == _fold(column)] for key, column in mapping.items()
         }
@@ -838,15 +1066,18 @@ def read_log(path, columns: Mapping[str, str] | None = None, max_bytes: int | No
     if not lines:
         raise LogFormatError("the file has a header but no events", header_line, path)
     arrays = {name: np.array(v, dtype=float) for name, v in values.items()}
+    if sensors:
+        arrays["sensors"] = {name: arrays.pop(name) for name in sensors}
     validate_events(
         arrays["t"],
         arrays["command"],
-        arrays["observation"],
+        arrays["sensors"][sensors[0]] if sensors else arrays["observation"],
         arrays.get("state"),
         line_of=lambda i: lines[i],
         path=path,
         columns={name: (index + 1, header[index]) for name, index, _ in used},
         max_magnitude=MAX_MAGNITUDE,
+        sensors=arrays.get("sensors"),
     )
     log = Log(**arrays)
     last_index = len(header) - 1

@@ -1,0 +1,164 @@
+"""Logs of several sensors of one state (issue 27): the format, its round trips and its refusals."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+
+from asami_prob.log import Log, LogFormatError, parse_column_mapping, read_log
+from asami_prob.screening import screen_events
+
+NAN = np.nan
+
+
+def two_sensor_log(n: int = 40, seed: int = 3) -> Log:
+    """A camera at every event and an IR ranger at every third, at times of their own (rates differ)."""
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.uniform(0.03, 0.07, n))
+    camera = np.round(40 + 5 * np.sin(t))
+    camera[rng.uniform(size=n) < 0.2] = NAN  # some rows the camera did not read
+    ir = np.where(np.arange(n) % 3 == 0, 600 + 10 * np.cos(t), NAN)
+    command = np.where(np.arange(n) % 10 == 0, 100.0, NAN)
+    return Log(t=t, command=command, sensors={"camera": camera, "ir": ir}, state=np.sin(t))
+
+
+def same(a: Log, b: Log) -> None:
+    assert a.sensor_names == b.sensor_names
+    for name in ("t", "command", "observation", "state"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    for name in a.sensor_names:
+        np.testing.assert_array_equal(a.readings[name], b.readings[name])
+
+
+def test_a_log_knows_its_sensors_and_counts_every_reading():
+    log = two_sensor_log()
+    assert log.sensor_names == ("camera", "ir")
+    counts = {name: int(np.count_nonzero(~np.isnan(v))) for name, v in log.readings.items()}
+    assert log.n_observations == counts["camera"] + counts["ir"]
+    np.testing.assert_array_equal(log.observation, log.readings["camera"])  # events(): the first sensor
+    assert counts["ir"] < counts["camera"]  # the rates differ
+
+
+def test_a_one_sensor_log_is_unchanged():
+    log = Log(t=[0.0, 0.1], command=[1.0, NAN], observation=[3.0, 4.0])
+    assert log.sensor_names == ("observation",) and log.sensors is None
+    assert log.to_dataframe().columns.tolist() == ["t", "command", "observation"]
+
+
+def test_csv_round_trip_bit_for_bit(tmp_path):
+    log = two_sensor_log()
+    log.to_csv(tmp_path / "log.csv")
+    assert (tmp_path / "log.csv").read_text().splitlines()[0] == "t,command,camera,ir,state"
+    same(read_log(tmp_path / "log.csv"), log)
+
+
+def test_round_trip_with_the_file_names_and_the_command_line_form(tmp_path):
+    log = two_sensor_log()
+    names = {"t": "time", "command": "pwm", "observations": {"camera": "cam_px", "ir": "ir_mv"}}
+    log.to_csv(tmp_path / "log.csv", columns=names)
+    same(read_log(tmp_path / "log.csv", columns={**names, "state": "state"}), log)
+    mapping = parse_column_mapping("t=time,command=pwm,observations.camera=cam_px,observations.ir=ir_mv,state=state")
+    assert mapping["observations"] == {"camera": "cam_px", "ir": "ir_mv"}
+    same(read_log(tmp_path / "log.csv", columns=mapping), log)
+
+
+def test_a_mapping_may_read_one_sensor_of_several(tmp_path):
+    log = two_sensor_log()
+    log.to_csv(tmp_path / "log.csv")
+    ir = read_log(tmp_path / "log.csv", columns={"t": "t", "command": "command", "observations": {"ir": "IR"}})
+    assert ir.sensor_names == ("ir",)
+    np.testing.assert_array_equal(ir.observation, log.readings["ir"])
+
+
+def test_dataframe_and_pickle_round_trips():
+    log = two_sensor_log()
+    same(Log.from_dataframe(log.to_dataframe()), log)
+    same(pickle.loads(pickle.dumps(log)), log)
+
+
+def test_sensor_events_carry_which_sensor_read():
+    log = Log(t=[0.0, 0.05, 0.08, 0.1], command=[1.0, NAN, 2.0, NAN],
+              sensors={"camera": [30.0, 31.0, NAN, NAN], "ir": [NAN, 600.0, 601.0, NAN]})
+    events = log.sensor_events()
+    assert events.names == ("camera", "ir")
+    np.testing.assert_array_equal(events.t, [0.0, 0.05, 0.05, 0.08, 0.1])
+    np.testing.assert_array_equal(events.sensor, [0, 0, 1, 1, -1])
+    np.testing.assert_array_equal(events.observation, [30.0, 31.0, 600.0, 601.0, NAN])
+    np.testing.assert_array_equal(events.command, [1.0, NAN, NAN, 2.0, NAN])  # once, on the event's first row
+    np.testing.assert_array_equal(events.of("ir").observation, [NAN, NAN, 600.0, 601.0, NAN])
+
+
+def test_sensor_events_keep_every_reading_of_a_random_log():
+    log = two_sensor_log(200, seed=11)
+    events = log.sensor_events()
+    for k, name in enumerate(log.sensor_names):
+        values = log.readings[name]
+        np.testing.assert_array_equal(events.observation[events.sensor == k], values[~np.isnan(values)])
+    np.testing.assert_array_equal(events.command[~np.isnan(events.command)], log.command[~np.isnan(log.command)])
+    assert np.all(np.diff(events.t) >= 0)
+
+
+def test_screening_reads_each_sensor_of_a_two_sensor_log():
+    log = two_sensor_log()
+    for name in log.sensor_names:
+        screened, report = screen_events(log.sensor_events().of(name))
+        assert report.n_events == len(log.sensor_events().t)
+    screened, report = screen_events(log.events())  # the first sensor's, as before
+    assert report.n_events == len(log)
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("t,command,camera,camera\n0,1,2,3\n", "duplicated"),
+        ("t,command,camera,Camera\n0,1,2,3\n", "duplicated"),
+        ("t,command,observation,ir\n0,1,2,3\n", r"unknown column\(s\) \['ir'\]"),  # one sensor or named ones
+        ("t,command,2cam\n0,1,2\n", "unknown column"),  # not a sensor name
+        ("t,command,camera,ir\n0,1,2,\n0.1,,3,\n", "the sensor 'ir' has no reading at all"),
+        ("t,command,camera,ir\n0,1,2,x\n", "non-numeric ir cell 'x'"),
+        ("t,command,camera,ir\n0,1,2,3\n0.1,,3\n", "expected 4 cells"),
+        ("command,camera,ir\n1,2,3\n", "unknown column|missing column"),
+    ],
+)
+def test_bad_two_sensor_files_are_refused(tmp_path, text, message):
+    path = tmp_path / "log.csv"
+    path.write_text(text)
+    with pytest.raises(LogFormatError, match=message):
+        read_log(path)
+
+
+@pytest.mark.parametrize(
+    "columns, error, message",
+    [
+        ({"t": "t", "command": "c", "observation": "a", "observations": {"ir": "b"}}, LogFormatError, "give one"),
+        ({"t": "t", "command": "c", "observations": {}}, TypeError, "non-empty mapping"),
+        ({"t": "t", "command": "c", "observations": "a"}, TypeError, "non-empty mapping"),
+        ({"t": "t", "command": "c", "observations": {"state": "a"}}, LogFormatError, "sensor name"),
+        ({"t": "t", "command": "c", "observations": {"ir": "a", "IR": "b"}}, LogFormatError, "ignoring case"),
+        ({"t": "t", "command": "c", "observations": {"ir": "a", "cam": "a"}}, LogFormatError, "maps both"),
+        ({"t": "t", "command": "c", "observations": {"ir": "zz"}}, LogFormatError, r"\['zz'\] named in columns="),
+        ({"t": "t", "command": "c"}, LogFormatError, "does not name"),
+    ],
+)
+def test_bad_mappings_of_sensors_are_refused(tmp_path, columns, error, message):
+    path = tmp_path / "log.csv"
+    path.write_text("t,c,a,b\n0,1,2,3\n")
+    with pytest.raises(error, match=message):
+        read_log(path, columns=columns)
+
+
+def test_bad_logs_from_arrays_are_refused():
+    with pytest.raises(LogFormatError, match="not both"):
+        Log(t=[0.0], command=[1.0], observation=[2.0], sensors={"ir": [3.0]})
+    with pytest.raises(LogFormatError, match="needs observation"):
+        Log(t=[0.0], command=[1.0])
+    with pytest.raises(LogFormatError, match="ir has 2 entries"):
+        Log(t=[0.0], command=[1.0], sensors={"camera": [2.0], "ir": [3.0, 4.0]})
+    with pytest.raises(LogFormatError, match="ir is infinite"):
+        Log(t=[0.0], command=[1.0], sensors={"camera": [2.0], "ir": [np.inf]})
+    with pytest.raises(LogFormatError, match="sensor name"):
+        Log(t=[0.0], command=[1.0], sensors={"t": [2.0]})
+    with pytest.raises(ValueError, match="sensor"):
+        parse_column_mapping("observations.=a")
