@@ -162,3 +162,44 @@ def test_bad_logs_from_arrays_are_refused():
         Log(t=[0.0], command=[1.0], sensors={"t": [2.0]})
     with pytest.raises(ValueError, match="sensor"):
         parse_column_mapping("observations.=a")
+
+
+# ---- the two-sensor Aibo and faults of one sensor ------------------------------------------
+def test_the_two_sensor_aibo_reads_its_ir_only_in_range_and_on_its_own_clock():
+    from asami_prob.sims import TwoSensorAibo
+
+    domain = TwoSensorAibo()
+    log = domain.simulate(60.0, seed=4)
+    assert log.sensor_names == ("camera", "ir")
+    ir, camera = log.readings["ir"], log.readings["camera"]
+    seen = ~np.isnan(ir)
+    assert seen.sum() > 50 and np.all(log.state[seen] <= domain.ir_range[1])
+    assert np.count_nonzero(seen & ~np.isnan(camera)) < 0.05 * seen.sum()  # mostly between the frames
+    # the readings follow the response: within 5 sigma of V(d) (+ half a step), 5 sigma a 6e-7 chance each
+    residual = ir[seen] - domain.ir_voltage(log.state[seen])
+    assert np.all(np.abs(residual) <= 5 * domain.ir_noise + domain.ir_step / 2)
+    same = domain.simulate(60.0, seed=4, engine="python")
+    for name in log.sensor_names:
+        np.testing.assert_array_equal(same.readings[name], log.readings[name])
+
+
+def test_a_fault_damages_the_named_sensor_only():
+    from asami_prob.sims import TwoSensorAibo
+    from asami_prob.sims.faults import FAULTS, dead_sensor
+
+    log = TwoSensorAibo().simulate(40.0, seed=2)
+    dead = dead_sensor(log, 0, start=(0.5, 0.5), sensor="camera")
+    t_dead = log.t[0] + 0.5 * log.duration
+    assert np.all(np.isnan(dead.readings["camera"][dead.t >= t_dead]))
+    ir = log.readings["ir"]
+    np.testing.assert_array_equal(dead.readings["ir"][~np.isnan(dead.readings["ir"])], ir[~np.isnan(ir)])
+    np.testing.assert_array_equal(dead.command[~np.isnan(dead.command)], log.command[~np.isnan(log.command)])
+    noisy = FAULTS["5 % outliers"](log, 1, sensor="ir")
+    np.testing.assert_array_equal(noisy.readings["camera"], log.readings["camera"])
+    assert np.count_nonzero(noisy.readings["ir"] != ir) > 0
+    with pytest.raises(ValueError, match="name the faulty one with sensor="):
+        dead_sensor(log, 0)
+    with pytest.raises(ValueError, match="cannot be applied to one sensor"):
+        FAULTS["clock jitter + repeats"](log, 1, sensor="ir")
+    with pytest.raises(ValueError, match="not one of the log's sensors"):
+        dead_sensor(log, 0, sensor="sonar")

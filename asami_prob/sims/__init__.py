@@ -7,7 +7,8 @@ read by a wheel encoder's pulse period), :class:`Tank` (a pumped water tank
 draining through an outlet, read by a pressure sensor), the policies
 :class:`BackAndForth`, :class:`Constant`, :class:`RandomLevels`, :class:`Ramp`,
 :class:`RandomMachine` and :func:`random_machine` (a whole random 1-D plant from a seed),
-:func:`get_domain`.
+:func:`get_domain`; :class:`TwoSensorAibo` (the Aibo with an IR ranger too: a log of two sensors,
+not in ``DOMAINS``, whose estimators learn one sensor).
 """
 
 from .aibo import Aibo
@@ -18,6 +19,7 @@ from .random_machine import RandomMachine, random_machine
 from .tank import Tank
 from .temperature import Temperature
 from .throttle import Throttle
+from .two_sensor_aibo import TwoSensorAibo
 
 DOMAINS = {"aibo": Aibo, "temperature": Temperature, "throttle": Throttle, "tank": Tank}
 
@@ -37,6 +39,7 @@ __all__ = [
     "Temperature",
     "Throttle",
     "Tank",
+    "TwoSensorAibo",
     "RandomMachine",
     "random_machine",
     "BackAndForth",

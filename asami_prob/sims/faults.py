@@ -42,6 +42,13 @@ The faults (:data:`FAULTS`, the issue's list, with their parameters):
 ``commands a frame late``   :func:`late_commands`: each command logged one event late
 ==========================  ===========================================================
 
+A log of several sensors (:attr:`~asami_prob.Log.sensor_names`) takes a fault on one sensor
+only: every injector takes ``sensor=`` (a sensor's name; required when the log has several),
+and ``fault(log, seed, sensor="camera")`` for a :class:`Fault`. The fault is applied to that
+sensor's readings (with the commands, the times and the state) as if it were the log's only
+sensor; the other sensors' readings are kept as they were. A fault that changes the log's times
+or commands (clock faults, a replayed segment, late commands) is refused there.
+
 Blackout lengths are in seconds, as the issue states them (on the temperature
 block, read at 1 Hz for 1800 s, they are mild); the other faults scale with
 the log.
@@ -59,6 +66,8 @@ True
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Callable, Mapping
@@ -86,6 +95,7 @@ __all__ = [
     "bias_jump",
     "late_commands",
     "reading_step",
+    "per_sensor",
     "reading_range",
     "command_range",
 ]
@@ -147,7 +157,69 @@ def _pick(rng: np.random.Generator, indices: np.ndarray, fraction: float) -> np.
     return np.sort(rng.choice(indices, size=int(round(fraction * indices.size)), replace=False))
 
 
+def per_sensor(injector: Callable[..., Log]) -> Callable[..., Log]:
+    """``injector`` with a ``sensor=`` argument: on a log of several sensors, the fault damages that one only.
+
+    ``sensor=None`` on a log of one unnamed sensor: the injector as it is. Otherwise the injector runs on
+    the log of that sensor alone (the rows where it read or a command was given, its readings as the
+    observations), and its readings, matched back row by row, replace the sensor's own; the other
+    sensors' readings, the times, commands and states stay. An injector that changes the times or
+    the commands of the rows it keeps, or drops a command, cannot be matched back: a ``ValueError``.
+    """
+
+    @functools.wraps(injector)
+    def on_sensor(log: Log, seed, *args, sensor: str | None = None, **kwargs) -> Log:
+        if log.sensors is None:
+            if sensor not in (None, "observation"):
+                raise ValueError(f"sensor={sensor!r}: the log has one sensor, 'observation'")
+            return injector(log, seed, *args, **kwargs)
+        names = log.sensor_names
+        if sensor is None and len(names) > 1:
+            raise ValueError(f"the log has several sensors: name the faulty one with sensor= (one of {list(names)})")
+        sensor = names[0] if sensor is None else sensor
+        if sensor not in names:
+            raise ValueError(f"sensor={sensor!r} is not one of the log's sensors {list(names)}")
+        values = log.readings[sensor]
+        rows = np.flatnonzero(~np.isnan(log.command) | ~np.isnan(values))
+        alone = Log(log.t[rows], log.command[rows], values[rows], None if log.state is None else log.state[rows])
+        faulty = injector(alone, seed, *args, **kwargs)
+        matched = _match_rows(alone, faulty, injector.__name__)
+        readings = dict(log.readings)
+        damaged = np.full(len(log), np.nan)
+        damaged[rows[matched]] = faulty.observation
+        readings[sensor] = damaged
+        empty = np.isnan(log.command) & np.all([np.isnan(v) for v in readings.values()], axis=0)
+        # a row the fault emptied is not logged (as the injectors drop theirs); one empty before stays
+        keep = ~empty | (np.isnan(log.command) & np.all([np.isnan(v) for v in log.readings.values()], axis=0))
+        return Log(log.t[keep], log.command[keep], state=None if log.state is None else log.state[keep],
+                   sensors={name: v[keep] for name, v in readings.items()})
+
+    return on_sensor
+
+
+def _match_rows(alone: Log, faulty: Log, name: str) -> np.ndarray:
+    """For each row of ``faulty``, the row of ``alone`` it came from (same time and command, in order)."""
+    matched = np.empty(len(faulty), dtype=np.int64)
+    i, n = 0, len(alone)
+    t, command = alone.t.tolist(), alone.command.tolist()
+    for j, (tj, cj) in enumerate(zip(faulty.t.tolist(), faulty.command.tolist())):
+        while i < n and not (t[i] == tj and (command[i] == cj or (math.isnan(command[i]) and math.isnan(cj)))):
+            if not math.isnan(command[i]):
+                i = n  # a command was dropped or moved
+                break
+            i += 1
+        if i >= n:
+            raise ValueError(f"{name} changes the log's times or commands: it cannot be applied to one sensor"
+                             " of several")
+        matched[j] = i
+        i += 1
+    if np.count_nonzero(~np.isnan(faulty.command)) != np.count_nonzero(~np.isnan(alone.command)):
+        raise ValueError(f"{name} changes the log's commands: it cannot be applied to one sensor of several")
+    return matched
+
+
 # ---- the injectors -----------------------------------------------------------
+@per_sensor
 def drop_frames(log: Log, seed, fraction: float = 0.3) -> Log:
     """Lose a fraction of the readings (frames), drawn at random.
 
@@ -174,6 +246,7 @@ def drop_frames(log: Log, seed, fraction: float = 0.3) -> Log:
     return _replace(log, keep=~_empty_rows(log.command, observation), observation=observation)
 
 
+@per_sensor
 def blackout(log: Log, seed, duration: float = 5.0, where: tuple[float, float] = (0.25, 0.75)) -> Log:
     """No reading for ``duration`` seconds; commands go on being logged.
 
@@ -202,6 +275,7 @@ def blackout(log: Log, seed, duration: float = 5.0, where: tuple[float, float] =
     return _replace(log, keep=~_empty_rows(log.command, observation), observation=observation)
 
 
+@per_sensor
 def gross_outliers(log: Log, seed, fraction: float = 0.01) -> Log:
     """Wrong detections: a fraction of the readings replaced by values uniform over the log's reading range.
 
@@ -216,6 +290,7 @@ def gross_outliers(log: Log, seed, fraction: float = 0.01) -> Log:
     return _replace(log, observation=observation)
 
 
+@per_sensor
 def out_of_range_readings(log: Log, seed, fraction: float = 0.005, band: tuple[float, float] = (1.0, 2.0)) -> Log:
     """A fraction of the readings replaced by values beyond the top of the sensor's range.
 
@@ -232,6 +307,7 @@ def out_of_range_readings(log: Log, seed, fraction: float = 0.005, band: tuple[f
     return _replace(log, observation=observation)
 
 
+@per_sensor
 def clock_faults(log: Log, seed, jitter: float = 0.25, repeats: float = 0.05) -> Log:
     """Clock jitter and repeated timestamps.
 
@@ -252,6 +328,7 @@ def clock_faults(log: Log, seed, jitter: float = 0.25, repeats: float = 0.05) ->
     return _replace(log, t=t)
 
 
+@per_sensor
 def frozen_sensor(log: Log, seed, start: tuple[float, float] = (0.5, 0.7), value: float | None = None) -> Log:
     """From a time drawn in the ``start`` fractions of the run to its end, every reading is the same.
 
@@ -270,6 +347,7 @@ def frozen_sensor(log: Log, seed, start: tuple[float, float] = (0.5, 0.7), value
     return _replace(log, observation=observation)
 
 
+@per_sensor
 def dead_sensor(log: Log, seed, start: tuple[float, float] = (0.5, 0.7)) -> Log:
     """From a time drawn in the ``start`` fractions of the run to its end, no reading at all (commands go on)."""
     rng = as_generator(seed)
@@ -281,6 +359,7 @@ def dead_sensor(log: Log, seed, start: tuple[float, float] = (0.5, 0.7)) -> Log:
     return _replace(log, keep=~_empty_rows(log.command, observation), observation=observation)
 
 
+@per_sensor
 def out_of_range_command(
     log: Log, seed, band: tuple[float, float] = (2.0, 3.0), where: tuple[float, float] = (0.25, 0.75)
 ) -> Log:
@@ -304,6 +383,7 @@ def out_of_range_command(
     return _replace(log, command=command)
 
 
+@per_sensor
 def replayed_segment(log: Log, seed, duration: float = 30.0, where: tuple[float, float] = (0.25, 0.75)) -> Log:
     """A stretch of readings logged twice: a logger's buffer flushed again.
 
@@ -339,6 +419,7 @@ def replayed_segment(log: Log, seed, duration: float = 30.0, where: tuple[float,
     return _replace(log, observation=observation)
 
 
+@per_sensor
 def reading_clock_drift(log: Log, seed, rate: float = 0.02) -> Log:
     """The readings stamped by a clock running ``rate`` fast against the commands' clock.
 
@@ -371,6 +452,7 @@ def reading_step(log: Log) -> float:
     return float(np.diff(values).min())
 
 
+@per_sensor
 def quantised_readings(log: Log, seed, factor: float = 4.0) -> Log:
     """Readings rounded to ``factor`` times the log's own step (:func:`reading_step`).
 
@@ -386,6 +468,7 @@ def quantised_readings(log: Log, seed, factor: float = 4.0) -> Log:
     return _replace(log, observation=observation)
 
 
+@per_sensor
 def bias_jump(log: Log, seed, size: float = 0.1, start: tuple[float, float] = (0.4, 0.6)) -> Log:
     """From a time drawn in the ``start`` fractions of the run to its end, every reading offset.
 
@@ -403,6 +486,7 @@ def bias_jump(log: Log, seed, size: float = 0.1, start: tuple[float, float] = (0
     return _replace(log, observation=observation)
 
 
+@per_sensor
 def late_commands(log: Log, seed, frames: int = 1) -> Log:
     """Every command logged ``frames`` events late (the row after the one it was issued at).
 
@@ -442,8 +526,11 @@ class Fault:
     def __post_init__(self):
         object.__setattr__(self, "parameters", MappingProxyType(dict(self.parameters)))
 
-    def __call__(self, log: Log, seed) -> Log:
-        return self.function(log, seed, **self.parameters)
+    def __call__(self, log: Log, seed, sensor: str | None = None) -> Log:
+        """The faulty log; ``sensor``: the sensor it damages, on a log of several (:func:`per_sensor`)."""
+        if sensor is None:
+            return self.function(log, seed, **self.parameters)
+        return self.function(log, seed, sensor=sensor, **self.parameters)
 
 
 def _registry(*faults: Fault) -> Mapping[str, Fault]:
