@@ -203,3 +203,81 @@ def test_a_fault_damages_the_named_sensor_only():
         FAULTS["clock jitter + repeats"](log, 1, sensor="ir")
     with pytest.raises(ValueError, match="not one of the log's sensors"):
         dead_sensor(log, 0, sensor="sonar")
+
+
+# ---- the Kalman filter of several sensors ---------------------------------------------------
+def test_kalman_asami_with_sensors_builds_the_filter_of_several_and_sensor_stays_as_it_was():
+    from asami_prob.estimators import KalmanASAMI
+    from asami_prob.estimators.several import SeveralSensorKalman
+    from asami_prob.models import Polynomial
+
+    several = KalmanASAMI(sensors={"camera": Polynomial(3), "ir": Polynomial(3)}, action=Polynomial(4))
+    assert isinstance(several, SeveralSensorKalman)
+    assert several.get_params()["sensors"]["ir"] == Polynomial(3)
+    one = KalmanASAMI(Polynomial(3), Polynomial(4))
+    assert type(one) is KalmanASAMI and one.sensor == Polynomial(3)
+
+
+def test_one_sensor_through_the_several_path_is_the_one_sensor_filter():
+    """With one sensor the routing adds nothing: the same steps on the same state, so the same models."""
+    from asami_prob.estimators import KalmanASAMI
+    from asami_prob.models import Polynomial
+    from asami_prob.sims import Aibo
+
+    log = Aibo().simulate(40.0, seed=5)
+    one = KalmanASAMI(Polynomial(3), Polynomial(4), engine="python").fit(log)
+    several = KalmanASAMI(sensors={"observation": Polynomial(3)}, action=Polynomial(4)).fit(log)
+    for mine, theirs in ((several.sensor_model, one.sensor_model), (several.action_model, one.action_model)):
+        np.testing.assert_allclose(mine.coefficients, theirs.coefficients, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(mine.covariance, theirs.covariance, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(several.history_.state, one.history.state, rtol=1e-9, atol=1e-12)
+
+
+def test_two_sensors_learn_both_models_and_go_on_when_the_camera_dies():
+    from asami_prob.estimators import KalmanASAMI
+    from asami_prob.evaluation import action_error, sensor_error
+    from asami_prob.models import Polynomial
+    from asami_prob.sims import TwoSensorAibo
+    from asami_prob.sims.faults import dead_sensor
+
+    domain = TwoSensorAibo()
+    truths = domain.ground_truths()
+    log = domain.simulate(90.0, seed=7)
+    make = lambda: KalmanASAMI(sensors={"camera": Polynomial(3), "ir": Polynomial(3)}, action=Polynomial(4))  # noqa: E731
+    kf = make().fit(log)
+    assert set(kf.sensor_models) == {"camera", "ir"}
+    with pytest.raises(AttributeError, match="sensor_models"):
+        kf.sensor_model
+    # the success thresholds of asami_prob.evaluation: 10 % of each truth's range
+    for name in ("camera", "ir"):
+        assert sensor_error(kf.sensor_models[name], truths[name])[0] < 0.1 * truths[name].state_range
+    assert action_error(kf.action_model, truths["camera"])[0] < 0.1 * truths["camera"].velocity_range
+    h = kf.history_
+    assert h.sensor.size == log.n_observations and set(np.unique(h.sensor)) == {0, 1}
+    dead = make().fit(dead_sensor(log, 0, start=(0.5, 0.5), sensor="camera"))
+    late = dead.history_.t >= 0.5 * log.duration
+    assert late.any() and np.all(dead.history_.sensor[late] == 1)  # the IR alone reads on
+    assert sensor_error(dead.sensor_models["ir"], truths["ir"])[0] < 0.1 * truths["ir"].state_range
+
+
+def test_the_filter_of_several_sensors_refuses_what_it_cannot_place():
+    from asami_prob.estimators import KalmanASAMI
+    from asami_prob.models import Polynomial
+    from asami_prob.sims import TwoSensorAibo
+
+    make = lambda sensors: KalmanASAMI(sensors=sensors, action=Polynomial(4))  # noqa: E731
+    log = TwoSensorAibo().simulate(10.0, seed=1)
+    with pytest.raises(ValueError, match=r"no sensor\(s\) \['sonar'\]"):
+        make({"camera": Polynomial(3), "sonar": Polynomial(3)}).fit(log)
+    with pytest.raises(TypeError, match="non-empty mapping"):
+        make({}).fit(log)
+    kf = make({"camera": Polynomial(3, (10.0, 90.0)), "ir": Polynomial(3, (400.0, 800.0))})
+    kf.reset(command_domain=(-300.0, 300.0))
+    with pytest.raises(ValueError, match="name the sensor"):
+        kf.on_observation(0.0, 30.0)
+    with pytest.raises(ValueError, match="no sensor 'sonar'"):
+        kf.on_observation(0.0, 30.0, sensor="sonar")
+    kf.on_command(0.0, 100.0)
+    kf.on_observation(0.05, 30.0, sensor="camera")
+    with pytest.raises(ValueError, match="time goes backwards"):
+        kf.on_observation(0.01, 600.0, sensor="ir")

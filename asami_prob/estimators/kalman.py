@@ -249,7 +249,20 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
     >>> kf = KalmanASAMI(Polynomial(3), Polynomial(4)).fit(log)
     >>> kf.sensor_model.std(np.array([20.0, 50.0])).shape
     (2,)
+
+    Several sensors of one state: ``KalmanASAMI(sensors={"camera": Polynomial(3), "ir":
+    Polynomial(3)}, action=Polynomial(4))`` builds a
+    :class:`~asami_prob.estimators.several.SeveralSensorKalman` (its models at
+    ``sensor_models[name]``).
     """
+
+    def __new__(cls, *args, **kwargs):
+        """``KalmanASAMI(sensors={name: basis, ..}, action=...)``: the filter of several sensors of one state."""
+        if cls is KalmanASAMI and "sensors" in kwargs:
+            from .several import SeveralSensorKalman
+
+            return SeveralSensorKalman(*args, **kwargs)  # not a KalmanASAMI: its own __init__, not this one's
+        return super().__new__(cls)
 
     def __init__(
         self,

@@ -346,8 +346,16 @@ def _observation(st, a, history, hrow, t, obs):
     status = _predict(st, a, t)
     if status != OK:
         return status
+    return measure(st, a, history, hrow, t - st[T0], obs)
+
+
+@step
+def measure(st, a, history, hrow, rel, obs):
+    """A reading ``rel`` s into the run, after the prediction: the measurement update and the noise tuning.
+
+    ``a``: the views; their x and P may be another state's (:mod:`.several`, a filter of several sensors).
+    """
     x, p, s, row, offset, null = a.x, a.p, a.s, a.row, a.offset, a.null
-    rel = t - st[T0]
     w_pred = x[0]
     for j in range(s.size):  # s = s_p + N u
         acc = offset[j]
