@@ -281,3 +281,20 @@ def test_the_filter_of_several_sensors_refuses_what_it_cannot_place():
     kf.on_observation(0.05, 30.0, sensor="camera")
     with pytest.raises(ValueError, match="time goes backwards"):
         kf.on_observation(0.01, 600.0, sensor="ir")
+
+
+def test_the_compiled_and_readable_engines_give_the_same_models_to_the_bit():
+    from asami_prob.estimators import KalmanASAMI
+    from asami_prob.models import Polynomial
+    from asami_prob.sims import TwoSensorAibo
+
+    log = TwoSensorAibo().simulate(30.0, seed=3)
+    fits = [KalmanASAMI(sensors={"camera": Polynomial(3), "ir": Polynomial(2)}, action=Polynomial(4),
+                        engine=engine).fit(log) for engine in ("python", "compiled")]
+    for name in ("camera", "ir"):
+        np.testing.assert_array_equal(fits[0].sensor_models[name].coefficients, fits[1].sensor_models[name].coefficients)
+        np.testing.assert_array_equal(fits[0].sensor_models[name].covariance, fits[1].sensor_models[name].covariance)
+    np.testing.assert_array_equal(fits[0].action_model.coefficients, fits[1].action_model.coefficients)
+    np.testing.assert_array_equal(fits[0].history_.state, fits[1].history_.state)
+    with pytest.raises(ValueError, match="engine must be one of"):
+        KalmanASAMI(sensors={"camera": Polynomial(3)}, action=Polynomial(4), engine="gpu").fit(log)

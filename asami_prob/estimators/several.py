@@ -19,7 +19,7 @@ stops contributing measurements: the state then goes on from the action model an
 
 The steps are :mod:`.kernels.several`, which route each event through the one-sensor filter's own
 steps (:mod:`.kernels.kalman`: the prediction, :func:`~.kernels.kalman.measure`); this module is
-the shell. Only the readable engine is offered for now (``engine="python"``; ``"auto"`` takes it).
+the shell. Both engines run them (``engine="python"`` the readable, ``"auto"`` the compiled).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from ..models.spec import as_basis
 from ..screening import screen_for_fit
 from .base import StreamingEstimator, data_domains, resolve_bases
 from .gauge import default_references, pin_sensor, robust_reading_range, secant_slope
-from .kernels import raise_status, steps_for
+from .kernels import choose_engine, raise_status, steps_for
 from .kernels import kalman as _one
 from .kernels import several as _steps
 from .kernels.jit import plain, view
@@ -83,8 +83,10 @@ class SeveralSensorKalman(StreamingEstimator):
         ``fit``, the 25 % and 75 % points of the robust range of its readings, else of its domain.
     span, prior_std, a0, measurement, switch_ratio, gate, coefficient_noise :
         As :class:`~asami_prob.estimators.KalmanASAMI`'s; the noise levels are self-tuned.
-    engine : {"auto", "python"}
-        The readable steps (the compiled kernel does not cover several sensors yet).
+    engine : {"auto", "compiled", "python"}
+        ``"python"``: the readable steps; ``"auto"`` and ``"compiled"``: the same steps compiled
+        (numba, cached on disk; the first use compiles, about a minute). The same models to the bit
+        (tested).
 
     Attributes
     ----------
@@ -152,8 +154,7 @@ class SeveralSensorKalman(StreamingEstimator):
         from .kalman import action_prior
 
         names = self._names()
-        if self.engine not in ("auto", "python"):
-            raise ValueError(f"engine must be 'auto' or 'python' for several sensors, got {self.engine!r}")
+        engine = choose_engine(self.engine, None)  # "compiled" for "auto": the steps cover every configuration
         if self.measurement not in ("reading", "state"):
             raise ValueError(f"measurement must be 'reading' or 'state', got {self.measurement!r}")
         domains = dict(observation_domains or {})
@@ -206,7 +207,7 @@ class SeveralSensorKalman(StreamingEstimator):
                 ADAPT_RATE=_noise.ADAPT_RATE, NIS_CLIP=_noise.NIS_CLIP, MAX_REJECTIONS=_noise.MAX_REJECTIONS,
             ))
         self._states = tuple(states)
-        self._steps = steps_for(_steps, "python")
+        self._steps = steps_for(_steps, engine)
         self._rows, self._row_sensor = [], []
         self._index = {name: k for k, name in enumerate(names)}
         self._started = True
