@@ -87,6 +87,7 @@ nav:
       - What kind of machine is this? (structure): structure.md
       - Random machines: random_machines.md
       - "Random machines: the defaults' report": random_machines_report.md
+      - "Several sensors, one state": several_sensors.md
   - Design:
       - Architecture: architecture.md
       - Design notes and tests: guide/design.md

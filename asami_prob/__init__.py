@@ -28,6 +28,7 @@ _EXPORTS = {
     # the log
     "Log": ".log",
     "Events": ".log",
+    "SensorEvents": ".log",
     "LogFormatError": ".log",
     "LogFormatWarning": ".log",
     "read_log": ".log",
@@ -117,7 +118,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names come from
     from .evaluation import Evaluation, evaluate
     from .experiments import Sweep
     from .io import LearnedModels, ModelFileError, load_models, save_models
-    from .log import Events, Log, LogFormatError, LogFormatWarning, parse_column_mapping, read_log
+    from .log import Events, Log, LogFormatError, LogFormatWarning, SensorEvents, parse_column_mapping, read_log
     from .models import RBF, AutoPolynomial, Bounds, FixedValue, GaussianLinearModel, LinearModel, Monotone, Polynomial
     from .screening import FitReport, FitWarning, Screening
     from .prediction import predict

@@ -17,7 +17,8 @@ the full log (either sensor) from 75 s on, of the true distance against the best
 the estimated state (mm). Every run is evaluated at those same times: the fitted filter is run
 again, streamed, using the readings its own log has and only predicting
 (``SeveralSensorKalman.predict``) at the others, so a run that lost the camera is judged where
-the robot is out of the IR's range too. The alone runs are the several-sensor path with one
+the robot is out of the IR's range too; the rows ``near`` keep only the times the robot is within
+the IR's range (true distance at most 1500 mm), where the IR can take over. The alone runs are the several-sensor path with one
 sensor, which is the one-sensor ``KalmanASAMI`` to rounding (``tests/test_several_sensors.py``). The seeds reported are 0-4; seed 101 was used to look at the filter while writing it
 (nothing was chosen on any seed).
 """
@@ -36,6 +37,7 @@ from asami_prob.sims import TwoSensorAibo
 from asami_prob.sims.faults import dead_sensor
 
 DEAD_FROM = 0.5  # fraction of the run: 75 s of 150
+NEAR = 1500.0  # mm: the IR's range, where it can take over (the state error there is also reported)
 
 
 def tracked(kf, log: Log, names, alive: Log, start: float):
@@ -84,25 +86,26 @@ def one_seed(seed: int, duration: float) -> dict:
         models, action = kf.sensor_models, kf.action_model
         # the state at every reading of the full log from `start` on, same times for every run (refit, streamed)
         _, states, truth = tracked(kf, of, sensors, log, start)
-        return models, action, state_error(states, truth)
+        near = truth <= NEAR
+        return models, action, (state_error(states, truth), state_error(states[near], truth[near]))
 
     models, action, state = run(log, ("camera", "ir"))
     for name in ("camera", "ir"):
         row[f"{name} joint"] = sensor_error(models[name], truths[name])[0]
     row["action joint"] = action_error(action, truths["camera"])[0]
-    row["state joint"] = state
+    row["state joint"], row["state joint, near"] = state
     for name in ("camera", "ir"):
         alone = Log(log.t, log.command, state=log.state, sensors={name: log.readings[name]})
         # one sensor through the several path is the one-sensor KalmanASAMI (tests/test_several_sensors.py)
         models, action, state = run(alone, (name,))
         row[f"{name} alone"] = sensor_error(models[name], truths[name])[0]
         row[f"action, {name} alone"] = action_error(action, truths["camera"])[0]
-        row[f"state, {name} alone"] = state
+        row[f"state, {name} alone"], row[f"state, {name} alone, near"] = state
     dead = dead_sensor(log, seed, start=(DEAD_FROM, DEAD_FROM), sensor="camera")
     models, action, state = run(dead, ("camera", "ir"))
     row["ir, camera dead"] = sensor_error(models["ir"], truths["ir"])[0]
     row["action, camera dead"] = action_error(action, truths["camera"])[0]
-    row["state, camera dead"] = state
+    row["state, camera dead"], row["state, camera dead, near"] = state
     return row
 
 
@@ -122,17 +125,21 @@ def main(argv=None) -> None:
     print()
     print("targets (means):")
     for name in ("camera", "ir"):
-        print(f"  {name} joint <= alone: {mean[f'{name} joint']:.1f} vs {mean[f'{name} alone']:.1f}"
+        print(f"  {name} joint <= alone: {mean[f'{name} joint']:.2f} vs {mean[f'{name} alone']:.2f}"
               f" ({'met' if mean[f'{name} joint'] <= mean[f'{name} alone'] else 'missed'})")
     best_alone = min(mean["action, camera alone"], mean["action, ir alone"])
-    print(f"  action joint < either alone: {mean['action joint']:.1f} vs {best_alone:.1f}"
+    print(f"  action joint < either alone: {mean['action joint']:.2f} vs {best_alone:.2f}"
           f" ({'met' if mean['action joint'] < best_alone else 'missed'})")
-    for what, dead, alive in (("ir model", "ir, camera dead", "ir joint"), ("state", "state, camera dead", "state joint")):
+    for what, dead, alive in (("ir model", "ir, camera dead", "ir joint"), ("state", "state, camera dead", "state joint"),
+                              (f"state within {NEAR:g} mm", "state, camera dead, near", "state joint, near")):
         ratio = mean[dead] / mean[alive]
         print(f"  camera dead from {DEAD_FROM * args.duration:g} s, {what}: {ratio:.2f} x both alive"
               f" ({'met' if ratio <= 1.2 else 'missed'}, target 1.2)")
     wins = {name: sum(rows[s][f"{name} joint"] <= rows[s][f"{name} alone"] for s in args.seeds) for name in ("camera", "ir")}
-    print(f"  per seed, joint <= alone: camera {wins['camera']}/{len(args.seeds)}, ir {wins['ir']}/{len(args.seeds)}")
+    wins["action"] = sum(rows[s]["action joint"] < min(rows[s]["action, camera alone"], rows[s]["action, ir alone"])
+                         for s in args.seeds)
+    print(f"  per seed: camera joint <= alone {wins['camera']}/{len(args.seeds)}, ir {wins['ir']}/{len(args.seeds)},"
+          f" action joint < both alone {wins['action']}/{len(args.seeds)}")
 
 
 if __name__ == "__main__":
