@@ -298,3 +298,20 @@ def test_the_compiled_and_readable_engines_give_the_same_models_to_the_bit():
     np.testing.assert_array_equal(fits[0].history_.state, fits[1].history_.state)
     with pytest.raises(ValueError, match="engine must be one of"):
         KalmanASAMI(sensors={"camera": Polynomial(3)}, action=Polynomial(4), engine="gpu").fit(log)
+
+
+def test_the_filter_of_several_sensors_pickles_and_clones():
+    from asami_prob.estimators import KalmanASAMI, clone
+    from asami_prob.models import Polynomial
+    from asami_prob.sims import TwoSensorAibo
+
+    log = TwoSensorAibo().simulate(20.0, seed=6)
+    # screening=False: a FitReport does not pickle (its read-only mappings), for KalmanASAMI(sensor, ..) too
+    kf = KalmanASAMI(sensors={"camera": Polynomial(3), "ir": Polynomial(2)}, action=Polynomial(4)).fit(
+        log, screening=False)
+    back = pickle.loads(pickle.dumps(kf))
+    np.testing.assert_array_equal(back.sensor_models["ir"].coefficients, kf.sensor_models["ir"].coefficients)
+    back.on_command(float(log.t[-1]) + 0.1, 100.0)  # goes on streaming
+    back.on_observation(float(log.t[-1]) + 0.2, 40.0, sensor="camera")
+    again = clone(kf).fit(log)
+    np.testing.assert_array_equal(again.action_model.coefficients, kf.action_model.coefficients)
