@@ -192,6 +192,11 @@ class Screening:
         return cls(**values)
 
 
+def _fit_report(n_events, skipped, flagged, t, merged) -> "FitReport":
+    """A :class:`FitReport` from plain dicts (unpickling)."""
+    return FitReport(n_events, MappingProxyType(skipped), MappingProxyType(flagged), t, merged)
+
+
 @dataclass(frozen=True)
 class FitReport:
     """What the screening of a fit's log skipped and flagged.
@@ -229,6 +234,11 @@ class FitReport:
     flagged: Mapping[str, np.ndarray]
     t: np.ndarray = field(repr=False)
     merged: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+
+    def __reduce__(self):
+        # the read-only mappings do not pickle: rebuild them from plain dicts (a fitted
+        # estimator holds its report, so this is what makes it picklable)
+        return (_fit_report, (self.n_events, dict(self.skipped), dict(self.flagged), self.t, self.merged))
 
     @property
     def n_merged(self) -> int:

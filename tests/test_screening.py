@@ -237,3 +237,23 @@ def test_screening_from_text():
     for bad in ("nonsense=1", "gap", "stuck_steps=abc", "repeated_times=maybe"):
         with pytest.raises(ValueError, match="screening"):
             Screening.from_text(bad)
+
+
+def test_fit_report_and_a_fitted_estimator_pickle():
+    """A FitReport's read-only mappings are rebuilt on unpickling, so a fitted estimator pickles."""
+    import pickle
+
+    from asami_prob.estimators import KalmanASAMI
+    from asami_prob.models import Polynomial
+    from asami_prob.sims import Aibo
+
+    events = Events(np.arange(4.0), np.array([1.0, np.nan, np.nan, np.nan]), np.array([3.0, np.inf, 4.0, 5.0]))
+    _, report = screen_events(events)
+    back = pickle.loads(pickle.dumps(report))
+    assert back.summary() == report.summary() and back.counts() == report.counts()
+    with pytest.raises(TypeError):
+        back.skipped["infinite reading"] = np.zeros(0, dtype=int)  # still read-only
+    fitted = KalmanASAMI(Polynomial(3), Polynomial(4)).fit(Aibo().simulate(20.0, seed=3))
+    again = pickle.loads(pickle.dumps(fitted))
+    o = np.array([20.0, 40.0, 60.0])
+    np.testing.assert_array_equal(again.sensor_model(o), fitted.sensor_model(o))
