@@ -46,6 +46,18 @@ from .warnings_rules import (  # noqa: F401 (re-exported: the warnings live ther
     _state_dependent_rate,
     _no_skill,
     _non_finite_prediction,
+    _replay,
+    _clock_drift,
+    _sensor_change,
+    replayed_stretch,
+    timing_fit,
+    reading_step_change,
+    STEP_SIGMA,
+    CLOCK_RATE,
+    CLOCK_GAIN,
+    REPLAY_MIN_READINGS,
+    REPLAY_MIN_DISTINCT,
+    STEP_READINGS,
     _cumulative,
     _drift_of,
     _first_order_lag,
@@ -598,12 +610,17 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
     single_level = levels < 2 or spread <= th.command_spread * scale
     slope = None if single_level else rate_slope_test(estimator, events)
     rate_slope, rate_slope_t = (None, None) if slope is None else slope
+    replay = replayed_stretch(events, th.replay_min_readings, th.replay_min_distinct)
+    timing = None if single_level else timing_fit(estimator, events)
+    step = reading_step_change(estimator, events, th.step_readings, *(
+        (0.0, 0.0) if timing is None else (timing["tau"], timing["rho"])))
     figures = dict(
         unit=unit, levels=levels, reading_phase=reading_phase, distinct=distinct, spread=spread, single_level=single_level,
         command_range=command_range, reading_range=reading_range, nis_mean=nis_mean, nis_band=nis_band,
         reversal=reversal, rate_slope=rate_slope, rate_slope_t=rate_slope_t, drift=_drift_of(estimator),
         skill=skill, prediction_rmse=prediction_rmse, persistence_rmse=persistence_rmse, horizon=horizon,
         filter_skill=filter_skill, n_nonfinite=int(np.count_nonzero(_ran_away(o_pred, w_pred, reading_range))), n_predictions=int(o_pred.size),
+        replay=replay, timing=timing, step=step,
     )
     warnings: list[tuple[str, str]] = []
     warnings += _single_command_level(figures, th)
@@ -613,6 +630,9 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
     warnings += _state_dependent_rate(figures, th)
     warnings += _no_skill(figures, th)
     warnings += _non_finite_prediction(figures, th)
+    warnings += _replay(figures, th)
+    warnings += _clock_drift(figures, th)
+    warnings += _sensor_change(figures, th)
 
     return Diagnosis(
         estimator=type(estimator).__name__,

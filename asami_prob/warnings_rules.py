@@ -138,6 +138,9 @@ WARNING_CODES = (
     "state-dependent-rate",
     "no-skill",
     "non-finite-prediction",
+    "replay",
+    "clock-drift",
+    "sensor-change",
 )
 
 #: Commands whose spread is at most this fraction of the command scale count as one level.
@@ -166,6 +169,21 @@ MIN_READING_UPDATES = 30
 #: no-skill: the fewest predictions the skill ratio is judged on (a sensor that died leaves a handful).
 MIN_SKILL_PREDICTIONS = 30
 
+#: replay: the fewest consecutive readings that, repeated value for value, count as a replayed stretch.
+REPLAY_MIN_READINGS = 25
+#: replay: the fewest distinct values in that stretch (a sensor at rest repeats its reading: no replay).
+REPLAY_MIN_DISTINCT = 4
+#: clock drift: the readings' clock rate searched, +/- this fraction.
+CLOCK_SEARCH = 0.05
+#: sensor-change: the readings on each side of a candidate jump (medians of this many).
+STEP_READINGS = 10
+#: sensor-change: the jump, in robust sigmas, above which the readings' level shifted.
+STEP_SIGMA = 11.0
+#: clock-drift: the least |clock rate| of the readings against the commands that counts.
+CLOCK_RATE = 0.005
+#: clock-drift: the misfit at the best clock rate over that at the commands' clock, at most.
+CLOCK_GAIN = 0.9
+
 
 @dataclass(frozen=True)
 class Thresholds:
@@ -189,6 +207,14 @@ class Thresholds:
         no-skill: the skill ratio at or above which the prediction is no better than persistence.
     min_skill_predictions : int
         no-skill: the fewest predictions the skill ratio is judged on.
+    replay_min_readings, replay_min_distinct : int
+        replay: a stretch this long, with this many distinct values, repeated value for value.
+    step_readings : int
+        sensor-change: the readings whose medians are compared on each side of a jump.
+    step_sigma : float
+        sensor-change: the jump, in robust sigmas, above which the readings' level shifted.
+    clock_rate, clock_gain : float
+        clock-drift: the least |rate| that counts, and the largest misfit ratio (best rate over none).
 
     Examples
     --------
@@ -204,6 +230,12 @@ class Thresholds:
     rate_slope_t: float = RATE_SLOPE_T
     skill_limit: float = SKILL_LIMIT
     min_skill_predictions: int = MIN_SKILL_PREDICTIONS
+    replay_min_readings: int = REPLAY_MIN_READINGS
+    replay_min_distinct: int = REPLAY_MIN_DISTINCT
+    step_readings: int = STEP_READINGS
+    step_sigma: float = STEP_SIGMA
+    clock_rate: float = CLOCK_RATE
+    clock_gain: float = CLOCK_GAIN
 
 
 # ---- figures the rules read -------------------------------------------------------------------
@@ -393,6 +425,206 @@ def _outside(values, low: float, high: float) -> tuple[int, float, float]:
     return int(bad.sum()), float(values.min()), float(values.max())
 
 
+# ---- figures of the faults real logs have (issue 25) ----------------------------------------------
+
+
+def replayed_stretch(events, min_readings: int = REPLAY_MIN_READINGS, min_distinct: int = REPLAY_MIN_DISTINCT):
+    """The longest stretch of readings logged twice: (readings repeated, first start, repeat start) or None.
+
+    A window of ``min_readings`` consecutive readings that occurs again,
+    value for value, later in the log (a logger's buffer flushed twice),
+    taking at least ``min_distinct`` distinct values (a sensor at rest repeats
+    its reading: that is no replay). The match is extended as far as the
+    readings keep agreeing.
+
+    Parameters
+    ----------
+    events : Log or Events
+    min_readings, min_distinct : int
+
+    Returns
+    -------
+    (int, float, float) or None
+        The number of readings repeated, the time the original stretch starts
+        and the time its repeat starts.
+
+    Examples
+    --------
+    >>> from asami_prob import Events
+    >>> o = np.r_[np.arange(100.0), np.arange(40.0, 70.0), np.arange(130.0, 200.0)]
+    >>> t = np.arange(o.size, dtype=float)
+    >>> replayed_stretch(Events(t, np.r_[1.0, np.full(o.size - 1, np.nan)], o))
+    (30, 40.0, 100.0)
+    """
+    events = _events(events)
+    mask = ~np.isnan(np.asarray(events.observation, dtype=float))
+    obs = np.asarray(events.observation, dtype=float)[mask]
+    t_obs = np.asarray(events.t, dtype=float)[mask]
+    n, m = obs.size, int(min_readings)
+    if n < 2 * m:
+        return None
+    first: dict = {}
+    best = None
+    k = 0
+    while k <= n - m:
+        window = obs[k : k + m]
+        if np.unique(window).size < min_distinct:
+            k += 1
+            continue
+        key = window.tobytes()
+        j = first.get(key)
+        if j is None:
+            first[key] = k
+            k += 1
+            continue
+        length = m
+        while k + length < n and obs[j + length] == obs[k + length]:
+            length += 1
+        if best is None or length > best[0]:
+            best = (int(length), float(t_obs[j]), float(t_obs[k]))
+        k += length
+    return best
+
+
+def _timing_residuals(estimator, events, tau: float, rho: float):
+    """S(o_k) - int A(C) ds up to t0 + (t_k - t0) / (1 + rho) - tau at each reading: the commands' effect
+    shifted by ``tau`` and the readings' clock corrected by ``rho``."""
+    t = np.asarray(events.t, dtype=float)
+    held = _held(events.command)
+    known = ~np.isnan(held)
+    rate = np.zeros(t.size)
+    rate[known] = estimator.action_model(held[known])
+    cumulative = _cumulative(t, rate)
+    mask = ~np.isnan(np.asarray(events.observation, dtype=float))
+    t_obs = t[mask]
+    states = np.asarray(estimator.sensor_model(np.asarray(events.observation, dtype=float)[mask]), dtype=float)
+    when = t[0] + (t_obs - t[0]) / (1.0 + rho) - tau
+    return t_obs, states - np.interp(when, t, cumulative)
+
+
+def _timing_misfit(t_obs, r, window: float, gap: float) -> float:
+    """Mean squared residual about a straight line in each window of ``window`` time units (a window
+    never spans an interval longer than ``gap``: a restart or a blackout starts a new one)."""
+    dts = np.diff(t_obs)
+    run = np.concatenate([[0], np.cumsum(dts > gap)])
+    starts = t_obs[np.r_[0, np.flatnonzero(dts > gap) + 1]]
+    bins = run * (2 + int((t_obs[-1] - t_obs[0]) / window)) + np.floor((t_obs - starts[run]) / window).astype(int)
+    total, count = 0.0, 0
+    order = np.argsort(bins, kind="stable")
+    edges = np.flatnonzero(np.diff(bins[order])) + 1
+    for inside in np.split(order, edges):
+        if inside.size < 4:
+            continue
+        x, y = t_obs[inside], r[inside]
+        x = x - x.mean()
+        sxx = float(x @ x)
+        y = y - y.mean()
+        if sxx > 0:
+            y = y - x * (float(x @ y) / sxx)
+        total += float(y @ y)
+        count += y.size
+    return total / count if count else math.nan
+
+
+def timing_fit(estimator, events):
+    """When do the readings respond to the commands? The best delay and clock rate, and their gains.
+
+    The residual S(o_k) - int A(C) ds (what the sensor model says the state
+    did beyond what the action model says the commands did) is smoothest, in
+    windows of two median command holds with a line removed from each (a
+    window never spans a gap of 10 median reading intervals), when the
+    commands' effect is placed in time where it happens. Searched: a shift
+    ``tau`` of the commands' effect (positive: the plant responds after the
+    logged command, as a lagging actuator does; negative: the readings respond
+    *before* the command was logged) over +/- max(10 median reading
+    intervals, a quarter of the median command hold), and a clock rate ``rho``
+    of the readings against the commands (0.02: the readings' clock runs 2 %
+    fast) over +/- :data:`CLOCK_SEARCH` (5 %); first tau at rho = 0, then rho,
+    then tau again.
+
+    Returns
+    -------
+    dict or None
+        ``tau`` (time units), ``rho``, ``tau_gain`` (the misfit at tau over
+        that at 0, both at rho: below 1, the shift explains the readings
+        better), ``rho_gain`` (the misfit at rho over that at 0, both at
+        tau), ``dt`` (the median reading interval) and ``reach`` (the largest
+        |tau| searched); None with fewer than two command levels or fewer
+        than 50 readings.
+    """
+    events = _events(events)
+    t = np.asarray(events.t, dtype=float)
+    held = _held(events.command)
+    if np.unique(held[~np.isnan(held)]).size < 2:
+        return None
+    mask = ~np.isnan(np.asarray(events.observation, dtype=float))
+    t_obs = t[mask]
+    if t_obs.size < 50:
+        return None
+    dt = float(np.median(np.diff(t_obs)))
+    change = t[~np.isnan(np.asarray(events.command, dtype=float))]
+    hold = float(np.median(np.diff(change))) if change.size > 1 else float(t[-1] - t[0])
+    window = max(2.0 * hold, 20.0 * dt)
+    reach = max(10.0 * dt, 0.25 * hold)
+    taus = np.unique(np.r_[np.linspace(-reach, reach, 61), np.arange(-10, 11) * dt])
+    rhos = np.linspace(-CLOCK_SEARCH, CLOCK_SEARCH, 41)
+
+    def misfit(tau, rho):
+        return _timing_misfit(*_timing_residuals(estimator, events, tau, rho), window, 10.0 * dt)
+
+    with np.errstate(all="ignore"):
+        tau = float(taus[np.nanargmin([misfit(x, 0.0) for x in taus])])
+        rho_scores = [misfit(tau, x) for x in rhos]
+        rho = float(rhos[np.nanargmin(rho_scores)])
+        scores = [misfit(x, rho) for x in taus]
+        tau = float(taus[np.nanargmin(scores)])
+        best, at_zero_tau, at_zero_rho = float(np.nanmin(scores)), misfit(0.0, rho), misfit(tau, 0.0)
+    if not (np.isfinite(best) and best >= 0):
+        return None
+    return dict(tau=tau, rho=rho, dt=dt, reach=reach,
+                tau_gain=best / at_zero_tau if at_zero_tau > 0 else math.nan,
+                rho_gain=best / at_zero_rho if at_zero_rho > 0 else math.nan)
+
+
+def reading_step_change(estimator, events, span: int = STEP_READINGS, tau: float = 0.0, rho: float = 0.0):
+    """The largest lasting jump of the readings that the commands do not explain, in robust sigmas.
+
+    y_k = S(o_k) - int A(C) ds (see :func:`timing_fit`; with the commands'
+    effect shifted by ``tau`` and the readings' clock corrected by ``rho``, so
+    that a lagging actuator leaves no step at each command change); at each
+    reading the median of the next ``span`` values of y minus that of the
+    previous ``span``, leaving out spans that hold a gap (an interval of 10
+    median reading intervals: a restart, a blackout). The largest
+    |difference| over 1.4826 times the median absolute deviation of all the
+    differences (a robust sigma) is a level shift of the readings: a sensor
+    knocked, recalibrated or swapped mid-run.
+
+    Returns
+    -------
+    (float, float) or None
+        The jump in robust sigmas and its time; None with too few readings.
+    """
+    events = _events(events)
+    t_obs, y = _timing_residuals(estimator, events, tau, rho)
+    n, m = y.size, int(span)
+    if n < 4 * m:
+        return None
+    dt = float(np.median(np.diff(t_obs)))
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    med = np.median(sliding_window_view(y, m), axis=1)  # med[i]: the median of y[i:i + m]
+    k = np.arange(m, n - m + 1)
+    jump = med[k] - med[k - m]
+    longest = np.max(sliding_window_view(np.diff(t_obs), 2 * m - 1), axis=1)  # over y[k - m : k + m]
+    ok = (longest[k - m] <= 10.0 * dt) & np.isfinite(jump)
+    if np.count_nonzero(ok) < 2 * m:
+        return None
+    jump, k = jump[ok], k[ok]
+    sigma = 1.4826 * float(np.median(np.abs(jump - np.median(jump))))
+    i = int(np.argmax(np.abs(jump)))
+    return (float(abs(jump[i]) / sigma) if sigma > 0 else math.inf), float(t_obs[k[i]])
+
+
 # ---- the warnings: one function each ------------------------------------------------------------
 
 
@@ -560,3 +792,46 @@ def _non_finite_prediction(f, th: Thresholds):
         "action model far outside its data). Next: refit without --drift or with a lower-degree basis "
         "(--action poly:2)",
     )]
+
+
+def _replay(f, th: Thresholds):
+    found = f.get("replay")
+    if found is None:
+        return []
+    n, first, again = found
+    return [(
+        "replay",
+        f"{n} readings from t = {first:.4g} {f['unit']} are logged again, value for value, from t = {again:.4g} "
+        f"{f['unit']} (a logger's buffer written twice): the models were fitted to readings the machine did not "
+        "take then. Next: cut the repeated stretch out of the log (or split the log there) and fit again",
+    )]
+
+
+def _clock_drift(f, th: Thresholds):
+    timing = f.get("timing")
+    if timing is None or f.get("replay") is not None:
+        return []
+    rho, gain = timing["rho"], timing["rho_gain"]
+    if not (abs(rho) >= th.clock_rate and gain <= th.clock_gain and abs(rho) < CLOCK_SEARCH - 1e-12):
+        return []
+    return [(
+        "clock-drift",
+        f"the readings fit the commands best with their clock running {100 * rho:+.2g} % against the commands' "
+        f"(misfit {gain:.2f} times that on one clock): the readings' and the commands' timestamps come from "
+        "clocks that drift apart. Next: stamp both from one clock, or rescale the readings' times by "
+        f"1 / (1 {'+' if rho >= 0 else '-'} {abs(rho):.3g}) about the log's start and fit again",
+    )]
+
+
+def _sensor_change(f, th: Thresholds):
+    step = f.get("step")
+    if step is None or f.get("replay") is not None or not step[0] > th.step_sigma:
+        return []
+    return [(
+        "sensor-change",
+        f"at t = {step[1]:.4g} {f['unit']} the readings jump to a new level ({step[0]:.3g} robust sigmas, "
+        f"threshold {th.step_sigma:g}) that the commands do not explain and that lasts: the sensor was "
+        "knocked, recalibrated or swapped mid-run. Next: fit the parts before and after the jump apart, "
+        "or recalibrate and log again",
+    )]
+

@@ -59,27 +59,48 @@ from asami_prob.evaluation import evaluate
 from asami_prob.log import Log
 from asami_prob.models import Polynomial
 from asami_prob.screening import Screening
-from asami_prob.sims import Aibo, Constant, Temperature, Throttle
+from asami_prob.sims import Aibo, Constant, Tank, Temperature, Throttle
 from asami_prob.sims.faults import FAULTS
 from asami_prob.validation import split_log, validate
 
 STEP_COUNTS = 0.32 * (2426.5 - 1643.9) / 20.0  # 0.32 C in ADC counts (the README's two-point calibration)
 
 
-def heater_shaped(log: Log) -> Log:
-    """1 Hz rows, the setting held repeated in every row, readings quantised to 0.32 C steps."""
-    t = np.arange(0.0, float(log.t[-1]), 1.0)
+def heater_shaped(log: Log, step: float = STEP_COUNTS, interval: float = 1.0) -> Log:
+    """1 Hz rows, the setting held repeated in every row, readings quantised to 0.32 C steps (``step``)."""
+    t = np.arange(float(log.t[0]), float(log.t[-1]), interval)
     held = np.maximum.accumulate(np.where(~np.isnan(log.command), np.arange(len(log.t)), 0))
     at = np.searchsorted(log.t, t, side="right") - 1
     command = log.command[held][at]
     obs_idx = np.flatnonzero(~np.isnan(log.observation))
     nearest = obs_idx[np.clip(np.searchsorted(log.t[obs_idx], t), 0, obs_idx.size - 1)]
-    obs = np.round(log.observation[nearest] / STEP_COUNTS) * STEP_COUNTS
+    obs = np.round(log.observation[nearest] / step) * step
     return Log(t=t, command=command, observation=obs)
+
+
+def several_runs(domain, seed: int, runs: int = 3) -> Log:
+    """``runs`` runs of a domain, each a third of its trial, one after the other with a gap of a tenth of a
+    trial between them (the machine restarted: the state starts afresh from the simulator's start)."""
+    part, gap = domain.trial_duration / runs, 0.1 * domain.trial_duration
+    t, c, o, w, offset = [], [], [], [], 0.0
+    for k in range(runs):
+        log = domain.simulate(part, seed * 10 + k)
+        t.append(log.t - log.t[0] + offset)
+        c.append(log.command), o.append(log.observation), w.append(log.state)
+        offset = float(t[-1][-1]) + gap
+    return Log(np.concatenate(t), np.concatenate(c), np.concatenate(o), np.concatenate(w))
+
+
+def in_minutes(log: Log) -> Log:
+    return Log(t=log.t / 60.0, command=log.command, observation=log.observation, state=log.state)
 
 
 #: Codes whose right answer is the ground truth's verdict on the fit (see the module docstring).
 FIT_FAILURE = ("no-skill", "not-monotone")
+#: The issue-25 faults and the code each must raise.
+FAULT_CODES = {"30 s replayed": "replay", "reading clock 2 % fast": "clock-drift", "10 % bias jump": "sensor-change"}
+#: The fixed split of the corpus's seeds: thresholds are chosen on TUNING only, the table is reported on REPORT.
+TUNING, REPORT = (5000, 5001, 5002), (6000, 6001, 6002)
 
 
 class Case:
@@ -131,22 +152,66 @@ def corpus(seed: int):
     r, q = tuned.noise_.r, tuned.noise_.q
     out.append(Case("noise 20x too wide", base, aibo.ground_truth(), due={"noise-mismatch"},
                     make=lambda: KalmanASAMI(Polynomial(3), Polynomial(4), measurement_noise=20.0 * r, process_noise=q)))
-    out.append(Case("minutes", Log(t=base.t / 60.0, command=base.command, observation=base.observation), unit="min"))
+    out.append(Case("minutes", in_minutes(base), unit="min"))  # the truth is in seconds: not scored
     # faults: the filter's NIS over few readings of a sensor that died is not scored (noise-mismatch)
     for fault_name, fault in FAULTS.items():
-        out.append(Case(f"aibo {fault_name}", fault(base, seed=seed), aibo.ground_truth(), dont_care={"noise-mismatch"}))
+        out.append(Case(f"aibo {fault_name}", fault(base, seed=seed), aibo.ground_truth(),
+                        due=_due(fault_name), dont_care={"noise-mismatch"}))
     cart = Throttle()
     cart_log = cart.simulate(cart.trial_duration, seed)
-    for fault_name in ("frozen sensor", "1 % outliers", "30 % dropouts"):
+    for fault_name in ("frozen sensor", "1 % outliers", "30 % dropouts", *FAULT_CODES):
         out.append(Case(f"throttle {fault_name}", FAULTS[fault_name](cart_log, seed=seed), cart.ground_truth(),
-                        dont_care={"noise-mismatch"}))
+                        due=_due(fault_name), dont_care={"noise-mismatch"}))
+    block_log = Temperature().simulate(1800.0, seed)
+    for fault_name in FAULT_CODES:
+        out.append(Case(f"temperature {fault_name}", FAULTS[fault_name](block_log, seed=seed), block.ground_truth(),
+                        due=_due(fault_name), dont_care={"noise-mismatch"}))
+    # the tank: Torricelli outflow, fitted with the drift option (without it: state-dependent-rate is due)
+    tank = Tank()
+    tank_fit = lambda: KalmanASAMI(Polynomial(3), Polynomial(4), drift=Polynomial(1))  # noqa: E731
+    tank_log = tank.simulate(tank.trial_duration, seed)
+    out.append(Case("tank", tank_log, tank.ground_truth(), make=tank_fit))
+    out.append(Case("tank, no drift option", tank_log, tank.ground_truth(), due={"state-dependent-rate"},
+                    dont_care={"noise-mismatch"}))
+    # a board-shaped tank log: the setting in every row, readings of a slow sensor quantised to 4 counts
+    out.append(Case("tank, setting in every row, 4-count steps", heater_shaped(tank_log, step=4.0), tank.ground_truth(),
+                    make=tank_fit))
+    out.append(Case("tank, minutes", in_minutes(tank_log), make=tank_fit, unit="min"))
+    for fault_name in FAULT_CODES:
+        out.append(Case(f"tank {fault_name}", FAULTS[fault_name](tank_log, seed=seed), tank.ground_truth(),
+                        make=tank_fit, due=_due(fault_name), dont_care={"noise-mismatch"}))
+    # several runs: the machine restarted (the state starts afresh) after a gap in time
+    out.append(Case("aibo, 3 runs", several_runs(Aibo(), seed), aibo.ground_truth()))
+    out.append(Case("temperature, 3 runs", several_runs(Temperature(), seed), block.ground_truth()))
+    out.append(Case("tank, 3 runs", several_runs(tank, seed), tank.ground_truth(), make=tank_fit))
+    out.append(Case("aibo, 3 runs, minutes", in_minutes(several_runs(Aibo(), seed)), unit="min"))
     return out
 
 
-def run(seeds):
+def _due(fault_name):
+    return {FAULT_CODES[fault_name]} if fault_name in FAULT_CODES else set()
+
+
+def run(seeds, jobs: int = 1):
+    """Every seed's cases, fitted, diagnosed and validated (``jobs`` processes over the seeds)."""
+    if jobs > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(jobs) as pool:
+            parts = list(pool.map(_run_seed, seeds))
+    else:
+        parts = [_run_seed(seed) for seed in seeds]
+    rows = [r for part in parts for r in part[0]]
+    crashes = {k: sum(part[1][k] for part in parts) for k in ("fit", "diagnose", "validate")}
+    crashes["refused with a ValueError (not crashes)"] = {
+        k: sum(part[3][k] for part in parts) for k in ("fit", "diagnose", "validate")}
+    return rows, crashes, [h for part in parts for h in part[2]]
+
+
+def _run_seed(seed):
     rows, crashes, heater = [], {"fit": 0, "diagnose": 0, "validate": 0}, []
     refused = {"fit": 0, "diagnose": 0, "validate": 0}  # a clean ValueError naming the problem: not a crash
-    for seed in seeds:
+    for _ in (seed,):
         for case in corpus(seed):
             kind, log, unit = case.kind, case.log, case.unit
             codes = set()
@@ -165,9 +230,12 @@ def run(seeds):
                 success = None
                 if case.truth is not None:
                     success = bool(evaluate(est.sensor_model, est.action_model, case.truth).success)
+                figures = ""
                 try:
                     d = diagnose(est, log, time_unit=unit)
                     codes |= set(d.codes)
+                    figures = (f"skill {d.skill_ratio:.3g}, fresh-filter skill {d.filter_skill_ratio}, reversal "
+                               f"{d.sensor_reversal:.3g}")
                 except ValueError as exc:
                     refused["diagnose"] += 1
                     print(f"refused diagnose {kind} {seed}: {exc}", file=sys.stderr)
@@ -192,11 +260,10 @@ def run(seeds):
                 due.add("no-skill")
                 if "not-monotone" in codes:
                     due.add("not-monotone")  # a true finding on a failed fit (a failed fit need not reverse)
-            rows.append((kind, seed, due, codes, dont_care))
+            rows.append((kind, seed, due, codes, dont_care, success, figures))
             if kind == "heater":
                 heater.append(_heater_measure(log, case.truth, seed))
-    crashes["refused with a ValueError (not crashes)"] = refused
-    return rows, crashes, heater
+    return rows, crashes, heater, refused
 
 
 def _heater_measure(log, truth, seed):
@@ -219,17 +286,27 @@ def report(rows, crashes, heater):
     for code in WARNING_CODES:
         if code == "outside-learned-range":
             continue  # needs commands=/readings= given by the user: not part of this corpus
-        scored = [(due, got) for _, _, due, got, dont in rows if code not in dont]
+        scored = [(row[2], row[3]) for row in rows if code not in row[4]]
         tp = sum(1 for due, got in scored if code in due and code in got)
         fp = sum(1 for due, got in scored if code not in due and code in got)
         fn = sum(1 for due, got in scored if code in due and code not in got)
         prec = tp / (tp + fp) if tp + fp else float("nan")
         rec = tp / (tp + fn) if tp + fn else float("nan")
         print(f"{code:<24}{tp:>4}{fp:>4}{fn:>4}{prec:>11.2f}{rec:>8.2f}")
-    for k, s, due, got, dont in rows:
+    # "the fit failed": evaluate(...).success is False (the SuccessCriteria of asami_prob.evaluation: the learned
+    # models' errors against the truth within the stated bounds); warned: any warning at all
+    failed = [row for row in rows if row[5] is False]
+    warned = [row for row in failed if row[3] - {"outside-learned-range"}]
+    ok = [row for row in rows if row[5] is True]
+    quiet = [row for row in ok if not (row[3] - {"outside-learned-range"})]
+    print(f"failed fits (ground truth): {len(failed)}, of which diagnose or validate warned on {len(warned)}"
+          + (f" ({len(warned) / len(failed):.2f})" if failed else "")
+          + f"; successful fits: {len(ok)}, with no warning: {len(quiet)}")
+    for k, s, due, got, dont, success, figures in rows:
         wrong = (due ^ got) - dont
-        if wrong:
-            print(f"  {k} seed {s}: due {sorted(due)}, fired {sorted(got)} (not scored: {sorted(dont - {'outside-learned-range'})})")
+        if wrong or (success is False and not (got - {"outside-learned-range"})):
+            print(f"  {k} seed {s} ({'no truth' if success is None else 'fit ok' if success else 'FIT FAILED'}; "
+                  f"{figures}): due {sorted(due)}, fired {sorted(got)}")
     if heater:
         print("heater-shaped logs (Kalman): NIS mean (2nd half), sensor error, action error")
         for h in heater:
@@ -240,11 +317,15 @@ def report(rows, crashes, heater):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, nargs="+", default=[6000, 6001, 6002])
+    parser.add_argument("--half", choices=("tuning", "report"), default="report",
+                        help=f"the seeds: tuning {TUNING} (thresholds chosen here) or report {REPORT}")
+    parser.add_argument("--seeds", type=int, nargs="+", help="other seeds (overrides --half)")
+    parser.add_argument("--jobs", type=int, default=1, help="processes, over the seeds")
     args = parser.parse_args(argv)
+    seeds = args.seeds or list(TUNING if args.half == "tuning" else REPORT)
     start = time.time()
-    report(*run(args.seeds))
-    print(f"({time.time() - start:.0f} s; seeds {args.seeds})")
+    report(*run(seeds, args.jobs))
+    print(f"({time.time() - start:.0f} s; seeds {seeds})")
 
 
 if __name__ == "__main__":

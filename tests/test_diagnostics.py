@@ -453,9 +453,11 @@ def test_every_warning_names_a_next_step():
              rate_slope_t=-9.0, drift=None, skill=2.0, prediction_rmse=2.0, persistence_rmse=1.0, horizon=1.0,
              n_nonfinite=3, n_predictions=100)
     th = dg.Thresholds()
+    faults = dict(replay=None, timing=dict(tau=0.0, rho=0.02, rho_gain=0.5, tau_gain=1.0), step=(30.0, 5.0))
     found = (dg._single_command_level(f, th) + dg._noise_mismatch(f, th) + dg._not_monotone(f, th)
              + dg._state_dependent_rate(f, th) + dg._no_skill({**f, "n_nonfinite": 0}, th) + dg._non_finite_prediction(f, th)
-             + dg._noise_mismatch({**f, "nis_mean": 9.0}, th))
+             + dg._noise_mismatch({**f, "nis_mean": 9.0}, th) + dg._clock_drift({**f, **faults}, th)
+             + dg._sensor_change({**f, **faults}, th) + dg._replay({**f, "replay": (40, 1.0, 3.0)}, th))
     assert {code for code, _ in found} == set(dg.WARNING_CODES) - {"outside-learned-range"}
     for code, message in found:
         assert "next:" in message.lower(), code
@@ -481,3 +483,65 @@ def test_no_skill_is_not_judged_on_a_handful_of_predictions():
              n_predictions=dg.MIN_SKILL_PREDICTIONS - 1)
     assert dg._no_skill(f, dg.Thresholds()) == []
     assert dg._no_skill({**f, "n_predictions": dg.MIN_SKILL_PREDICTIONS}, dg.Thresholds())[0][0] == "no-skill"
+
+
+# ---- the faults real logs have (issue 25): replay, clock-drift, sensor-change ---------------------
+# Thresholds chosen on the warning corpus's tuning seeds 5000-5002 (benchmarks/warning_corpus.py); the
+# logs here use seed 2006, not among them. Each margin below is the measured one: a rule that breaks
+# (a threshold moved past the clean logs' figures, or a detector that no longer sees the fault) fails.
+
+
+@pytest.fixture(scope="module")
+def cart_fault_diagnoses():
+    from asami_prob.sims import Throttle
+    from asami_prob.sims.faults import FAULTS
+
+    cart = Throttle()
+    base = cart.simulate(cart.trial_duration, seed=2006)
+    out = {}
+    for name in ("clean", "30 s replayed", "reading clock 2 % fast", "10 % bias jump"):
+        log = base if name == "clean" else FAULTS[name](base, seed=2006)
+        out[name] = diagnose(KalmanASAMI(Polynomial(3), Polynomial(4)).fit(log), without_state(log))
+    return out
+
+
+def test_a_clean_log_raises_no_fault_warning(cart_fault_diagnoses):
+    d = cart_fault_diagnoses["clean"]
+    assert not {"replay", "clock-drift", "sensor-change"} & set(d.codes), d.codes
+
+
+@pytest.mark.parametrize("fault, code", [("30 s replayed", "replay"), ("reading clock 2 % fast", "clock-drift"),
+                                         ("10 % bias jump", "sensor-change")])
+def test_each_fault_raises_its_warning(cart_fault_diagnoses, fault, code):
+    d = cart_fault_diagnoses[fault]
+    assert code in d.codes, (fault, d.codes)
+    assert "next:" in dict(d.warnings)[code].lower()
+    others = {"replay", "clock-drift", "sensor-change"} - {code}
+    assert not others & set(d.codes), (fault, d.codes)  # the replay's two jumps are not a sensor change
+
+
+def test_the_replayed_stretch_is_found_where_it_was_put():
+    from asami_prob.diagnostics import replayed_stretch
+    from asami_prob.sims.faults import replayed_segment
+
+    log = Aibo().simulate(60.0, seed=2006)
+    n, first, again = replayed_stretch(replayed_segment(log, seed=3, duration=5.0))
+    assert again - first == pytest.approx(5.0, abs=0.1) and n >= 90  # 5 s at 20 Hz, less the frames dropped
+    assert replayed_stretch(log) is None
+    # a sensor at rest repeats its reading: a constant stretch is no replay
+    o = np.r_[np.arange(50.0), np.full(100, 50.0), np.arange(50.0, 100.0)]
+    assert replayed_stretch(Events(np.arange(o.size, dtype=float), np.r_[1.0, np.full(o.size - 1, np.nan)], o)) is None
+
+
+def test_the_clock_rate_is_recovered():
+    from asami_prob.diagnostics import timing_fit
+    from asami_prob.sims import Throttle
+    from asami_prob.sims.faults import reading_clock_drift
+
+    cart = Throttle()
+    log = cart.simulate(cart.trial_duration, seed=2006)
+    for rate in (0.0, 0.02):
+        faulty = reading_clock_drift(log, seed=0, rate=rate)
+        timing = timing_fit(KalmanASAMI(Polynomial(3), Polynomial(4)).fit(faulty), faulty.events())
+        # the grid's step is 0.25 %; the learned action model absorbs part of the rate (measured 1.5-2 % for 2 %)
+        assert abs(timing["rho"] - rate) <= 0.0075, (rate, timing)
