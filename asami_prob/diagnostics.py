@@ -178,6 +178,10 @@ class Diagnosis:
         ratio with the models run in a fresh filter (:func:`asami_prob.predict`, k =
         ``horizon``) instead of the estimator's own state estimate. Below 1, the
         models predict and the estimator's state estimate is what fails (no ``no-skill``).
+    median_skill_ratio : float or None
+        The median |prediction error| over the median |persistence error|, on the same
+        predictions: the typical prediction, which a few bad episodes (a restart between
+        runs, a replayed stretch) do not decide. ``no-skill`` needs it at or above the limit too.
 
     Examples
     --------
@@ -215,6 +219,7 @@ class Diagnosis:
     time_unit: str = "s"
     command_levels: int | None = None
     filter_skill_ratio: float | None = None
+    median_skill_ratio: float | None = None
 
     @property
     def codes(self) -> tuple[str, ...]:
@@ -567,6 +572,10 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
         prediction_rmse = float(np.sqrt(np.mean((o_pred - o_true) ** 2)))
     persistence_rmse = float(np.sqrt(np.mean((o_now - o_true) ** 2)))
     skill = prediction_rmse / persistence_rmse if persistence_rmse > 0 else math.inf
+    with np.errstate(all="ignore"):  # the typical prediction: a few episodes (a restart, a replay) do not decide it
+        typical = float(np.median(np.abs(o_pred - o_true)))
+    typical_persistence = float(np.median(np.abs(o_now - o_true)))
+    median_skill = typical / typical_persistence if typical_persistence > 0 else math.inf
     if not math.isfinite(prediction_rmse):
         skill = math.nan
     th = thresholds if thresholds is not None else Thresholds()
@@ -619,7 +628,7 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
         command_range=command_range, reading_range=reading_range, nis_mean=nis_mean, nis_band=nis_band,
         reversal=reversal, rate_slope=rate_slope, rate_slope_t=rate_slope_t, drift=_drift_of(estimator),
         skill=skill, prediction_rmse=prediction_rmse, persistence_rmse=persistence_rmse, horizon=horizon,
-        filter_skill=filter_skill, n_nonfinite=int(np.count_nonzero(_ran_away(o_pred, w_pred, reading_range))), n_predictions=int(o_pred.size),
+        filter_skill=filter_skill, median_skill=median_skill, n_nonfinite=int(np.count_nonzero(_ran_away(o_pred, w_pred, reading_range))), n_predictions=int(o_pred.size),
         replay=replay, timing=timing, step=step,
     )
     warnings: list[tuple[str, str]] = []
@@ -659,6 +668,7 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
         time_unit=unit,
         command_levels=levels,
         filter_skill_ratio=filter_skill,
+        median_skill_ratio=median_skill if math.isfinite(median_skill) else None,
     )
 
 

@@ -55,11 +55,50 @@ each message names the next step to try:
     :data:`MIN_SKILL_PREDICTIONS` (30) predictions, and the models run in a
     fresh frozen-model filter (:func:`asami_prob.predict`) no better either
     (on the tuning seeds, classic ASAMI fits whose models the ground truth
-    accepts predicted worse than persistence from its own state estimate). (:func:`asami_prob.validate`
-    also compares the models with FOPDT and ARX baselines on held-out data.)
+    accepts predicted worse than persistence from its own state estimate), and the typical
+    prediction no better either (the median |error| against persistence's: on the warning corpus's
+    tuning seeds a restart between runs, or a replayed stretch, made the RMSE ratio of fits the truth
+    accepts 1.2-2.5 while their median ratio stayed below 1); not raised beside ``replay``,
+    which names the cause. (:func:`asami_prob.validate` also compares the models with
+    FOPDT and ARX baselines on held-out data.)
 ``non-finite-prediction``
     A predicted state or reading is not a finite number, or lies more than
     :data:`RUNAWAY` (1000) reading ranges away: the learned plant runs away.
+
+``replay``
+    A stretch of at least :data:`REPLAY_MIN_READINGS` (25) consecutive readings,
+    taking at least :data:`REPLAY_MIN_DISTINCT` (4) distinct values, occurs again
+    value for value later in the log (:func:`replayed_stretch`): a logger's
+    buffer written twice. (Times that go back are refused by the reader; this
+    is the fault whose times still increase.)
+``clock-drift``
+    The readings' clock runs at a rate against the commands' (:func:`timing_fit`:
+    the rate, searched over +/- :data:`CLOCK_SEARCH`, that makes S(o) - int A(C)
+    smoothest) of at least :data:`CLOCK_RATE` (0.5 %), with a misfit at most
+    :data:`CLOCK_GAIN` (0.9) times that on one clock, and not at the search's edge.
+``sensor-change``
+    The largest lasting jump of S(o) - int A(C) (:func:`reading_step_change`,
+    trimmed means of :data:`STEP_READINGS` (10) readings on each side, with the delay
+    and clock :func:`timing_fit` found) exceeds :data:`STEP_SIGMA` (11) robust
+    sigmas: the readings moved to a new level the commands do not explain (a
+    sensor knocked, recalibrated or swapped). Not raised with a replay, whose
+    two ends are such jumps.
+
+No ``command-delay`` warning: a command logged k frames late moves the delay
+:func:`timing_fit` finds by k frames (on tuning seed 5000: the Aibo from 2.0 to
+1.0 reading intervals, the heater from 5.7 to 4.7, the cart from 4.7 to 4.3), but
+the plant's own lag (an actuator's, a heater's) is unknown, so a late log and a
+quicker plant give the same readings. Only a delay below zero (the readings
+answer before the command) is impossible for a plant, and failed tank fits
+reach that too (-45 intervals): no rule separates them on the tuning seeds.
+
+The thresholds of the three (issue 25) were chosen on the warning corpus's
+tuning seeds 5000-5002 (``benchmarks/warning_corpus.py --half tuning`` and a
+prototype over the Aibo, heater, cart and tank, clean and with eleven faults):
+the largest step of a clean log 8.7 robust sigmas (5 % outliers: 10.1), the
+cart's and heater's 10 % bias jumps 16-26 (the Aibo's and the tank's 4-10: not
+seen); the 2 % fast clock found at 1.5-4.3 % with a misfit ratio of 0.38-0.86,
+clean logs at 0-0.25 % and 0.96-1.0.
 
 Messages give times and rates in the log's unit of time (``time_unit``,
 "s" by default as the log format defines it; "time units" for None).
@@ -486,44 +525,49 @@ def replayed_stretch(events, min_readings: int = REPLAY_MIN_READINGS, min_distin
     return best
 
 
-def _timing_residuals(estimator, events, tau: float, rho: float):
-    """S(o_k) - int A(C) ds up to t0 + (t_k - t0) / (1 + rho) - tau at each reading: the commands' effect
-    shifted by ``tau`` and the readings' clock corrected by ``rho``."""
+def _timing_parts(estimator, events):
+    """What every timing's residual needs: event times, int A(C) ds at them, reading times, S(readings)."""
     t = np.asarray(events.t, dtype=float)
     held = _held(events.command)
     known = ~np.isnan(held)
     rate = np.zeros(t.size)
     rate[known] = estimator.action_model(held[known])
-    cumulative = _cumulative(t, rate)
     mask = ~np.isnan(np.asarray(events.observation, dtype=float))
-    t_obs = t[mask]
     states = np.asarray(estimator.sensor_model(np.asarray(events.observation, dtype=float)[mask]), dtype=float)
+    return t, _cumulative(t, rate), t[mask], states
+
+
+def _timing_residuals(parts, tau: float, rho: float):
+    """S(o_k) - int A(C) ds up to t0 + (t_k - t0) / (1 + rho) - tau at each reading: the commands' effect
+    shifted by ``tau`` and the readings' clock corrected by ``rho``."""
+    t, cumulative, t_obs, states = parts
     when = t[0] + (t_obs - t[0]) / (1.0 + rho) - tau
     return t_obs, states - np.interp(when, t, cumulative)
 
 
-def _timing_misfit(t_obs, r, window: float, gap: float) -> float:
-    """Mean squared residual about a straight line in each window of ``window`` time units (a window
-    never spans an interval longer than ``gap``: a restart or a blackout starts a new one)."""
+def _timing_bins(t_obs, window: float, gap: float) -> np.ndarray:
+    """Window numbers of the readings: ``window`` time units each, a new one after every gap."""
     dts = np.diff(t_obs)
     run = np.concatenate([[0], np.cumsum(dts > gap)])
     starts = t_obs[np.r_[0, np.flatnonzero(dts > gap) + 1]]
     bins = run * (2 + int((t_obs[-1] - t_obs[0]) / window)) + np.floor((t_obs - starts[run]) / window).astype(int)
-    total, count = 0.0, 0
-    order = np.argsort(bins, kind="stable")
-    edges = np.flatnonzero(np.diff(bins[order])) + 1
-    for inside in np.split(order, edges):
-        if inside.size < 4:
-            continue
-        x, y = t_obs[inside], r[inside]
-        x = x - x.mean()
-        sxx = float(x @ x)
-        y = y - y.mean()
-        if sxx > 0:
-            y = y - x * (float(x @ y) / sxx)
-        total += float(y @ y)
-        count += y.size
-    return total / count if count else math.nan
+    return np.unique(bins, return_inverse=True)[1]
+
+
+def _timing_misfit(t_obs, r, bins) -> float:
+    """Mean squared residual about a straight line in each window (windows of fewer than 4 readings left out)."""
+    count = np.bincount(bins).astype(float)
+    use = count[bins] >= 4
+    def sums(v):
+        return np.bincount(bins, weights=v, minlength=count.size)
+    x = t_obs - (sums(t_obs) / np.maximum(count, 1))[bins]
+    y = r - (sums(r) / np.maximum(count, 1))[bins]
+    sxx, sxy, syy = sums(x * x), sums(x * y), sums(y * y)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rss = syy - np.where(sxx > 0, sxy * sxy / sxx, 0.0)
+    keep = count >= 4
+    n = float(np.count_nonzero(use))
+    return float(np.sum(rss[keep]) / n) if n else math.nan
 
 
 def timing_fit(estimator, events):
@@ -569,15 +613,25 @@ def timing_fit(estimator, events):
     taus = np.unique(np.r_[np.linspace(-reach, reach, 61), np.arange(-10, 11) * dt])
     rhos = np.linspace(-CLOCK_SEARCH, CLOCK_SEARCH, 41)
 
-    def misfit(tau, rho):
-        return _timing_misfit(*_timing_residuals(estimator, events, tau, rho), window, 10.0 * dt)
+    parts = _timing_parts(estimator, events)
+    bins = _timing_bins(t_obs, window, 10.0 * dt)
 
-    with np.errstate(all="ignore"):
-        tau = float(taus[np.nanargmin([misfit(x, 0.0) for x in taus])])
-        rho_scores = [misfit(tau, x) for x in rhos]
-        rho = float(rhos[np.nanargmin(rho_scores)])
+    def misfit(tau, rho):
+        return _timing_misfit(*_timing_residuals(parts, tau, rho), bins)
+
+    def argmin(grid, scores):
+        scores = np.asarray(scores, dtype=float)
+        return None if not np.isfinite(scores).any() else float(grid[np.nanargmin(scores)])
+
+    with np.errstate(all="ignore"):  # models whose residuals overflow leave no finite misfit: no timing
+        tau = argmin(taus, [misfit(x, 0.0) for x in taus])
+        rho = None if tau is None else argmin(rhos, [misfit(tau, x) for x in rhos])
+        if rho is None:
+            return None
         scores = [misfit(x, rho) for x in taus]
-        tau = float(taus[np.nanargmin(scores)])
+        tau = argmin(taus, scores)
+        if tau is None:
+            return None
         best, at_zero_tau, at_zero_rho = float(np.nanmin(scores)), misfit(0.0, rho), misfit(tau, 0.0)
     if not (np.isfinite(best) and best >= 0):
         return None
@@ -592,8 +646,8 @@ def reading_step_change(estimator, events, span: int = STEP_READINGS, tau: float
     y_k = S(o_k) - int A(C) ds (see :func:`timing_fit`; with the commands'
     effect shifted by ``tau`` and the readings' clock corrected by ``rho``, so
     that a lagging actuator leaves no step at each command change); at each
-    reading the median of the next ``span`` values of y minus that of the
-    previous ``span``, leaving out spans that hold a gap (an interval of 10
+    reading the mean of the next ``span`` values of y minus that of the
+    previous ``span`` (each trimmed of its ``span // 5`` largest and smallest), leaving out spans that hold a gap (an interval of 10
     median reading intervals: a restart, a blackout). The largest
     |difference| over 1.4826 times the median absolute deviation of all the
     differences (a robust sigma) is a level shift of the readings: a sensor
@@ -605,16 +659,17 @@ def reading_step_change(estimator, events, span: int = STEP_READINGS, tau: float
         The jump in robust sigmas and its time; None with too few readings.
     """
     events = _events(events)
-    t_obs, y = _timing_residuals(estimator, events, tau, rho)
+    t_obs, y = _timing_residuals(_timing_parts(estimator, events), tau, rho)
     n, m = y.size, int(span)
     if n < 4 * m:
         return None
     dt = float(np.median(np.diff(t_obs)))
     from numpy.lib.stride_tricks import sliding_window_view
 
-    med = np.median(sliding_window_view(y, m), axis=1)  # med[i]: the median of y[i:i + m]
+    trim = max(1, m // 5)  # a trimmed mean: robust to a few outliers, and not quantised as a median of quantised readings
+    level = np.sort(sliding_window_view(y, m), axis=1)[:, trim : m - trim].mean(axis=1)  # level[i]: of y[i:i + m]
     k = np.arange(m, n - m + 1)
-    jump = med[k] - med[k - m]
+    jump = level[k] - level[k - m]
     longest = np.max(sliding_window_view(np.diff(t_obs), 2 * m - 1), axis=1)  # over y[k - m : k + m]
     ok = (longest[k - m] <= 10.0 * dt) & np.isfinite(jump)
     if np.count_nonzero(ok) < 2 * m:
@@ -772,6 +827,11 @@ def _no_skill(f, th: Thresholds):
         return []  # too few to judge (the report's skill line says so)
     if f.get("filter_skill") is not None and f["filter_skill"] < th.skill_limit:
         return []  # the models predict in a fresh filter: the estimator's state estimate is what fails
+    if f.get("median_skill") is not None and f["median_skill"] < th.skill_limit:
+        return []  # the typical prediction beats persistence: a few episodes (a restart, a replay) make the RMSE
+    if f.get("replay") is not None:
+        return []  # the replay's warning names the cause and the next step (a clock-drift does not
+        # silence it: broken models make timing_fit find a rate too, e.g. a backwards action model)
     return [(
         "no-skill",
         f"{f['horizon']:.3g} {f['unit']} ahead the models predict the readings no better than repeating the "
@@ -825,8 +885,8 @@ def _clock_drift(f, th: Thresholds):
 
 def _sensor_change(f, th: Thresholds):
     step = f.get("step")
-    if step is None or f.get("replay") is not None or not step[0] > th.step_sigma:
-        return []
+    if step is None or f.get("replay") is not None or not step[0] > th.step_sigma or _clock_drift(f, th):
+        return []  # a replay's two ends are jumps; a drifting clock leaves steps at command changes
     return [(
         "sensor-change",
         f"at t = {step[1]:.4g} {f['unit']} the readings jump to a new level ({step[0]:.3g} robust sigmas, "

@@ -18,7 +18,20 @@ fire. Log kinds (each for every seed):
   (``state-dependent-rate`` due);
 * ``minutes``: an Aibo log with its times in minutes (as ``aibo``);
 * ``aibo <fault>``: the Aibo with each fault of :data:`asami_prob.sims.faults.FAULTS`,
-  ``throttle <fault>`` with three of them.
+  ``throttle <fault>`` with six of them, ``temperature <fault>`` and ``tank <fault>`` with the
+  three that have a warning (:data:`FAULT_CODES`: ``30 s replayed`` -> ``replay``, ``reading clock
+  2 % fast`` -> ``clock-drift``, ``10 % bias jump`` -> ``sensor-change``);
+* ``tank``: :class:`asami_prob.sims.Tank` (Torricelli outflow) fitted with ``drift=Polynomial(1)``;
+  ``tank, no drift option`` (``state-dependent-rate`` due); ``tank, setting in every row, 4-count
+  steps`` (board-shaped: 1 Hz rows, the pump setting repeated, a slow sensor quantised to 4 ADC
+  counts); ``tank, minutes``;
+* ``<domain>, 3 runs``: three runs of a third of a trial each, the state starting afresh, with a gap
+  of a tenth of a trial between them (a machine restarted); also in minutes.
+
+Seeds are split once: thresholds are chosen on :data:`TUNING` (5000-5002, ``--half tuning``), the
+table is reported on :data:`REPORT` (6000-6002, ``--half report``, the default).
+A failed fit is defined once (:func:`fit_succeeded`): ``evaluate(...).success`` is False.
+"The fit failed" recall: the failed fits on which any warning fired.
 
 Also ``heater, repeats kept`` (the heater log fitted with
 ``merge_repeated_commands=False``: ``noise-mismatch`` due, the issue's
@@ -29,7 +42,8 @@ Each log is fitted (Kalman, defaults unless said), diagnosed and validated
 (70 / 30 % split, ``non-finite-prediction`` from validate); a crash of any is
 counted (a ValueError naming the problem is counted apart, as refused).
 Right answers of the fit-failure codes: ``no-skill`` is due where the ground
-truth says the fit failed (``evaluate(...).success`` is False);
+truth says the fit failed (``evaluate(...).success`` is False) and no other warning fired (with
+one, it is not scored there: the fit is already flagged);
 ``not-monotone`` is right on a failed fit and a false alarm on a successful
 one; neither is scored on logs without ground truth (one-step, single-level,
 minutes). ``noise-mismatch`` is not scored on the fault logs (a sensor that
@@ -39,8 +53,8 @@ filter's switch to the reading measurement) and on ``cooling`` (models that
 miss the cooling make the innovations larger than the filter expects: true too). ``non-finite-prediction`` has no log kind here that
 needs it (no simulated plant overflows): only false alarms are measured.
 
-Run: ``python benchmarks/warning_corpus.py --seeds 5000 5001`` (tuning) or
-``--seeds 6000 6001 6002`` (report).
+Run: ``python benchmarks/warning_corpus.py --half tuning --jobs 3 --no-validate`` (tuning) or
+``python benchmarks/warning_corpus.py --half report --jobs 3`` (report).
 """
 
 from __future__ import annotations
@@ -55,7 +69,7 @@ import numpy as np
 
 from asami_prob.diagnostics import WARNING_CODES, diagnose
 from asami_prob.estimators import ClassicASAMI, KalmanASAMI
-from asami_prob.evaluation import evaluate
+from asami_prob.evaluation import SuccessCriteria, evaluate
 from asami_prob.log import Log
 from asami_prob.models import Polynomial
 from asami_prob.screening import Screening
@@ -181,26 +195,41 @@ def corpus(seed: int):
         out.append(Case(f"tank {fault_name}", FAULTS[fault_name](tank_log, seed=seed), tank.ground_truth(),
                         make=tank_fit, due=_due(fault_name), dont_care={"noise-mismatch"}))
     # several runs: the machine restarted (the state starts afresh) after a gap in time
-    out.append(Case("aibo, 3 runs", several_runs(Aibo(), seed), aibo.ground_truth()))
-    out.append(Case("temperature, 3 runs", several_runs(Temperature(), seed), block.ground_truth()))
-    out.append(Case("tank, 3 runs", several_runs(tank, seed), tank.ground_truth(), make=tank_fit))
-    out.append(Case("aibo, 3 runs, minutes", in_minutes(several_runs(Aibo(), seed)), unit="min"))
+    # (noise-mismatch not scored: the estimators do not restart the state, so a restart is an innovation far
+    # larger than the filter expects, which is true)
+    runs = {"noise-mismatch"}
+    out.append(Case("aibo, 3 runs", several_runs(Aibo(), seed), aibo.ground_truth(), dont_care=runs))
+    out.append(Case("temperature, 3 runs", several_runs(Temperature(), seed), block.ground_truth(), dont_care=runs))
+    out.append(Case("tank, 3 runs", several_runs(tank, seed), tank.ground_truth(), make=tank_fit, dont_care=runs))
+    out.append(Case("aibo, 3 runs, minutes", in_minutes(several_runs(Aibo(), seed)), unit="min", dont_care=runs))
     return out
+
+
+def fit_succeeded(estimator, truth) -> bool:
+    """The one definition of a failed fit here: ``evaluate(...).success`` is False, i.e. the sensor error above
+    10 % of the true state range, the action error above 10 % of the true velocity range (where the truth has a
+    drift, after the best level m in k A + m: A's level is shared with D), or the scale inconsistency above 0.5
+    (:class:`asami_prob.evaluation.SuccessCriteria`, the defaults)."""
+    return bool(evaluate(estimator.sensor_model, estimator.action_model, truth, SuccessCriteria()).success)
+
+
+class _Skipped(Exception):
+    """validate not run (--no-validate)."""
 
 
 def _due(fault_name):
     return {FAULT_CODES[fault_name]} if fault_name in FAULT_CODES else set()
 
 
-def run(seeds, jobs: int = 1):
+def run(seeds, jobs: int = 1, validating: bool = True):
     """Every seed's cases, fitted, diagnosed and validated (``jobs`` processes over the seeds)."""
     if jobs > 1:
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(jobs) as pool:
-            parts = list(pool.map(_run_seed, seeds))
+            parts = list(pool.map(_run_seed, seeds, [validating] * len(seeds)))
     else:
-        parts = [_run_seed(seed) for seed in seeds]
+        parts = [_run_seed(seed, validating) for seed in seeds]
     rows = [r for part in parts for r in part[0]]
     crashes = {k: sum(part[1][k] for part in parts) for k in ("fit", "diagnose", "validate")}
     crashes["refused with a ValueError (not crashes)"] = {
@@ -208,7 +237,7 @@ def run(seeds, jobs: int = 1):
     return rows, crashes, [h for part in parts for h in part[2]]
 
 
-def _run_seed(seed):
+def _run_seed(seed, validating=True):
     rows, crashes, heater = [], {"fit": 0, "diagnose": 0, "validate": 0}, []
     refused = {"fit": 0, "diagnose": 0, "validate": 0}  # a clean ValueError naming the problem: not a crash
     for _ in (seed,):
@@ -229,13 +258,13 @@ def _run_seed(seed):
                     continue
                 success = None
                 if case.truth is not None:
-                    success = bool(evaluate(est.sensor_model, est.action_model, case.truth).success)
+                    success = fit_succeeded(est, case.truth)
                 figures = ""
                 try:
                     d = diagnose(est, log, time_unit=unit)
                     codes |= set(d.codes)
-                    figures = (f"skill {d.skill_ratio:.3g}, fresh-filter skill {d.filter_skill_ratio}, reversal "
-                               f"{d.sensor_reversal:.3g}")
+                    figures = (f"skill {d.skill_ratio:.3g}, median {d.median_skill_ratio}, fresh-filter "
+                               f"{d.filter_skill_ratio}, reversal {d.sensor_reversal:.3g}")
                 except ValueError as exc:
                     refused["diagnose"] += 1
                     print(f"refused diagnose {kind} {seed}: {exc}", file=sys.stderr)
@@ -243,10 +272,14 @@ def _run_seed(seed):
                     crashes["diagnose"] += 1
                     print(f"CRASH diagnose {kind} {seed}: {traceback.format_exc(limit=2)}", file=sys.stderr)
                 try:
+                    if not validating:
+                        raise _Skipped
                     train, test = split_log(log, 0.3)
                     held = case.make().fit(train, screening=case.screening)
                     v = validate(held, test, train=train, time_unit=unit)
                     codes |= {c for c in v.codes if c == "non-finite-prediction"}
+                except _Skipped:
+                    pass
                 except ValueError as exc:
                     refused["validate"] += 1
                     print(f"refused validate {kind} {seed}: {exc}", file=sys.stderr)
@@ -257,7 +290,10 @@ def _run_seed(seed):
             if success is None:
                 dont_care |= set(FIT_FAILURE)
             elif not success:
-                due.add("no-skill")
+                if codes - {"no-skill", "outside-learned-range"}:
+                    dont_care.add("no-skill")  # another warning already says the fit is not to be trusted
+                else:
+                    due.add("no-skill")
                 if "not-monotone" in codes:
                     due.add("not-monotone")  # a true finding on a failed fit (a failed fit need not reverse)
             rows.append((kind, seed, due, codes, dont_care, success, figures))
@@ -321,10 +357,12 @@ def main(argv=None):
                         help=f"the seeds: tuning {TUNING} (thresholds chosen here) or report {REPORT}")
     parser.add_argument("--seeds", type=int, nargs="+", help="other seeds (overrides --half)")
     parser.add_argument("--jobs", type=int, default=1, help="processes, over the seeds")
+    parser.add_argument("--no-validate", action="store_true",
+                        help="skip validate (its only code here, non-finite-prediction, never fires): faster tuning")
     args = parser.parse_args(argv)
     seeds = args.seeds or list(TUNING if args.half == "tuning" else REPORT)
     start = time.time()
-    report(*run(seeds, args.jobs))
+    report(*run(seeds, args.jobs, not args.no_validate))
     print(f"({time.time() - start:.0f} s; seeds {seeds})")
 
 

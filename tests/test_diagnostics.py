@@ -457,8 +457,9 @@ def test_every_warning_names_a_next_step():
     found = (dg._single_command_level(f, th) + dg._noise_mismatch(f, th) + dg._not_monotone(f, th)
              + dg._state_dependent_rate(f, th) + dg._no_skill({**f, "n_nonfinite": 0}, th) + dg._non_finite_prediction(f, th)
              + dg._noise_mismatch({**f, "nis_mean": 9.0}, th) + dg._clock_drift({**f, **faults}, th)
-             + dg._sensor_change({**f, **faults}, th) + dg._replay({**f, "replay": (40, 1.0, 3.0)}, th))
+             + dg._sensor_change({**f, **faults, "timing": dict(tau=0.0, rho=0.0, rho_gain=1.0, tau_gain=1.0)}, th) + dg._replay({**f, "replay": (40, 1.0, 3.0)}, th))
     assert {code for code, _ in found} == set(dg.WARNING_CODES) - {"outside-learned-range"}
+    assert dg._sensor_change({**f, **faults}, th) == []  # a drifting clock leaves steps at command changes
     for code, message in found:
         assert "next:" in message.lower(), code
     with pytest.raises(Exception):
