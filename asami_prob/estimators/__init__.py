@@ -4,6 +4,7 @@ Public names: :class:`Estimator` (the protocol), :class:`ClassicASAMI`,
 :class:`KalmanASAMI` (joint state and model estimation),
 :class:`ScalarFusedASAMI` (an ablation: the literal fused estimate),
 :class:`BatchASAMI` (the offline optimum: one convex problem over a whole log),
+:class:`ParticleASAMI` (a Rao-Blackwellised particle filter),
 :class:`History`, :class:`Snapshot`, and the one-model-from-the-other
 functions of Section 5.2.
 """
@@ -15,6 +16,7 @@ from .classic import ClassicASAMI, starting_action_model
 from .fused import ScalarFusedASAMI
 from .gauge import default_references, pin_sensor
 from .kalman import KalmanASAMI
+from .particle import GrossOutliers, ParticleASAMI, Quantisation, Resampling, StudentT
 from .measurements import Measurement, PseudoMeasurement, ReadingMeasurement
 from .one_model import (
     action_from_sensor,
@@ -37,6 +39,11 @@ __all__ = [
     "KalmanASAMI",
     "BatchASAMI",
     "ScalarFusedASAMI",
+    "ParticleASAMI",
+    "Resampling",
+    "StudentT",
+    "GrossOutliers",
+    "Quantisation",
     "GaussianLinearModel",
     "pin_sensor",
     "default_references",
