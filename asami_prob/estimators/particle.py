@@ -369,8 +369,14 @@ class ParticleASAMI(StreamingEstimator):
         low, high = layout.sensor.domain
         quantised = self.quantisation is not None
         outliers = isinstance(self.likelihood, GrossOutliers)
+        dim = layout.dim
+        mean = np.zeros(dim)
+        mean[layout.ia] = a_mean
+        variances = np.full(dim, self.prior_std**2)  # W_0 and u: prior_std; a: as the Kalman estimator's prior
+        variances[layout.ia] = a_std**2
+        shared = self.likelihood is None and self.quantisation is None
         return _steps.new_state(
-            n, plain(a_mean), np.eye(layout.n_a) * a_std**2, self.prior_std**2, np.eye(layout.n_u) * self.prior_std**2,
+            n, mean, np.diag(variances), shared,
             pack_basis(layout.sensor), pack_basis(layout.action), plain(layout.offset), plain(layout.null),
             noise.measurement if fixed_r else FALLBACK_R, noise.process if fixed_q else FALLBACK_Q,
             fixed_r and fixed_q, self.history_.keep,
@@ -515,5 +521,5 @@ class ParticleASAMI(StreamingEstimator):
         """The particles now: ``state`` (N,), ``weight`` (N,), ``action_mean`` (N, n_a), ``sensor_free_mean`` (N, n_u) (copies)."""
         self._require_started()
         st = self._st
-        return {"state": view(st, _steps.W).copy(), "weight": view(st, _steps.WT).copy(),
-                "action_mean": view(st, _steps.MA).copy(), "sensor_free_mean": view(st, _steps.MU).copy()}
+        return {"noise_path": view(st, _steps.OMEGA).copy(), "weight": view(st, _steps.WT).copy(),
+                "theta_mean": view(st, _steps.M).copy()}

@@ -32,13 +32,13 @@ from .linear import CLOCK_T, CLOCK_T0, DUE, ERR_ARITHMETIC, ERR_VALUE, OK, clock
 
 # ---- this filter's scalar slots (after the Kalman layout's 44) --------------------------------
 T0, T = CLOCK_T0, CLOCK_T
-DT, W0VAR, N_PARTICLES, THRESHOLD, RESAMPLES, ESS = 44, 45, 46, 47, 48, 49
+DT, SHARED, N_PARTICLES, THRESHOLD, RESAMPLES, ESS = 44, 45, 46, 47, 48, 49
 OUTLIER_FRACTION, OUTLIER_DENSITY, DOF, QUANTUM, N_UNIFORMS = 50, 51, 52, 53, 54
 INNOVATION, INNOVATION_VARIANCE = 55, 56
 # ---- the arrays (ARRAY_SLOTS header slots each) ----------------------------------------------
-(W, WT, MA, MU, PU, PA, G, INTEGRAND, OFFSET, NULL, S_BASIS, A_BASIS, ROW, H, PG, KA, PH, WPRED, SHAT, DIFF, VAR,
- IDX, W2, MA2, MU2, PU2, RN, RU, RG) = (57 + ARRAY_SLOTS * k for k in range(29))
-HEADER = 57 + ARRAY_SLOTS * 29
+(OMEGA, WT, M, PP, GAMMA, INTEGRAND, OFFSET, NULL, S_BASIS, A_BASIS, ROW, PHI, PPHI, NU, CV, LL, IDX, OMEGA2, M2,
+ PP2, RN, RU, RG, XS, WP, PPHIN) = (57 + ARRAY_SLOTS * k for k in range(26))
+HEADER = 57 + ARRAY_SLOTS * 26
 #: The columns a step writes into a history row: t, state_from_action, state_from_sensor, state, state_std,
 #: innovation, innovation_variance, ess, resampled.
 HISTORY_WIDTH = 9
@@ -54,21 +54,19 @@ def uniforms_per_observation(n: int, quantised: bool, outliers: bool) -> int:
     return 1 + n * (int(quantised) + int(outliers))
 
 
-def new_state(n, a_mean, a_cov, w0_var, u_cov, s_basis, a_basis, offset, null, r, q, tuned, keep,
-              **settings) -> np.ndarray:
-    """The state of a new run: N identical particles at the prior, the packed bases, the pinned sensor.
+def new_state(n, mean, cov, shared, s_basis, a_basis, offset, null, r, q, tuned, keep, **settings) -> np.ndarray:
+    """The state of a new run: N identical particles at the prior (omega = 0, theta ~ N(mean, cov)).
 
     Parameters
     ----------
     n : int
         Particles.
-    a_mean : ndarray, shape (n_a,)
-    a_cov : ndarray, shape (n_a, n_a)
-        Prior of the action coefficients (shared covariance).
-    w0_var : float
-        Prior variance of W at the first event (its mean is 0).
-    u_cov : ndarray, shape (n_u, n_u)
-        Prior covariance of u (mean 0: the pinned minimum-norm sensor model).
+    mean : ndarray, shape (dim,)
+    cov : ndarray, shape (dim, dim)
+        Prior of theta = [W_0, u, a].
+    shared : bool
+        True when every particle's covariance stays the same (a Gaussian likelihood at the reading itself):
+        one covariance is kept for all.
     s_basis, a_basis : ndarray
         Packed bases (:func:`.linear.pack_basis`).
     offset : ndarray, shape (n_s,)
@@ -79,34 +77,33 @@ def new_state(n, a_mean, a_cov, w0_var, u_cov, s_basis, a_basis, offset, null, r
     keep : bool
         False: no snapshots.
     settings
-        One value (None: not given) per name of :data:`SETTINGS`.
+        One value (None: not given) per name of :data:`SETTINGS`, and ``N_UNIFORMS``.
     """
-    n_a, n_s, n_u = a_mean.size, offset.size, null.shape[1]
+    dim, n_s, n_a = mean.size, offset.size, int(a_basis[1]) + 1
+    n_p = 1 if shared else n
     n_rand_u = int(settings.pop("N_UNIFORMS"))
-    shapes = ((n,), (n,), (n, n_a), (n, n_u), (n, n_u * n_u), (n_a, n_a), (n_a,), (n_a,), (n_s,), null.shape,
-              (s_basis.size,), (a_basis.size,), (n_s,), (n_u,), (n_a,), (n_a,), (n_u,), (n,), (n,), (n,), (n,),
-              (n,), (n,), (n, n_a), (n, n_u), (n, n_u * n_u), (n,), (n_rand_u,), (n,))
-    slots = (W, WT, MA, MU, PU, PA, G, INTEGRAND, OFFSET, NULL, S_BASIS, A_BASIS, ROW, H, PG, KA, PH, WPRED, SHAT,
-             DIFF, VAR, IDX, W2, MA2, MU2, PU2, RN, RU, RG)
+    shapes = ((n,), (n,), (n, dim), (n_p, dim * dim), (n_a,), (n_a,), (n_s,), null.shape, (s_basis.size,),
+              (a_basis.size,), (n_s,), (dim,), (dim,), (n,), (n,), (n,), (n,), (n,), (n, dim), (n_p, dim * dim),
+              (n,), (n_rand_u,), (n,), (dim * (dim + 2),), (n,), (1 if shared else n, dim))
+    slots = (OMEGA, WT, M, PP, GAMMA, INTEGRAND, OFFSET, NULL, S_BASIS, A_BASIS, ROW, PHI, PPHI, NU, CV, LL, IDX,
+             OMEGA2, M2, PP2, RN, RU, RG, XS, WP, PPHIN)
     st = allocate(HEADER, slots, shapes)
     st[T0] = st[T] = math.nan
     for slot in (6, 7, 18):  # the Kalman layout's FIRST_T, LAST_T, SWITCH_TIME
         st[slot] = math.nan
     st[R], st[Q], st[TUNED] = r, q, float(tuned)
     st[NEXT_SNAPSHOT] = 0.0 if keep else math.inf
-    st[W0VAR], st[N_PARTICLES], st[N_UNIFORMS] = w0_var, n, n_rand_u
-    st[ESS] = n
-    namespace = globals()
+    st[SHARED], st[N_PARTICLES], st[N_UNIFORMS], st[ESS] = float(shared), n, n_rand_u, n
     from . import kalman as _kalman
 
+    namespace = globals()
     for name in SETTINGS:
         value = settings[name]
         slot = namespace[name] if name in namespace else getattr(_kalman, name)
         st[slot] = math.nan if value is None else float(value)
     view(st, WT)[:] = 1.0 / n
-    view(st, MA)[:] = a_mean
-    view(st, PA)[:] = a_cov
-    view(st, PU)[:] = u_cov.reshape(-1)
+    view(st, M)[:] = mean
+    view(st, PP)[:] = cov.reshape(-1)
     view(st, OFFSET)[:] = offset
     view(st, NULL)[:] = null
     view(st, S_BASIS)[:] = s_basis
@@ -115,8 +112,15 @@ def new_state(n, a_mean, a_cov, w0_var, u_cov, s_basis, a_basis, offset, null, r
 
 
 @step(inline=True)
+def _flat(st, slot):
+    """The whole array at ``slot`` as one vector (a matrix's rows one after the other; a view)."""
+    start, rows, cols = int(st[slot]), int(st[slot + 1]), int(st[slot + 2])
+    return st[start : start + rows * max(cols, 1)]
+
+
+@step(inline=True)
 def _advance(st, t):
-    """Move the clock to ``t``; the held command's integrated features into G (G += dt [1, phi(c)]), dt into DT."""
+    """Move the clock to ``t``; the held command's integrated features into Gamma (Gamma += dt [1, phi(c)]), dt into DT."""
     status, previous = clock(st, t)
     if status != OK:
         return status
@@ -124,9 +128,9 @@ def _advance(st, t):
     if dt > 0.0:
         st[DT] += dt
         if st[HOLDING] != 0.0:
-            g, integrand = vec(st, G), vec(st, INTEGRAND)
-            for j in range(g.size):
-                g[j] += dt * integrand[j]
+            gamma, integrand = vec(st, GAMMA), vec(st, INTEGRAND)
+            for j in range(gamma.size):
+                gamma[j] += dt * integrand[j]
     return OK
 
 
@@ -174,28 +178,73 @@ def systematic(weights, u, out):
 
 @step(inline=True)
 def _resample(st, u):
-    """Copy the particles chosen by :func:`systematic` (W, a_i, u_i and its covariance); weights to 1/N."""
-    w, wt, ma, mu, pu = vec(st, W), vec(st, WT), mat(st, MA), mat(st, MU), mat(st, PU)
-    idx, w2, ma2, mu2, pu2 = vec(st, IDX), vec(st, W2), mat(st, MA2), mat(st, MU2), mat(st, PU2)
+    """Copy the particles chosen by :func:`systematic` (omega_i, m_i and, when not shared, P_i); weights to 1/N."""
+    omega, wt, m, pp = vec(st, OMEGA), vec(st, WT), mat(st, M), mat(st, PP)
+    idx, omega2, m2, pp2 = vec(st, IDX), vec(st, OMEGA2), mat(st, M2), mat(st, PP2)
     systematic(wt, u, idx)
-    n = w.size
+    n = omega.size
+    shared = st[SHARED] != 0.0
     for k in range(n):
         i = int(idx[k])
-        w2[k] = w[i]
-        ma2[k, :] = ma[i, :]
-        mu2[k, :] = mu[i, :]
-        pu2[k, :] = pu[i, :]
-    w[:] = w2
-    ma[:, :] = ma2
-    mu[:, :] = mu2
-    pu[:, :] = pu2
+        omega2[k] = omega[i]
+        m2[k, :] = m[i, :]
+        if not shared:
+            pp2[k, :] = pp[i, :]
+    omega[:] = omega2
+    m[:, :] = m2
+    if not shared:
+        pp[:, :] = pp2
     wt[:] = 1.0 / n
     st[RESAMPLES] += 1.0
 
 
+@step(inline=True)
+def _regressor(st, o, phi):
+    """phi = [1, -h, Gamma] at the reading ``o`` (h = [1, psi(o)] N); returns [1, psi(o)] . s_p."""
+    row, offset, null, gamma = vec(st, ROW), vec(st, OFFSET), mat(st, NULL), vec(st, GAMMA)
+    n_s, n_u = row.size, null.shape[1]
+    row[0] = 1.0
+    features(vec(st, S_BASIS), o, row, 1)
+    sp = 0.0
+    for j in range(n_s):
+        sp += row[j] * offset[j]
+    phi[0] = 1.0
+    for k in range(n_u):
+        acc = 0.0
+        for j in range(n_s):
+            acc += row[j] * null[j, k]
+        phi[1 + k] = -acc
+    for j in range(gamma.size):
+        phi[1 + n_u + j] = gamma[j]
+    return sp
+
+
+@step(inline=True)
+def _times(p, base, phi, out):
+    """out = P phi, P the dim x dim matrix stored row by row in ``p[base : base + dim * dim]``; returns phi . P phi."""
+    dim = phi.size
+    total = 0.0
+    for a in range(dim):
+        acc = 0.0
+        for b in range(dim):
+            acc += p[base + a * dim + b] * phi[b]
+        out[a] = acc
+        total += phi[a] * acc
+    return total
+
+
+@step(inline=True)
+def _downdate(p, base, pphi, c):
+    """P <- P - (P phi)(P phi)^T / c (the Kalman covariance update; symmetric to the bit)."""
+    dim = pphi.size
+    for a in range(dim):
+        for b in range(dim):
+            p[base + a * dim + b] -= pphi[a] * pphi[b] / c
+
+
 @step
 def observation(st, history, hrow, t, obs):
-    """A reading at ``t``: every particle's proposal, weight and conditional updates; resampling; the history row.
+    """A reading at ``t``: every particle's weight, its draw of the state noise and its Kalman update; the history row.
 
     The random numbers of this observation are in ``RN``, ``RU``, ``RG`` (see the module docstring).
     """
@@ -206,162 +255,129 @@ def observation(st, history, hrow, t, obs):
         return status
     rel = t - st[T0]
     _observe_noise(st, rel, obs)
-    w, wt, ma, mu, pu, pa = vec(st, W), vec(st, WT), mat(st, MA), mat(st, MU), mat(st, PU), mat(st, PA)
-    g, offset, null, s_basis = vec(st, G), vec(st, OFFSET), mat(st, NULL), vec(st, S_BASIS)
-    row, h, pg, ka, ph = vec(st, ROW), vec(st, H), vec(st, PG), vec(st, KA), vec(st, PH)
-    wpred, shat, diff, var = vec(st, WPRED), vec(st, SHAT), vec(st, DIFF), vec(st, VAR)
+    omega, wt, m, pp = vec(st, OMEGA), vec(st, WT), mat(st, M), _flat(st, PP)
+    phi, pphi, pphi_n = vec(st, PHI), vec(st, PPHI), mat(st, PPHIN)
+    nu, cv, ll, wp = vec(st, NU), vec(st, CV), vec(st, LL), vec(st, WP)
     rn, ru, rg = vec(st, RN), vec(st, RU), vec(st, RG)
-    n, n_a, n_s, n_u = w.size, g.size, row.size, h.size
+    gamma = vec(st, GAMMA)
+    n, dim, n_a = omega.size, phi.size, gamma.size
+    n_u = dim - 1 - n_a
+    ia = 1 + n_u
     r2 = st[R] * st[R]
-    # the action side, shared: the increment W_k - W_{k-1} = G . a + w, w ~ N(0, q_W^2 DT) (+ the prior of W_0
-    # at the first reading), so every particle's predictive variance of W_k and its action gain are the same
-    for j in range(n_a):
-        acc = 0.0
-        for k in range(n_a):
-            acc += pa[j, k] * g[k]
-        pg[j] = acc  # P_a G
-    v_p = st[Q] * st[Q] * st[DT] + st[W0VAR]
-    for j in range(n_a):
-        v_p += g[j] * pg[j]  # G^T P_a G + q_W^2 DT (+ var W_0)
-    for j in range(n_a):
-        ka[j] = pg[j] / v_p if v_p > 0.0 else 0.0  # K_a = P_a G / v_p
+    v_w = st[Q] * st[Q] * st[DT]  # the new increment of the state noise: w_k ~ N(0, q_W^2 DT)
     quantum = st[QUANTUM]
     quantised = quantum > 0.0
     eps = st[OUTLIER_FRACTION]
     outliers = eps > 0.0
+    log_out = math.log(eps * st[OUTLIER_DENSITY]) if outliers else 0.0
+    log_keep = math.log(1.0 - eps) if outliers else 0.0
     dof = st[DOF]
     heavy = dof > 0.0
-    if not quantised:  # the reading's features, shared: row = [1, psi(obs)], h = row N, S_p = row . s_p
-        row[0] = 1.0
-        features(s_basis, obs, row, 1)
-        sp_shared = 0.0
-        for j in range(n_s):
-            sp_shared += row[j] * offset[j]
-        for k in range(n_u):
-            acc = 0.0
-            for j in range(n_s):
-                acc += row[j] * null[j, k]
-            h[k] = acc
-    # pass 1: each particle's prediction and log predictive likelihood (the largest kept, for the scale)
-    logliks = vec(st, W2)
+    shared = st[SHARED] != 0.0
+    sp = 0.0
+    c = 0.0
+    if not quantised:  # phi at the reading, shared by every particle
+        sp = _regressor(st, obs, phi)
+        if shared:
+            c = _times(pp, 0, phi, pphi) + r2  # phi^T P phi + r^2, and P phi: the same for all
+    v = v_w + c
+    log_norm = -0.5 * (math.log(v) + _LOG_2PI) if shared else 0.0
+    # pass 1: each particle's innovation d_i = S_i(o) - W_pred,i, its variance and log predictive likelihood
     best = -math.inf
     sum_a, sum_s, sum_d, sum_dd, sum_v = 0.0, 0.0, 0.0, 0.0, 0.0
     for i in range(n):
-        wp = w[i]
-        for j in range(n_a):
-            wp += g[j] * ma[i, j]  # W_pred = W_{k-1} + G . a_i
         if quantised:  # the reading o* within [obs - q/2, obs + q/2], drawn uniformly
-            o = obs + quantum * (ru[1 + i] - 0.5)
-            row[0] = 1.0
-            features(s_basis, o, row, 1)
-            sp = 0.0
-            for j in range(n_s):
-                sp += row[j] * offset[j]
-            for k in range(n_u):
-                acc = 0.0
-                for j in range(n_s):
-                    acc += row[j] * null[j, k]
-                h[k] = acc
-        else:
-            sp = sp_shared
-        s_hat = sp
-        hph = 0.0
-        for k in range(n_u):
-            s_hat += h[k] * mu[i, k]  # S_i(o) = row . s_p + h . u_i
-            acc = 0.0
-            for m in range(n_u):
-                acc += pu[i, k * n_u + m] * h[m]
-            hph += h[k] * acc  # h^T P_u,i h
-        noise = r2 / (rg[i] / (0.5 * dof)) if heavy else r2  # Student-t: e ~ N(0, r^2 / lambda), lambda ~ Gamma
-        v_s = hph + noise
-        d = s_hat - wp
-        v = v_p + v_s
-        loglik = -0.5 * (d * d / v + math.log(v) + _LOG_2PI)
+            sp = _regressor(st, obs + quantum * (ru[1 + i] - 0.5), phi)
+        mphi = 0.0
+        for j in range(dim):
+            mphi += phi[j] * m[i, j]  # phi . m_i = W_0 - h . u + Gamma . a
+        hu = 0.0
+        for k in range(1, ia):
+            hu -= phi[k] * m[i, k]  # h . m_u,i
+        s_hat = sp + hu  # S_i(o) = [1, psi(o)] . s_p + h . m_u,i
+        w_pred = mphi + hu + omega[i]  # W_pred,i = m_W0,i + Gamma . m_a,i + omega_i
+        d = s_hat - w_pred  # = sp - omega_i - phi . m_i
+        if not shared:  # this particle's own P_i phi (its o*, its lambda)
+            row = pphi_n[i]
+            c = _times(pp, i * dim * dim, phi, row)
+            c += r2 / (rg[i] / (0.5 * dof)) if heavy else r2  # Student-t: e ~ N(0, r^2 / lambda), lambda ~ Gamma
+            v = v_w + c
+            log_norm = -0.5 * (math.log(v) + _LOG_2PI)
+            cv[i] = c
+        loglik = log_norm - 0.5 * d * d / v
         if outliers:  # (1 - eps) N(d; 0, v) + eps * density of a gross reading
-            log_in = math.log(1.0 - eps) + loglik
-            log_out = math.log(eps * st[OUTLIER_DENSITY])
+            log_in = log_keep + loglik
             top = max(log_in, log_out)
             loglik = top + math.log(math.exp(log_in - top) + math.exp(log_out - top))
-        wpred[i], shat[i], diff[i], var[i] = wp, s_hat, d, v_s
+        nu[i], ll[i], wp[i] = d, loglik, w_pred
         if loglik > best:
             best = loglik
         wi = wt[i]
-        sum_a += wi * wp
+        sum_a += wi * w_pred
         sum_s += wi * s_hat
         sum_d += wi * d
         sum_dd += wi * d * d
         sum_v += wi * v
-        logliks[i] = loglik  # kept for pass 2 (W2 is the resampling's scratch, free until then)
     if not math.isfinite(best):
         return ERR_ARITHMETIC
-    # pass 2: the weights, the proposal draw of W_k, the exact conditional updates of u_i and a_i
+    # pass 2: the weights; the draw of w_k from its posterior; the Kalman update of theta_i given it
     total = 0.0
     for i in range(n):
-        wt[i] *= math.exp(logliks[i] - best)
+        wt[i] *= math.exp(ll[i] - best)
         total += wt[i]
+    tpp = 0.0
+    if shared:
+        tpp = pphi[0]
+        for j in range(n_a):
+            tpp += gamma[j] * pphi[ia + j]  # t . P phi, t = [1, 0 .., Gamma]: W_k's share of the update
+    gain = v_w / v
+    spread = math.sqrt(gain * c)
     sum_w, sum_ww, sum_w2 = 0.0, 0.0, 0.0
     for i in range(n):
-        wp, s_hat, d, v_s = wpred[i], shat[i], diff[i], var[i]
-        v = v_p + v_s
+        d = nu[i]
+        if not shared:
+            c = cv[i]
+            v = v_w + c
+            gain = v_w / v
+            spread = math.sqrt(gain * c)
+            row = pphi_n[i]
+            tpp = row[0]
+            for j in range(n_a):
+                tpp += gamma[j] * row[ia + j]
+        else:
+            row = pphi
         inlier = True  # the component of the mixture likelihood, drawn from its posterior probability
         if outliers:
-            p_out = math.exp(math.log(eps * st[OUTLIER_DENSITY]) - logliks[i]) if math.isfinite(logliks[i]) else 1.0
-            inlier = ru[1 + (n if quantised else 0) + i] >= p_out
-        if inlier:  # W_k | the reading: the product of N(W_pred, v_p) and N(S_i(o), v_s)
-            gain = v_p / v
-            w_new = wp + gain * d + math.sqrt(gain * v_s) * rn[i]
-        else:  # a gross reading: W_k from its prediction alone
-            w_new = wp + math.sqrt(v_p) * rn[i]
-        if inlier:  # u_i | W_k: the pseudo-measurement W_k = S(o) + e, linear in u (Kalman, covariance form)
-            if quantised:
-                o = obs + quantum * (ru[1 + i] - 0.5)
-                row[0] = 1.0
-                features(s_basis, o, row, 1)
-                for k in range(n_u):
-                    acc = 0.0
-                    for j in range(n_s):
-                        acc += row[j] * null[j, k]
-                    h[k] = acc
-            noise = r2 / (rg[i] / (0.5 * dof)) if heavy else r2
-            hph = 0.0
-            for k in range(n_u):
-                acc = 0.0
-                for m in range(n_u):
-                    acc += pu[i, k * n_u + m] * h[m]
-                ph[k] = acc  # P_u,i h
-                hph += h[k] * acc
-            s_var = hph + noise
-            y = w_new - s_hat
-            for k in range(n_u):
-                mu[i, k] += ph[k] * (y / s_var)
-            for k in range(n_u):  # P_u <- P_u - (P_u h)(P_u h)^T / S   (symmetric to the bit)
-                for m in range(n_u):
-                    pu[i, k * n_u + m] -= ph[k] * ph[m] / s_var
-        increment = w_new - wp  # a_i | W_k: the increment's innovation, with the shared gain K_a
-        for j in range(n_a):
-            ma[i, j] += ka[j] * increment
-        w[i] = w_new
+            inlier = ru[1 + (n if quantised else 0) + i] >= math.exp(log_out - ll[i])
+        if inlier:  # w_k | the reading: N(0, v_w) times the innovation d = w_k + N(0, c)
+            w_k = gain * d + spread * rn[i]
+            y = (d - w_k) / c  # theta | w_k: the pseudo-measurement's innovation over its variance
+            for j in range(dim):
+                m[i, j] += row[j] * y  # m_i <- m_i + P phi (d - w_k) / c
+            if not shared:
+                _downdate(pp, i * dim * dim, row, c)
+            mean_w = wp[i] + w_k + tpp * y  # W_k,i = omega_i + t . m_i, both updated
+        else:  # a gross reading: w_k from its prior, theta untouched
+            w_k = math.sqrt(v_w) * rn[i]
+            mean_w = wp[i] + w_k
+        omega[i] += w_k
         wt[i] /= total
-        sum_w += wt[i] * w_new
-        sum_ww += wt[i] * w_new * w_new
+        sum_w += wt[i] * mean_w
+        sum_ww += wt[i] * mean_w * mean_w
         sum_w2 += wt[i] * wt[i]
-    if v_p > 0.0:  # the shared action covariance: P_a <- P_a - (P_a G)(P_a G)^T / v_p
-        for j in range(n_a):
-            for k in range(n_a):
-                pa[j, k] -= pg[j] * pg[k] / v_p
-    for j in range(n_a):
-        g[j] = 0.0
+    if shared:
+        _downdate(pp, 0, pphi, c)
     st[DT] = 0.0
-    st[W0VAR] = 0.0
     ess = 1.0 / sum_w2
     st[ESS] = ess
     st[INNOVATION] = sum_d
     st[INNOVATION_VARIANCE] = sum_v + max(sum_dd - sum_d * sum_d, 0.0)
     resampled = ess < st[THRESHOLD] * n
     if hrow >= 0:
+        var_w = _state_variance(st, phi)  # the conditional variance of W_k (shared, or the weighted mean)
         out = history[hrow]
         out[0], out[1], out[2], out[3] = rel, sum_a, sum_s, sum_w
-        out[4] = math.sqrt(max(sum_ww - sum_w * sum_w, 0.0))
+        out[4] = math.sqrt(max(sum_ww - sum_w * sum_w, 0.0) + max(var_w, 0.0))
         out[5], out[6] = st[INNOVATION], st[INNOVATION_VARIANCE]
         out[7] = ess
         out[8] = 1.0 if resampled else 0.0
@@ -372,41 +388,88 @@ def observation(st, history, hrow, t, obs):
     return DUE if rel >= st[NEXT_SNAPSHOT] else OK
 
 
+@step(inline=True)
+def _state_variance(st, tw):
+    """sum_i w_i t^T P_i t with t = [1, 0 .., Gamma]: the variance of W_k = W_0 + Gamma . a given each particle's noise path."""
+    wt, pp, gamma = vec(st, WT), _flat(st, PP), vec(st, GAMMA)
+    dim = tw.size
+    n_a = gamma.size
+    for j in range(dim):
+        tw[j] = 0.0
+    tw[0] = 1.0
+    for j in range(n_a):
+        tw[dim - n_a + j] = gamma[j]
+    n_p = pp.size // (dim * dim)
+    total = 0.0
+    for i in range(n_p):
+        q = 0.0
+        for a in range(dim):
+            acc = 0.0
+            for b in range(dim):
+                acc += pp[i * dim * dim + a * dim + b] * tw[b]
+            q += tw[a] * acc
+        total += q if n_p == 1 else wt[i] * q
+    return total
+
+
 @step
 def moments(st, out):
     """The moment-matched Gaussian of the particle mixture over x = [W, u, a]: [mean (dim), P (dim * dim)] into ``out``.
 
-    mean = sum_i w_i x_i;  P = sum_i w_i (blockdiag(0, P_u,i, P_a) + (x_i - mean)(x_i - mean)^T).
+    Particle i: x_i = T theta_i + [omega_i, 0 ..], T = I but row 0 = [1, 0 .., Gamma] (W = W_0 + Gamma . a + omega),
+    so its mean is T m_i + [omega_i, 0 ..] and its covariance T P_i T^T; the mixture's
+    mean = sum_i w_i mean_i,  P = sum_i w_i (T P_i T^T + (mean_i - mean)(mean_i - mean)^T).
     """
-    w, wt, ma, mu, pu, pa = vec(st, W), vec(st, WT), mat(st, MA), mat(st, MU), mat(st, PU), mat(st, PA)
-    n, n_a, n_u = w.size, pa.shape[0], mu.shape[1]
-    dim = 1 + n_u + n_a
+    omega, wt, m, pp, gamma = vec(st, OMEGA), vec(st, WT), mat(st, M), _flat(st, PP), vec(st, GAMMA)
+    n, dim, n_a = omega.size, m.shape[1], gamma.size
+    ia = dim - n_a
     mean = out[:dim]
     cov = out[dim : dim + dim * dim].reshape((dim, dim))
-    x = np.empty(dim)
+    work = vec(st, XS)
+    x = work[:dim]
+    tp = work[dim : dim + dim * dim].reshape((dim, dim))  # T P_i T^T
     mean[:] = 0.0
     cov[:, :] = 0.0
+    n_p = pp.size // (dim * dim)
     for i in range(n):
-        mean[0] += wt[i] * w[i]
-        for k in range(n_u):
-            mean[1 + k] += wt[i] * mu[i, k]
+        w_i = omega[i] + m[i, 0]
         for j in range(n_a):
-            mean[1 + n_u + j] += wt[i] * ma[i, j]
+            w_i += gamma[j] * m[i, ia + j]
+        mean[0] += wt[i] * w_i
+        for j in range(1, dim):
+            mean[j] += wt[i] * m[i, j]
     for i in range(n):
-        x[0] = w[i] - mean[0]
-        for k in range(n_u):
-            x[1 + k] = mu[i, k] - mean[1 + k]
+        if i < n_p:  # T P_i T^T: row and column 0 of P_i replaced by t^T P_i (t = row 0 of T)
+            base = i * dim * dim
+            for a in range(dim):
+                for b in range(dim):
+                    tp[a, b] = pp[base + a * dim + b]
+            for b in range(dim):
+                acc = pp[base + b]
+                for j in range(n_a):
+                    acc += gamma[j] * pp[base + (ia + j) * dim + b]
+                x[b] = acc  # (t^T P_i)_b
+            t0 = x[0]
+            for j in range(n_a):
+                t0 += gamma[j] * x[ia + j]  # t^T P_i t
+            for b in range(1, dim):
+                tp[0, b] = x[b]
+                tp[b, 0] = x[b]
+            tp[0, 0] = t0
+        weight = wt[i] if n_p > 1 else 1.0
+        if i < n_p:
+            for a in range(dim):
+                for b in range(dim):
+                    cov[a, b] += weight * tp[a, b]
+        w_i = omega[i] + m[i, 0]
         for j in range(n_a):
-            x[1 + n_u + j] = ma[i, j] - mean[1 + n_u + j]
+            w_i += gamma[j] * m[i, ia + j]
+        x[0] = w_i - mean[0]
+        for j in range(1, dim):
+            x[j] = m[i, j] - mean[j]
         for a in range(dim):
             for b in range(dim):
                 cov[a, b] += wt[i] * (x[a] * x[b])
-        for k in range(n_u):
-            for m in range(n_u):
-                cov[1 + k, 1 + m] += wt[i] * pu[i, k * n_u + m]
-    for j in range(n_a):
-        for k in range(n_a):
-            cov[1 + n_u + j, 1 + n_u + k] += pa[j, k]
 
 
 @step
