@@ -1,7 +1,7 @@
 """The contract every backend meets in every estimator and both regressions.
 
 Backends: Polynomial, RBF, AutoPolynomial. Regressions: direct and integrated.
-Estimators: classic, Kalman (both measurements) and scalar-fused ASAMI.
+Estimators: classic, Kalman (both measurements), scalar-fused ASAMI and the particle filter.
 """
 
 import math
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from asami_prob import Log
-from asami_prob.estimators import ClassicASAMI, KalmanASAMI, ScalarFusedASAMI
+from asami_prob.estimators import ClassicASAMI, KalmanASAMI, ParticleASAMI, ScalarFusedASAMI
 from asami_prob.evaluation import action_error, sensor_error
 from asami_prob.models import RBF, AutoPolynomial, DirectRegression, IntegratedRegression, Polynomial
 from asami_prob.sims import Aibo, GroundTruth
@@ -25,7 +25,16 @@ ESTIMATORS = {
     "kalman": KalmanASAMI,
     "kalman-state": lambda s, a: KalmanASAMI(s, a, measurement="state"),
     "scalar-fused": ScalarFusedASAMI,
+    "particle": lambda s, a: ParticleASAMI(s, a, n_particles=50, seed=3),
 }
+#: (estimator, backend) pairs the estimator refuses by design: the particle filter's steps take fixed bases
+#: (no degree selection), and it says so at reset (tests/test_particle.py).
+REFUSED = {("particle", "auto")}
+
+
+def skip_refused(estimator, backend):
+    if (estimator, backend) in REFUSED:
+        pytest.skip(f"{estimator} refuses the {backend} backend by design")
 
 
 def representable(basis, rng):
@@ -78,6 +87,7 @@ def aibo_log():
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("estimator", ESTIMATORS)
 def test_every_backend_in_every_estimator(estimator, backend, aibo_log):
+    skip_refused(estimator, backend)
     make = lambda: ESTIMATORS[estimator](BACKENDS[backend](), BACKENDS[backend]())
     first, second = make().fit(aibo_log), make().fit(aibo_log)
     # shapes: arrays in, arrays out of the same shape; a scalar gives a 0-d array
@@ -190,6 +200,7 @@ def domain_logs():
 @pytest.mark.parametrize("estimator", ESTIMATORS)
 def test_every_estimator_and_backend_on_every_domain(estimator, backend, domain_name, domain_logs):
     """Unchanged code on each domain: finite models over its measured range, deterministic, no truth read."""
+    skip_refused(estimator, backend)
     domain, log = domain_logs[domain_name]
     make = lambda: ESTIMATORS[estimator](BACKENDS[backend](), BACKENDS[backend]())
     first, second = make().fit(log.events()), make().fit(log.events())

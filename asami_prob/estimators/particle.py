@@ -1,4 +1,4 @@
-"""Particle-filter ASAMI: a Rao-Blackwellised particle filter over the state, exact Kalman posteriors over the models.
+"""Particle-filter ASAMI: a Rao-Blackwellised particle filter, exact Kalman posteriors over the models per particle.
 
 The paper's Section 6 names two ways to fuse the sensor and the action information: "Kalman
 filtering or Monte Carlo particle filtering". :class:`~asami_prob.estimators.KalmanASAMI` is the
@@ -6,55 +6,52 @@ first; this is the second (issue 28).
 
 The model
 ---------
-The same linear-in-parameters model as the Kalman estimator's ``measurement="state"`` (symbols of
+The linear-in-parameters model of the Kalman estimator's ``measurement="state"`` (symbols of
 :mod:`asami_prob.estimators.kalman`): W the state, a the action coefficients (A(c) = [1, phi(c)] . a),
 u the free sensor coefficients of the pinned gauge (s = s_p + N u, S(o_1) = 0, S(o_2) = D;
 :mod:`asami_prob.estimators.gauge`), all static. Between readings k-1 and k the held commands
-integrate to
+integrate to G_k = sum dt [1, phi(c)], so
 
-    W_k = W_{k-1} + G_k . a + w_k,     G_k = sum over the held commands of dt [1, phi(c)],
-                                        w_k ~ N(0, q_W^2 DT_k),  DT_k the time between the readings   (1)
+    W_k = W_{k-1} + G_k . a + w_k,   w_k ~ N(0, q_W^2 DT_k)   (DT_k: the time between the readings)   (1)
 
 and reading k gives the pseudo-measurement
 
-    W_k = S(o_k) + e_k = [1, psi(o_k)] . s_p + h_k . u + e_k,   h_k = [1, psi(o_k)] N,  e_k ~ N(0, r^2)    (2)
+    W_k = S(o_k) + e_k = [1, psi(o_k)] . s_p + h_k . u + e_k,   h_k = [1, psi(o_k)] N,  e_k ~ N(0, r^2)   (2)
 
-W_0 ~ N(0, prior_std^2) at the first event, u ~ N(0, prior_std^2 I), a ~ N(a_0, .) as the Kalman
-estimator's prior (``a0=``).
+with the Kalman estimator's prior: W_0 ~ N(0, prior_std^2), u ~ N(0, prior_std^2 I), a from ``a0``.
 
-What is exactly linear given a state trajectory
------------------------------------------------
-Given W_{0:k}, (1) is a linear regression of the increments W_j - W_{j-1} on G_j with known noise
-variances q_W^2 DT_j, and (2) a linear regression of W_j - [1, psi(o_j)] . s_p on h_j with noise
-r^2. They share no unknown, so
+What is sampled, and what is exactly linear given it
+----------------------------------------------------
+Summing (1), W_k = W_0 + Gamma_k . a + omega_k with Gamma_k = G_1 + .. + G_k (known: the commands and
+times) and omega_k = w_1 + .. + w_k, the state's noise path. A particle i is a noise path omega_{1:k}^i.
+Given it, (2) reads
 
-    p(a, u | W_{0:k}, data) = N(a; m_a, P_a) N(u; m_u, P_u),
+    [1, psi(o_k)] . s_p - omega_k = phi_k . theta - e_k,   theta = [W_0, u, a],  phi_k = [1, -h_k, Gamma_k],   (3)
 
-both by ordinary recursive least squares (the Kalman filter with a static state). P_a depends on
-the G_j and DT_j alone, not on W: one matrix serves every particle, and only its mean m_a,i is
-carried per particle. W_0 enters only the first increment, so it is integrated out exactly by
-adding its prior variance to that increment's noise. What is left, the trajectory W_{1:k}, is
-sampled: each particle i is a trajectory with the exact Gaussian posteriors of (a, u) given it.
+linear in theta with Gaussian noise: p(theta | omega_{1:k}, data) = N(m_i, P_i) exactly, by one Kalman
+(recursive least-squares) update per reading. phi_k and r do not depend on the path, so with the
+Gaussian likelihood P_i is the same for every particle and is kept once (only the means m_i differ,
+O(dim) per particle and reading); the robust and quantised likelihoods below make it per particle.
 
-The proposal and the weights (one observation)
-----------------------------------------------
-Marginalising a from (1) and u from (2) given particle i's past,
+Why the path of the noise and not the state itself: sampling W_{1:k} (and Rao-Blackwellising a and u
+given it) was built first and fails on the Aibo (sensor error 744 mm against the Kalman estimator's 84 mm
+on a 300 s log, 4663 resamplings in 5997 readings; 20 s, r = 0.2, q_W = 0.05: posterior mean of W -9.4
+against -0.14). There q_W^2 dt / r^2 ~ 1e-4: the state's dynamics are nearly deterministic, so W's offset
+acts as a static parameter that the particles sample once and never again. Here that offset (W_0) and the
+integrated action (Gamma_k . a) are in the exact Gaussian part; the particles carry only the state's
+noise, and as q_W -> 0 the filter becomes the Kalman filter itself (tested).
 
-    W_k | past_i       ~ N(W_pred,i, v_p),      W_pred,i = W_{k-1,i} + G_k . m_a,i,
-                                                v_p = G_k^T P_a G_k + q_W^2 DT_k   (shared)
-    (2) | W_k, past_i  : S_i(o_k) = [1, psi(o_k)] . s_p + h_k . m_u,i = W_k + N(0, v_s,i),
-                                                v_s,i = h_k^T P_u,i h_k + r^2
+The proposal and the weights (one reading)
+------------------------------------------
+With d_i = [1, psi(o_k)] . s_p - omega_{k-1}^i - phi_k . m_i (= S_i(o_k) - W_pred,i) and
+c_i = phi_k^T P_i phi_k + r^2, (3) says d_i = w_k + N(0, c_i), and w_k ~ N(0, v_w), v_w = q_W^2 DT_k. So the
+predictive likelihood of the reading is N(d_i; 0, v_w + c_i), the particle's weight factor, and w_k is
+drawn from its exact posterior (the locally optimal proposal),
 
-so the predictive likelihood of the reading is N(S_i(o_k) - W_pred,i; 0, v_p + v_s,i), the particle's
-weight factor, and W_k is drawn from the exact posterior (the locally optimal proposal)
+    w_k ~ N(g d_i, g c_i),   g = v_w / (v_w + c_i),
 
-    W_k ~ N(W_pred,i + g d_i, g v_s,i),   d_i = S_i(o_k) - W_pred,i,  g = v_p / (v_p + v_s,i).
-
-Then the two conditional posteriors take one Kalman update each: a with the increment W_k - W_{k-1}
-(innovation W_k - W_pred,i, gain K_a = P_a G_k / v_p), u with (2) (innovation W_k - S_i(o_k), gain
-P_u,i h_k / v_s,i). In the linear-Gaussian case the particle mixture is therefore an exact Monte Carlo
-representation of the Kalman estimator's posterior (``measurement="state"``), which
-``tests/test_particle.py`` checks within k sigma / sqrt(N).
+after which theta takes its Kalman update with the innovation d_i - w_k: m_i += P_i phi_k (d_i - w_k) / c_i,
+P_i -= (P_i phi_k)(P_i phi_k)^T / c_i.
 
 Likelihoods that are not Gaussian (options)
 -------------------------------------------
@@ -62,28 +59,34 @@ Each keeps the particle's conditional model Gaussian by one more variable drawn 
 
 * :class:`GrossOutliers` (fraction eps): the reading is an outlier with probability eps, whose
   residual is uniform over the states the sensor range maps to (density 1 / (|D / (o_2 - o_1)|
-  (o_max - o_min))). The likelihood is the mixture (1 - eps) N(d_i; 0, v) + eps / width; the
-  component is drawn from its posterior probability, an outlier leaving u untouched and W_k drawn
-  from its prediction alone: exact (the fully adapted filter of the mixture).
+  (o_max - o_min))). The weight factor is the mixture (1 - eps) N(d_i; 0, v_w + c_i) + eps / width; an
+  outlier leaves theta untouched and draws w_k from its prior. The component is drawn from its
+  posterior probability computed with the reading's own noise (r^2 replaced by (S_i'(o) sigma_o)^2,
+  sigma_o from reading triples): r is inflated for the errors in variables of (2), and with it a gross
+  reading is hardly told from a good one (on tuning seeds 1-4, with r there, 3 of 4 trials diverged;
+  with sigma_o, none). The indicator's probability and the weight then use different noise levels: an
+  approximation, not the exact mixture filter.
 * :class:`StudentT` (dof nu): e_k ~ N(0, r^2 / lambda), lambda ~ Gamma(nu / 2, rate nu / 2), so e_k is
   Student-t with nu degrees of freedom; lambda is drawn per particle from its prior and the particle is
-  weighted by the Gaussian likelihood given it (importance sampling of the scale mixture).
+  weighted by the Gaussian likelihood given it (importance sampling of the scale mixture; exact).
 * :class:`Quantisation` (step q): the reading o is an interval, the true reading o* in
   [o - q/2, o + q/2]. The interval likelihood int p(data | o*) do* / q is sampled: o* is drawn
-  uniformly in the interval per particle, and (2) holds at o* (h and s_p evaluated there).
+  uniformly in the interval per particle and (3) holds at o* (h_k and s_p evaluated there); exact as
+  the particles grow, but each particle's sensor regression then sees o* with a uniform error, which
+  the weights correct only slowly (measured: worse than ignoring the quantisation, docs/particle.md).
 
 Resampling
 ----------
-Systematic (:func:`~asami_prob.estimators.kernels.particle.systematic`): when the effective sample
-size 1 / sum w_i^2 falls below ``threshold * N`` (:class:`Resampling`); a particle is copied floor(N w_i)
-or ceil(N w_i) times, N w_i on average.
+Systematic (:func:`~asami_prob.estimators.kernels.particle.systematic`) when the effective sample size
+1 / sum w_i^2 falls below ``threshold * N`` (:class:`Resampling`): particle i is copied floor(N w_i) or
+ceil(N w_i) times, N w_i on average (tested).
 
 The randomness
 --------------
 Every random number comes from three numpy Generators built from ``seed`` at :meth:`reset` (normals,
 uniforms, gammas: one stream each, ``SeedSequence(seed, spawn_key=(k,))``), drawn in the same order
-whether the events come one by one or from ``fit``: the same seed gives the same models bit for
-bit, on both engines. numpy's global generator is never used.
+whether the events come one by one or from ``fit``; the steps draw none. The same seed gives the same
+models bit for bit, on both engines, streaming or not. numpy's global generator is never used.
 
 The noise levels r and q_W are the Kalman estimator's (:mod:`asami_prob.estimators.noise`): given, or
 tuned from reading triples (the same step, :func:`asami_prob.estimators.kernels.kalman._observe_noise`);

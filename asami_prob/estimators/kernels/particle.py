@@ -6,12 +6,10 @@ laid out as the Kalman filter's (:mod:`.kalman`), so that the noise tuning from 
 (:func:`.kalman._observe_noise`, sigma_o -> r and q_W) is the same function, not a copy. Then
 this filter's own slots and arrays:
 
-* per particle i: its state W_i, its normalised weight w_i, the means of its action
-  coefficients a_i (n_a) and of its free sensor coefficients u_i (n_u), and the covariance of
-  u_i (n_u x n_u, per particle: the robust and quantised likelihoods make it differ);
-* shared by all particles: the covariance of a (the action posterior's covariance depends on
-  the commands and the times alone, never on W: one matrix serves all particles), the
-  integrated features G = sum dt [1, phi(c)] and the time DT since the last reading;
+* per particle i: its noise path's current value omega_i, its normalised weight w_i, the mean m_i of
+  theta = [W_0, u, a] given its path, and (with a robust or quantised likelihood) its covariance P_i;
+* shared by all particles: P (with the Gaussian likelihood: every P_i is the same), the integrated
+  features Gamma = sum dt [1, phi(c)] since the first event and the time DT since the last reading;
 * the random numbers of the next observation (``RN``: N standard normals, ``RU``: uniforms,
   ``RG``: N gamma variates), written by the estimator from its numpy Generators before each
   step, so that both engines consume the same numbers and no step draws any.
@@ -27,7 +25,8 @@ import numpy as np
 
 from .jit import ARRAY_SLOTS, allocate, mat, step, vec, view
 from .kalman import (FIXED_Q, FIXED_R, HIGH, LOW, MINIMUM_TRIPLES, CLIP, NEXT_SNAPSHOT, Q, Q_RATIO, R, R_RATIO,
-                     READING_NOISE, ROBUST, SECANT, SNAPSHOT_INTERVAL, TRIPLE_LENGTH, TUNED, HOLDING, _observe_noise)
+                     READING_NOISE, ROBUST, SECANT, SNAPSHOT_INTERVAL, TRIPLE_LENGTH, TUNED, HOLDING, _observe_noise,
+                     reading_std)
 from .linear import CLOCK_T, CLOCK_T0, DUE, ERR_ARITHMETIC, ERR_VALUE, OK, clock, features, next_snapshot
 
 # ---- this filter's scalar slots (after the Kalman layout's 44) --------------------------------
@@ -37,8 +36,8 @@ OUTLIER_FRACTION, OUTLIER_DENSITY, DOF, QUANTUM, N_UNIFORMS = 50, 51, 52, 53, 54
 INNOVATION, INNOVATION_VARIANCE = 55, 56
 # ---- the arrays (ARRAY_SLOTS header slots each) ----------------------------------------------
 (OMEGA, WT, M, PP, GAMMA, INTEGRAND, OFFSET, NULL, S_BASIS, A_BASIS, ROW, PHI, PPHI, NU, CV, LL, IDX, OMEGA2, M2,
- PP2, RN, RU, RG, XS, WP, PPHIN) = (57 + ARRAY_SLOTS * k for k in range(26))
-HEADER = 57 + ARRAY_SLOTS * 26
+ PP2, RN, RU, RG, XS, WP, PPHIN, POUT, DH) = (57 + ARRAY_SLOTS * k for k in range(28))
+HEADER = 57 + ARRAY_SLOTS * 28
 #: The columns a step writes into a history row: t, state_from_action, state_from_sensor, state, state_std,
 #: innovation, innovation_variance, ess, resampled.
 HISTORY_WIDTH = 9
@@ -84,9 +83,9 @@ def new_state(n, mean, cov, shared, s_basis, a_basis, offset, null, r, q, tuned,
     n_rand_u = int(settings.pop("N_UNIFORMS"))
     shapes = ((n,), (n,), (n, dim), (n_p, dim * dim), (n_a,), (n_a,), (n_s,), null.shape, (s_basis.size,),
               (a_basis.size,), (n_s,), (dim,), (dim,), (n,), (n,), (n,), (n,), (n,), (n, dim), (n_p, dim * dim),
-              (n,), (n_rand_u,), (n,), (dim * (dim + 2),), (n,), (1 if shared else n, dim))
+              (n,), (n_rand_u,), (n,), (dim * (dim + 2),), (n,), (1 if shared else n, dim), (n,), (null.shape[1],))
     slots = (OMEGA, WT, M, PP, GAMMA, INTEGRAND, OFFSET, NULL, S_BASIS, A_BASIS, ROW, PHI, PPHI, NU, CV, LL, IDX,
-             OMEGA2, M2, PP2, RN, RU, RG, XS, WP, PPHIN)
+             OMEGA2, M2, PP2, RN, RU, RG, XS, WP, PPHIN, POUT, DH)
     st = allocate(HEADER, slots, shapes)
     st[T0] = st[T] = math.nan
     for slot in (6, 7, 18):  # the Kalman layout's FIRST_T, LAST_T, SWITCH_TIME
@@ -220,6 +219,28 @@ def _regressor(st, o, phi):
 
 
 @step(inline=True)
+def _slope_terms(st, o, dh):
+    """d/do of the pinned sensor's parts at ``o``: returns [0, psi'(o)] . s_p and fills dh = [0, psi'(o)] N (central differences)."""
+    row, offset, null, s_basis = vec(st, ROW), vec(st, OFFSET), mat(st, NULL), vec(st, S_BASIS)
+    n_s, n_u = row.size, null.shape[1]
+    eps = 1e-6 * (st[HIGH] - st[LOW])
+    dsp = 0.0
+    for k in range(n_u):
+        dh[k] = 0.0
+    for sign in (1.0, -1.0):
+        row[0] = 1.0
+        features(s_basis, o + sign * eps, row, 1)
+        for j in range(n_s):
+            dsp += sign * row[j] * offset[j] / (2.0 * eps)
+        for k in range(n_u):
+            acc = 0.0
+            for j in range(n_s):
+                acc += row[j] * null[j, k]
+            dh[k] += sign * acc / (2.0 * eps)
+    return dsp
+
+
+@step(inline=True)
 def _times(p, base, phi, out):
     """out = P phi, P the dim x dim matrix stored row by row in ``p[base : base + dim * dim]``; returns phi . P phi."""
     dim = phi.size
@@ -274,6 +295,10 @@ def observation(st, history, hrow, t, obs):
     dof = st[DOF]
     heavy = dof > 0.0
     shared = st[SHARED] != 0.0
+    p_out, dh = vec(st, POUT), vec(st, DH)
+    sigma_o = reading_std(st) if outliers else math.nan
+    sharp = outliers and sigma_o > 0.0  # the outlier indicator judged on the reading's own noise (below)
+    dsp = _slope_terms(st, obs, dh) if sharp else 0.0
     sp = 0.0
     c = 0.0
     if not quantised:  # phi at the reading, shared by every particle
@@ -309,6 +334,17 @@ def observation(st, history, hrow, t, obs):
             log_in = log_keep + loglik
             top = max(log_in, log_out)
             loglik = top + math.log(math.exp(log_in - top) + math.exp(log_out - top))
+            if sharp:  # the indicator's probability with the reading's noise: r^2 -> (S_i'(o) sigma_o)^2
+                slope = dsp
+                for k in range(n_u):
+                    slope += dh[k] * m[i, 1 + k]
+                r2_i = r2 / (rg[i] / (0.5 * dof)) if heavy else r2
+                v_sharp = v - r2_i + slope * slope * sigma_o * sigma_o
+                log_in = log_keep - 0.5 * (math.log(v_sharp) + _LOG_2PI + d * d / v_sharp)
+                top = max(log_in, log_out)
+                p_out[i] = math.exp(log_out - top) / (math.exp(log_in - top) + math.exp(log_out - top))
+            else:
+                p_out[i] = math.exp(log_out - loglik)
         nu[i], ll[i], wp[i] = d, loglik, w_pred
         if loglik > best:
             best = loglik
@@ -348,7 +384,7 @@ def observation(st, history, hrow, t, obs):
             row = pphi
         inlier = True  # the component of the mixture likelihood, drawn from its posterior probability
         if outliers:
-            inlier = ru[1 + (n if quantised else 0) + i] >= math.exp(log_out - ll[i])
+            inlier = ru[1 + (n if quantised else 0) + i] >= p_out[i]
         if inlier:  # w_k | the reading: N(0, v_w) times the innovation d = w_k + N(0, c)
             w_k = gain * d + spread * rn[i]
             y = (d - w_k) / c  # theta | w_k: the pseudo-measurement's innovation over its variance
