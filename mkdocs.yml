@@ -73,6 +73,7 @@ nav:
       - Judging a fit without ground truth: guide/diagnostics.md
       - Table 1 and the simulated Aibo: guide/table1.md
       - The Kalman-fused variant: guide/kalman.md
+      - The particle filter: particle.md
       - Outliers, faults and divergence: guide/faults.md
       - Faults real logs have: fault_suite_new_faults.md
       - Model backends and degree selection: guide/backends.md
