@@ -46,6 +46,7 @@ _EXPORTS = {
     "KalmanASAMI": ".estimators",
     "BatchASAMI": ".estimators",
     "ScalarFusedASAMI": ".estimators",
+    "ParticleASAMI": ".estimators",
     "History": ".estimators",
     "clone": ".estimators",
     "choose_structure": ".structure",
@@ -113,7 +114,7 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names come from __getattr__
     from .diagnostics import Diagnosis, diagnose
-    from .estimators import BatchASAMI, ClassicASAMI, History, KalmanASAMI, ScalarFusedASAMI, clone
+    from .estimators import BatchASAMI, ClassicASAMI, History, KalmanASAMI, ParticleASAMI, ScalarFusedASAMI, clone
     from .evaluation import Evaluation, evaluate
     from .experiments import Sweep
     from .io import LearnedModels, ModelFileError, load_models, save_models

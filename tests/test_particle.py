@@ -152,3 +152,29 @@ def test_bad_options_name_their_field(make, message):
 def test_degree_selection_is_refused(short_log):
     with pytest.raises(ValueError, match="Polynomial or RBF"):
         ParticleASAMI(AutoPolynomial(max_degree=4), Polynomial(4)).fit(short_log)
+
+
+def test_a_run_pickled_halfway_goes_on_bit_for_bit():
+    """The random streams travel with the estimator: unpickled mid-run, it draws what the original draws."""
+    import pickle
+
+    events = Aibo().simulate(6.0, seed=2).events()
+    half = len(events.t) // 2
+
+    def feed(est, part):
+        for t, c, o in zip(events.t[part], events.command[part], events.observation[part]):
+            if not np.isnan(c):
+                est.on_command(t, c)
+            if not np.isnan(o):
+                est.on_observation(t, o)
+
+    runs = []
+    for _ in range(2):
+        est = ParticleASAMI(Polynomial(3), Polynomial(4), n_particles=12, seed=1, references=(30.0, 50.0))
+        est.reset((20.0, 60.0), (-300.0, 300.0))
+        feed(est, slice(0, half))
+        runs.append(est)
+    runs[1] = pickle.loads(pickle.dumps(runs[1]))
+    for est in runs:
+        feed(est, slice(half, None))
+    assert runs[0].sensor_model.coefficients.tobytes() == runs[1].sensor_model.coefficients.tobytes()
