@@ -6,7 +6,8 @@ For each report seed s (``Aibo().simulate(duration, seed=s)``, a range of seeds,
 
 * divergence and errors from the paper's three A0 (Table 1's durations: 150 s for A0(c) = c and
   sgn(c), 300 s for A0 = 1), for ``ParticleASAMI(a0=...)``, ``KalmanASAMI(a0=...)`` and classic ASAMI
-  with the paper's settings (gamma 0.999, lambda 1/30, t_start 20 s). A trial *diverges* when
+  with the paper's settings (gamma 0.999, lambda 1/30, t_start 20 s); ``kalman-state`` is the Kalman
+  estimator with ``measurement="state"``, the particle filter's own model. A trial *diverges* when
   :func:`asami_prob.evaluation.evaluate` says it did not succeed (the project's definition: sensor
   error above 10 % of the state range, action error above 10 % of the velocity range, opposite
   scale signs or a scale inconsistency above 0.5); errors are means over the successful trials.
@@ -51,6 +52,7 @@ def estimators(particles: int, seed: int):
     return {
         "particle": lambda a0: ParticleASAMI(s, a, n_particles=particles, seed=seed, a0=a0),
         "kalman": lambda a0: KalmanASAMI(s, a, a0=a0),
+        "kalman-state": lambda a0: KalmanASAMI(s, a, a0=a0, measurement="state"),  # the particle filter's model
         "classic": lambda a0: ClassicASAMI(s, a, a0=a0, gamma=0.999, lam=1 / 30, t_start=20.0),
     }
 
@@ -103,7 +105,7 @@ def run(seeds, particles: int) -> None:
     print(f"Aibo, report seeds {seeds[0]}-{seeds[-1]} ({len(seeds)} logs), ParticleASAMI with {particles} particles")
     for _, label, duration in CONDITIONS:
         print(f"{label} ({duration:g} s)")
-        for name in ("particle", "kalman", "classic"):
+        for name in ("particle", "kalman", "kalman-state", "classic"):
             print(f"  {name:<9}{summary(results[label, name])[0]}")
     print("faults (300 s, no A0)")
     base = summary(faults["clean, Gaussian"])
