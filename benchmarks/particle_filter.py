@@ -1,6 +1,6 @@
 """The particle filter (issue 28) beside the Kalman estimator and classic ASAMI on the simulated Aibo.
 
-    python benchmarks/particle_filter.py [--seeds 1000 1019] [--particles 100] [--cost]
+    python benchmarks/particle_filter.py [--seeds 1000 1019] [--particles 100] [--cost | --counts]
 
 For each report seed s (``Aibo().simulate(duration, seed=s)``, a range of seeds, both ends included):
 
@@ -15,6 +15,8 @@ For each report seed s (``Aibo().simulate(duration, seed=s)``, a range of seeds,
   :class:`GrossOutliers` (0.05) and :class:`StudentT` (4) likelihoods; readings quantised to 4 x their
   step with the Gaussian likelihood and with :class:`Quantisation` (the new step), each against the
   particle filter's own clean errors on the same seeds.
+* ``--counts``: from A0 = 1 (300 s) and with 5 % outliers (``GrossOutliers``), against the particle
+  count (10, 30, 100, 300).
 * ``--cost``: CPU seconds of ``fit`` (record_history=False, best of 3) per observation, for 100 and
   1000 particles and for the Kalman estimator on the same log (the yardstick: the machine's speed
   changes the absolute figures).
@@ -139,14 +141,36 @@ def cost(particles=(100, 1000), seed: int = 1000) -> None:
         print(f"  {label:<30}{per:8.2f} us per observation{extra}")
 
 
+def counts(seeds, particle_counts=(10, 30, 100, 300)) -> None:
+    """Divergence and errors from A0 = 1 (300 s) against the particle count, clean and with 5 % outliers."""
+    domain = Aibo()
+    truth = domain.ground_truth()
+    rows: dict = {}
+    for seed in seeds:
+        clean = domain.simulate(300.0, seed=seed)
+        bad = gross_outliers(clean, seed, fraction=0.05)
+        for n in particle_counts:
+            make = partial(ParticleASAMI, Polynomial(3), Polynomial(4), n_particles=n, seed=seed)
+            rows.setdefault(("A0 = 1, clean", n), []).append(trial(make(a0="constant"), clean, truth))
+            rows.setdefault(("5 % outliers, GrossOutliers(0.05)", n), []).append(
+                trial(make(likelihood=GrossOutliers(0.05)), bad, truth))
+    print(f"particle count, Aibo 300 s, report seeds {seeds[0]}-{seeds[-1]} ({len(seeds)} logs)")
+    for (label, n), found in rows.items():
+        print(f"  {label:<36} N = {n:<5}{summary(found)[0]}")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs=2, default=[1000, 1019], metavar=("FIRST", "LAST"))
     parser.add_argument("--particles", type=int, default=100)
     parser.add_argument("--cost", action="store_true", help="only the cost per observation")
+    parser.add_argument("--counts", action="store_true", help="only divergence and errors against the particle count")
     args = parser.parse_args(argv)
     if args.cost:
         cost()
+        return
+    if args.counts:
+        counts(list(range(args.seeds[0], args.seeds[1] + 1)))
         return
     run(list(range(args.seeds[0], args.seeds[1] + 1)), args.particles)
 
