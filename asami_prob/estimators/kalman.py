@@ -75,6 +75,7 @@ from ..models.regressions import DirectRegression, IntegratedRegression, constan
 from ..models.selection import SelectsDegree
 from ..models.spec import as_basis
 from .base import ExtendedHistory, Snapshot, StreamingEstimator, as_events, resolve_bases
+from .discrepancy import resolve_bands
 from .divergence import DivergenceWarning, InnovationWatch, check_divergence
 from .gauge import default_references, pin_sensor, robust_reading_range, secant_slope
 from .layout import StateLayout
@@ -277,6 +278,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         record_history: bool = True,
         divergence=None,
         noise: Noise | None = None,
+        bands=None,
     ):
         self.sensor = sensor
         self.action = action
@@ -302,6 +304,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         self.record_history = record_history
         self.divergence = divergence
         self.noise = noise
+        self.bands = bands
 
     _STEP_MODULE = _steps
 
@@ -359,11 +362,17 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         events = as_events(log)
         self._fit_range = robust_reading_range(events.observation)
         try:
-            return super().fit(events, progress, screening)
+            super().fit(events, progress, screening)
         finally:
             self._fit_range = None
+        bands = resolve_bands(self.bands)
+        if bands is not None:  # the bases' misfit, from an embedded richer fit of the same events
+            self._bands_estimate = bands.estimate(self, events)
+        return self
 
     def _validate(self) -> None:
+        resolve_bands(self.bands)
+        self._bands_estimate = (0.0, 0.0, 1.0)  # (delta_S, delta_A, covariance scale): set by fit
         check_units(self.units)
         as_constraints(getattr(self, "sensor_constraints", None))  # a TypeError for anything else
         as_constraints(getattr(self, "action_constraints", None))
@@ -590,14 +599,21 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         kf, layout = self.filter_, self._layout
         s = layout.sensor_coefficients(self._reported_mean()[layout.iu])
         cov = layout.null @ kf.P[layout.iu, layout.iu] @ layout.null.T
-        return GaussianLinearModel(layout.sensor, s[0], s[1:], covariance=cov)
+        delta, _, scale = self._bands_estimate
+        if scale != 1.0:
+            cov = scale * cov
+        return GaussianLinearModel(layout.sensor, s[0], s[1:], covariance=cov, discrepancy=delta)
 
     def _action_model_raw(self) -> GaussianLinearModel:
         """Posterior action model A(c) = [1, phi(c)] . a, state units (of D) per second."""
         self._require_started()
         kf, layout = self.filter_, self._layout
         a = self._reported_mean()[layout.ia]
-        return GaussianLinearModel(layout.action, a[0], a[1:], covariance=kf.P[layout.ia, layout.ia])
+        _, delta, scale = self._bands_estimate
+        cov = kf.P[layout.ia, layout.ia]
+        if scale != 1.0:
+            cov = scale * cov
+        return GaussianLinearModel(layout.action, a[0], a[1:], covariance=cov, discrepancy=delta)
 
     def _drift_model_raw(self):
         """Posterior drift model D(W) = psi(W) . d, with ``std(W)``; the ``drift`` option.

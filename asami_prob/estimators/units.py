@@ -72,7 +72,8 @@ def unit_map(sensor_model, units) -> tuple[float, float]:
 def _scaled(model: LinearModel, intercept: float, coefficients, factor: float, basis=None) -> LinearModel:
     basis = model.basis if basis is None else basis
     if isinstance(model, GaussianLinearModel):
-        return GaussianLinearModel(basis, intercept, coefficients, covariance=factor * factor * model.covariance)
+        return GaussianLinearModel(basis, intercept, coefficients, covariance=factor * factor * model.covariance,
+                                   discrepancy=abs(factor) * model.discrepancy)
     return LinearModel(basis, intercept, coefficients)
 
 

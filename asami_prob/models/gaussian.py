@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +19,13 @@ class GaussianLinearModel(LinearModel):
     ``model(x)`` is the posterior mean; ``model.std(x)`` its standard
     deviation; ``covariance`` has shape ``(1 + n_features, 1 + n_features)``.
 
+    ``discrepancy`` (default 0) is the standard deviation of the model's
+    discrepancy, the misfit of the basis to the true function, in the model's
+    output units: independent of the coefficients, it is added in quadrature,
+    ``std(x) = sqrt(g(x)^T P g(x) + discrepancy**2)`` with g(x) = [1, phi(x)];
+    ``coefficient_std(x)`` is the coefficients' part alone
+    (:mod:`asami_prob.estimators.discrepancy` estimates it from a run).
+
     Examples
     --------
     >>> from asami_prob.models import Polynomial
@@ -28,6 +36,7 @@ class GaussianLinearModel(LinearModel):
     """
 
     covariance: np.ndarray = None
+    discrepancy: float = 0.0
 
     def __post_init__(self):
         super().__post_init__()
@@ -38,11 +47,21 @@ class GaussianLinearModel(LinearModel):
         cov = 0.5 * (cov + cov.T)
         cov.flags.writeable = False
         object.__setattr__(self, "covariance", cov)
+        discrepancy = float(self.discrepancy)
+        if not (math.isfinite(discrepancy) and discrepancy >= 0.0):
+            raise ValueError(f"discrepancy must be a nonnegative finite standard deviation, got {self.discrepancy!r}")
+        object.__setattr__(self, "discrepancy", discrepancy)
 
-    def std(self, x):
-        """Posterior standard deviation of the model at inputs ``x`` (same shape)."""
+    def coefficient_std(self, x):
+        """Standard deviation of the model at ``x`` from the coefficients' posterior alone (same shape)."""
         x = np.asarray(x, dtype=float)
         flat = x.reshape(-1)
         g = np.column_stack([np.ones(flat.size), self.basis.features(flat)])
         var = np.einsum("ij,jk,ik->i", g, self.covariance, g)
         return np.sqrt(np.maximum(var, 0.0)).reshape(x.shape)
+
+    def std(self, x):
+        """Predictive standard deviation of the model at inputs ``x`` (same shape): coefficients and discrepancy."""
+        if self.discrepancy == 0.0:
+            return self.coefficient_std(x)
+        return np.hypot(self.coefficient_std(x), self.discrepancy)

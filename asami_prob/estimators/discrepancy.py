@@ -1,0 +1,132 @@
+"""Model discrepancy for the Kalman estimator's bands: the misfit of the bases, estimated from the run.
+
+The filter's posterior is that of the coefficients *given that the bases can represent the true
+models*. They cannot (a cubic is not an NTC thermistor): as the run grows the coefficients' band
+shrinks as 1 / sqrt(n) while the misfit stays, and the bands cover the truth at a fraction of
+their level (``benchmarks/band_coverage.py``). :class:`Discrepancy` adds the misfit as an
+independent term of the predictive variance (Kennedy and O'Hagan's model discrepancy, here with a
+constant variance per model):
+
+    std(x)**2 = g(x)^T P g(x) + delta**2.
+
+delta is estimated from the same log, without the truth, by an embedded richer fit (as an
+embedded Runge-Kutta pair estimates its step's error by the difference with a higher order): the
+estimator is refitted on the same events with each basis given ``extra_degree`` more degrees (an
+RBF basis ``extra_centers`` more centres), in the same pinned gauge (the same references and
+span), and
+
+    delta_S**2 = mean over the log's readings o_k of (S_rich(o_k) - S(o_k))**2,
+    delta_A**2 = mean over the observations of (A_rich(c_k) - A(c_k))**2, c_k the command held,
+
+so the misfit is weighted where the run went. The richer fit's own noise enters delta too (the
+estimate is conservative early in a run). The reported means are untouched (bit for bit): only
+``std`` changes; ``coefficient_std`` gives the coefficients' part alone.
+
+The options (``extra_degree``) were chosen on the tuning seeds of ``benchmarks/band_coverage.py``
+(5000-5019) and are reported on 6000 and up; see docs/uncertainty.md.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..models.bases import RBF, Polynomial
+
+__all__ = ["Discrepancy", "BANDS", "resolve_bands"]
+
+
+@dataclass(frozen=True)
+class Discrepancy:
+    """Add the bases' misfit, estimated by an embedded richer fit, to the Kalman estimator's bands.
+
+    Parameters
+    ----------
+    extra_degree : int
+        Degrees the richer fit adds to a ``Polynomial`` basis.
+    extra_centers : int
+        Centres the richer fit adds to an ``RBF`` basis.
+    nis_scale : bool
+        Also multiply the coefficients' covariance by the run's mean normalised innovation squared
+        where it is above 1 (the filter's own overconfidence, measured by its innovations).
+
+    Examples
+    --------
+    >>> from asami_prob.estimators import KalmanASAMI
+    >>> from asami_prob.models import Polynomial
+    >>> from asami_prob.sims import Temperature
+    >>> log = Temperature().simulate(900.0, seed=5)
+    >>> k = KalmanASAMI(Polynomial(3), Polynomial(4), bands=Discrepancy()).fit(log)
+    >>> k.sensor_model.discrepancy > 0, bool(k.sensor_model.std([20.0]) > k.sensor_model.coefficient_std([20.0]))
+    (True, True)
+    """
+
+    extra_degree: int = 2
+    extra_centers: int = 4
+    nis_scale: bool = False
+
+    def __post_init__(self):
+        for name in ("extra_degree", "extra_centers"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+
+    def richer(self, basis):
+        """The richer basis of the embedded fit (same domain), or None for a basis it does not know."""
+        if type(basis) is Polynomial:
+            return Polynomial(basis.degree + self.extra_degree, basis.domain)
+        if type(basis) is RBF:
+            return RBF(basis.n_centers + self.extra_centers, basis.domain)
+        return None
+
+    def estimate(self, estimator, events) -> tuple[float, float, float]:
+        """(delta_S, delta_A, covariance scale) of a Kalman estimator just fitted on ``events``.
+
+        In the filter's own units. (0, 0, 1) for bases without a richer version (degree selection).
+        """
+        layout = estimator._layout
+        sensor, action = self.richer(layout.sensor), self.richer(layout.action)
+        scale = 1.0
+        history = estimator.history
+        if self.nis_scale and "innovation" in history.columns and len(history.t):
+            nis = history.normalised_innovation_squared()
+            scale = max(1.0, float(np.mean(nis[np.isfinite(nis)])))
+        if sensor is None or action is None:
+            return 0.0, 0.0, scale
+        rich = type(estimator)(**{**estimator.get_params(deep=False), "sensor": sensor, "action": action,
+                                  "references": estimator.references_, "bands": None, "record_history": False,
+                                  "units": None, "divergence": None})
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the richer fit's own warnings (undetermined coefficients) are not the user's
+            rich.fit(events)
+        observation = events.observation[np.isfinite(events.observation)]
+        held = _held_commands(events.command, events.observation)
+        d_s = rich._sensor_model_raw()(observation) - estimator._sensor_model_raw()(observation)
+        d_a = rich._action_model_raw()(held) - estimator._action_model_raw()(held)
+        return float(np.sqrt(np.mean(d_s * d_s))), float(np.sqrt(np.mean(d_a * d_a))), scale
+
+
+def _held_commands(command: np.ndarray, observation: np.ndarray) -> np.ndarray:
+    """The command in effect at each observation (the last one given before it); those before any command dropped."""
+    index = np.where(np.isfinite(command), np.arange(command.size), -1)
+    last = np.maximum.accumulate(index)
+    seen = np.isfinite(observation) & (last >= 0)
+    return command[last[seen]]
+
+
+#: Named settings of the bands (``benchmarks/band_coverage.py --bands``): None, the coefficients' posterior alone.
+BANDS = {
+    "none": None,
+    "discrepancy": Discrepancy(),
+    "discrepancy1": Discrepancy(extra_degree=1, extra_centers=2),
+    "discrepancy+nis": Discrepancy(nis_scale=True),
+}
+
+
+def resolve_bands(bands):
+    """A :class:`Discrepancy` or None; a TypeError for anything else."""
+    if bands is None or isinstance(bands, Discrepancy):
+        return bands
+    raise TypeError(f"bands must be None or a Discrepancy, got {bands!r}")
