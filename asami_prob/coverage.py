@@ -12,8 +12,12 @@ gauge before it is compared, by a map that does not look at the learned model:
 * ``gauge="pinned"`` (the Kalman estimator's): the filter pins S(o_1) = 0 and S(o_2) = D at its
   two reference readings (``references_``, ``span``), so the true sensor model in that gauge is
   W_g(o) = D (W(o) - W(o_1)) / (W(o_2) - W(o_1)), W(o) the true state at reading o (the truth's
-  measured pairs, W(o_1), W(o_2) interpolated between them by a monotone cubic,
-  extrapolated up to a tenth of their range past them), and the true
+  measured pairs; W(o_1), W(o_2) from the domain's mean reading inverted on a dense grid of states
+  where the domain is given, as the benchmark and the tests do, and that mean reading is strictly
+  monotone; else interpolated between the truth's pairs by a monotone cubic. The Aibo's mean
+  reading standing still, which its truth is, is a staircase of integer pixel rows: W(o) is
+  not one number there, and the cubic through its 13 pairs differs from the staircase's
+  transitions by up to 64 mm (of 2400) at a reference; its sensor coverage carries that), and the true
   action model is v_g(c) = v(c) D / (W(o_2) - W(o_1)). This is the true model as the reported
   model means it: the bands, which are the posterior's in the pinned parametrisation, carry the
   uncertainty of everything but the two pinned values.
@@ -85,7 +89,7 @@ class BandCoverage:
 
 
 def truth_in_gauge(truth: GroundTruth, gauge: str = "pinned", references=None, span: float = 1.0,
-                   sensor_model=None, action_model=None) -> tuple[np.ndarray, np.ndarray]:
+                   sensor_model=None, action_model=None, domain=None) -> tuple[np.ndarray, np.ndarray]:
     """The true sensor values at ``truth.observations`` and rates at ``truth.commands`` in the model's gauge.
 
     Parameters
@@ -101,6 +105,8 @@ def truth_in_gauge(truth: GroundTruth, gauge: str = "pinned", references=None, s
         The learned sensor model (``"affine"``: the map is fitted to it).
     action_model : callable
         The learned action model (where the truth has a drift: the level m is taken from it).
+    domain : Domain, optional
+        The simulated domain (its ``mean_reading``): the true states at the references exactly.
 
     Returns
     -------
@@ -116,7 +122,18 @@ def truth_in_gauge(truth: GroundTruth, gauge: str = "pinned", references=None, s
         margin = 0.1 * (o[-1] - o[0])  # the monotone cubic extrapolates a little past the measured readings
         if not (o[0] - margin <= min(o1, o2) and max(o1, o2) <= o[-1] + margin):
             raise ValueError(f"the references {references} are outside the truth's readings [{o[0]}, {o[-1]}]")
-        w1, w2 = PchipInterpolator(o, w)([o1, o2])
+        if domain is not None:  # invert the mean reading on a dense grid of states (10 % past the truth's range)
+            pad = 0.1 * (w[-1] - w[0]) if w[-1] != w[0] else 1.0
+            low, high = min(w[0], w[-1]) - abs(pad), max(w[0], w[-1]) + abs(pad)
+            dense = np.linspace(low, high, 200001)
+            readings = np.asarray(domain.mean_reading(dense), dtype=float)
+            if not (np.all(np.diff(readings) > 0) or np.all(np.diff(readings) < 0)):
+                domain = None  # a staircase (the Aibo's standing-still readings): W(o) is not one number
+            else:
+                ascending = np.argsort(readings)
+                w1, w2 = np.interp([o1, o2], readings[ascending], dense[ascending])
+        if domain is None:
+            w1, w2 = PchipInterpolator(o, w)([o1, o2])
         scale = span / (w2 - w1)  # state units -> units of D
         sensor = (truth.states - w1) * scale
         action = truth.velocities * scale

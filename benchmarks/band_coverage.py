@@ -86,7 +86,7 @@ def run_trial(domain_name: str, seed: int, estimator: str, bands: str) -> dict:
             fitted = make_estimator(estimator, bands, truth.drift_states is not None).fit(head(log, fraction))
             s, a = fitted.sensor_model, fitted.action_model
             if estimator == "kalman":
-                gauge = dict(gauge="pinned", references=fitted.references_, span=fitted.span)
+                gauge = dict(gauge="pinned", references=fitted.references_, span=fitted.span, domain=domain)
             else:
                 gauge = dict(gauge="affine")
             c = band_coverage(s, a, truth, **gauge)

@@ -32,8 +32,11 @@ import numpy as np
 
 from ..models.bases import Basis
 from ..models.spec import as_basis
-from ..models.regressions import DirectRegression, IntegratedRegression, LinearModel
-from .base import ExtendedHistory, Snapshot, StreamingEstimator, finite, resolve_bases
+from ..models.gaussian import GaussianLinearModel
+from ..models.regressions import DirectRegression, IntegratedRegression, LinearModel, integrated_features
+from ..models.sandwich import Sandwich, sandwich_covariance
+from ..screening import screen_for_fit
+from .base import ExtendedHistory, Snapshot, StreamingEstimator, as_events, finite, resolve_bases
 from . import divergence
 from .divergence import DisagreementGate, DisagreementWatch, DivergenceWarning, ReadingGate, check_divergence
 from .kernels import choose_engine, raise_status, steps_for
@@ -210,6 +213,7 @@ class ClassicASAMI(StreamingEstimator):
         divergence=None,
         robust: bool = False,
         forgetting: Forgetting | None = None,
+        bands=None,
     ):
         self.sensor = sensor
         self.action = action
@@ -229,6 +233,7 @@ class ClassicASAMI(StreamingEstimator):
         self.divergence = divergence
         self.robust = robust
         self.forgetting = forgetting
+        self.bands = bands
 
     # ---- streaming -------------------------------------------------------
     def reset(self, observation_domain=None, command_domain=None) -> None:
@@ -240,6 +245,9 @@ class ClassicASAMI(StreamingEstimator):
             Domains for the sensor and action bases, where they have none.
         """
         check_units(self.units)
+        if self.bands is not None and not isinstance(self.bands, Sandwich):
+            raise TypeError(f"bands must be None or a Sandwich, got {self.bands!r}")
+        self._sandwich = None  # (sensor covariance, action covariance): set by fit with bands=Sandwich()
         number("lam", self.lam, "lie in [0, 1]", lambda v: 0.0 <= v <= 1.0)
         if not isinstance(self.robust, bool):
             raise TypeError(f"robust must be True or False, got {self.robust!r} ({type(self.robust).__name__})")
@@ -539,7 +547,7 @@ class ClassicASAMI(StreamingEstimator):
         model = self._model(0)
         if model is None:
             raise ValueError("no sensor model yet: no observation has been seen")
-        return model
+        return self._with_band(model, 0)
 
     def _action_model_raw(self) -> LinearModel:
         """A_t: commands to state velocities. Raises before any observation after t_start."""
@@ -548,7 +556,25 @@ class ClassicASAMI(StreamingEstimator):
             raise ValueError(
                 f"no action model yet: it is learned from observations after t_start = {self.t_start} s"
             )
-        return model
+        return self._with_band(model, 1)
+
+    def _with_band(self, model: LinearModel, which: int) -> LinearModel:
+        """The model with the sandwich covariance of its regression (``bands=Sandwich()``, after fit), else as is."""
+        sandwich = getattr(self, "_sandwich", None)
+        if sandwich is None or sandwich[which] is None:
+            return model
+        return GaussianLinearModel(model.basis, model.intercept, model.coefficients, covariance=sandwich[which])
+
+    def fit(self, log, progress=None, screening=None):
+        """Consume a whole log (see :meth:`StreamingEstimator.fit`); with ``bands=Sandwich()`` also the
+        sandwich covariances of both regressions (:func:`classic_sandwich`)."""
+        super().fit(log, progress, screening)
+        if self.bands is not None:
+            events, _ = screen_for_fit(as_events(log), screening)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # the screening's warnings were issued once by the fit
+                self._sandwich = classic_sandwich(self, events, self.bands.blocks)
+        return self
 
     def _drift_model_raw(self) -> LinearModel:
         """D_t: states to rates (state units per second), with the ``drift`` option.
@@ -615,3 +641,59 @@ class ClassicASAMI(StreamingEstimator):
 
     def _snapshot_models(self):
         return self._model(0), self._model(1)
+
+
+def classic_sandwich(estimator: ClassicASAMI, events, blocks: int | None):
+    """The sandwich covariances of a fitted classic ASAMI's sensor and action regressions, rebuilt from its run.
+
+    Sensor (Eqs. 1-2): at every observation, the row [1, psi(obs)], the target W_a after the pull
+    (``history.state``). Action (Eq. 3): at every observation where W_s was formed (``history.
+    state_from_sensor`` finite), the row [1, t, int phi(C) dt] (the command held between events),
+    the target W_s. Weights: gamma**(rows after it) per observation, or 2**(-age / half_life).
+    Returns (sensor covariance of [intercept, coefficients], action covariance of [a_0, a]) in the
+    estimator's own units; None for a regression this does not rebuild (a drift basis,
+    constraints, refused readings, a restart).
+    """
+    history = estimator.history
+    if (estimator.drift is not None or estimator.sensor_constraints is not None or estimator.action_constraints
+            is not None or "rejected" in history.columns or estimator.restarts_):
+        return None, None
+    sensor, action = estimator._bases
+    seen = np.isfinite(events.observation)
+    t_obs = events.t[seen] - events.t[0]
+    if t_obs.size != history.t.size or not np.allclose(t_obs, history.t):
+        return None, None  # the history does not line up with the observations
+    forgetting = estimator._forgetting
+
+    def weights(times):
+        if forgetting.half_life is not None:
+            return 2.0 ** (-(times[-1] - times) / forgetting.half_life)
+        return forgetting.per_observation ** np.arange(times.size - 1, -1, -1, dtype=float)
+
+    readings = events.observation[seen]
+    x_s = np.column_stack([np.ones(readings.size), sensor.features(readings)])
+    s_model = estimator._model(0)
+    cov_s = sandwich_covariance(x_s, history.state, weights(history.t), np.r_[s_model.intercept, s_model.coefficients],
+                                blocks)
+    used = np.isfinite(history.state_from_sensor)
+    a_model = estimator._model(1)
+    cov_a = None
+    commanded = np.flatnonzero(np.isfinite(events.command))
+    if used.sum() > action.n_features + 2 and a_model is not None and commanded.size:
+        t_cmd = events.t[commanded] - events.t[0]
+        times = history.t[used]
+        later = times >= t_cmd[0]
+        features = integrated_features(action, t_cmd, events.command[commanded], times[later])
+        x_a = np.column_stack([np.ones(features.shape[0]), features])
+        solution = estimator._solution(1) if estimator._steps is not None else None
+        if solution is None:
+            w0 = estimator._action_regression.initial_state()
+        else:
+            w0 = solution[0]
+        # the intercept (W at the integration's start) is the regression's own; re-fit it to these rows' origin
+        coef = np.r_[w0, a_model.intercept, a_model.coefficients]
+        y = history.state_from_sensor[used][later]
+        d = weights(times)[later]
+        coef[0] = np.sum(d * (y - x_a[:, 1:] @ coef[1:])) / np.sum(d)
+        cov_a = sandwich_covariance(x_a, y, d, coef, blocks)[1:, 1:]
+    return cov_s, cov_a

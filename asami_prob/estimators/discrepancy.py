@@ -7,7 +7,7 @@ their level (``benchmarks/band_coverage.py``). :class:`Discrepancy` adds the mis
 independent term of the predictive variance (Kennedy and O'Hagan's model discrepancy, here with a
 constant variance per model):
 
-    std(x)**2 = g(x)^T P g(x) + delta**2.
+    std(x)**2 = g(x)^T P g(x) + delta**2 + d(x)**2.
 
 delta is estimated from the same log, without the truth, by an embedded richer fit (as an
 embedded Runge-Kutta pair estimates its step's error by the difference with a higher order): the
@@ -18,8 +18,13 @@ span), and
     delta_S**2 = mean over the log's readings o_k of (S_rich(o_k) - S(o_k))**2,
     delta_A**2 = mean over the observations of (A_rich(c_k) - A(c_k))**2, c_k the command held,
 
-so the misfit is weighted where the run went. The richer fit's own noise enters delta too (the
-estimate is conservative early in a run). The reported means are untouched (bit for bit): only
+so the misfit is weighted where the run went, and (``local=True``) the local term
+d(x) = S_rich(x) - S(x) (A_rich(x) - A(x)), which is large where the basis bends away from the
+data, at the ends of the range above all: the errors of a too-simple basis are not spread evenly
+(the standardised errors have heavy tails at the ends, ``benchmarks/band_coverage.py``). For
+``Polynomial`` bases d is itself a linear model on the richer basis (the Legendre bases on one
+domain are nested); for RBF bases only delta is added. The richer fit's own noise enters both
+(the estimate is conservative early in a run). The reported means are untouched (bit for bit): only
 ``std`` changes; ``coefficient_std`` gives the coefficients' part alone.
 
 The options (``extra_degree``) were chosen on the tuning seeds of ``benchmarks/band_coverage.py``
@@ -34,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..models.bases import RBF, Polynomial
+from ..models.regressions import LinearModel
 
 __all__ = ["Discrepancy", "BANDS", "resolve_bands"]
 
@@ -48,6 +54,8 @@ class Discrepancy:
         Degrees the richer fit adds to a ``Polynomial`` basis.
     extra_centers : int
         Centres the richer fit adds to an ``RBF`` basis.
+    local : bool
+        Add the local term d(x) (``Polynomial`` bases).
     nis_scale : bool
         Also multiply the coefficients' covariance by the run's mean normalised innovation squared
         where it is above 1 (the filter's own overconfidence, measured by its innovations).
@@ -65,6 +73,7 @@ class Discrepancy:
 
     extra_degree: int = 2
     extra_centers: int = 4
+    local: bool = True
     nis_scale: bool = False
 
     def __post_init__(self):
@@ -81,10 +90,11 @@ class Discrepancy:
             return RBF(basis.n_centers + self.extra_centers, basis.domain)
         return None
 
-    def estimate(self, estimator, events) -> tuple[float, float, float]:
-        """(delta_S, delta_A, covariance scale) of a Kalman estimator just fitted on ``events``.
+    def estimate(self, estimator, events) -> tuple:
+        """(delta_S, delta_A, covariance scale, d_S, d_A) of a Kalman estimator just fitted on ``events``.
 
-        In the filter's own units. (0, 0, 1) for bases without a richer version (degree selection).
+        In the filter's own units; d_S, d_A are LinearModels (or None). (0, 0, scale, None, None)
+        for bases without a richer version (degree selection).
         """
         layout = estimator._layout
         sensor, action = self.richer(layout.sensor), self.richer(layout.action)
@@ -94,7 +104,7 @@ class Discrepancy:
             nis = history.normalised_innovation_squared()
             scale = max(1.0, float(np.mean(nis[np.isfinite(nis)])))
         if sensor is None or action is None:
-            return 0.0, 0.0, scale
+            return 0.0, 0.0, scale, None, None
         rich = type(estimator)(**{**estimator.get_params(deep=False), "sensor": sensor, "action": action,
                                   "references": estimator.references_, "bands": None, "record_history": False,
                                   "units": None, "divergence": None})
@@ -103,9 +113,22 @@ class Discrepancy:
             rich.fit(events)
         observation = events.observation[np.isfinite(events.observation)]
         held = _held_commands(events.command, events.observation)
-        d_s = rich._sensor_model_raw()(observation) - estimator._sensor_model_raw()(observation)
-        d_a = rich._action_model_raw()(held) - estimator._action_model_raw()(held)
-        return float(np.sqrt(np.mean(d_s * d_s))), float(np.sqrt(np.mean(d_a * d_a))), scale
+        pairs = ((rich._sensor_model_raw(), estimator._sensor_model_raw()),
+                 (rich._action_model_raw(), estimator._action_model_raw()))
+        d_s = pairs[0][0](observation) - pairs[0][1](observation)
+        d_a = pairs[1][0](held) - pairs[1][1](held)
+        local = [_difference(*pair) if self.local else None for pair in pairs]
+        return float(np.sqrt(np.mean(d_s * d_s))), float(np.sqrt(np.mean(d_a * d_a))), scale, local[0], local[1]
+
+
+def _difference(rich, model):
+    """rich - model as a LinearModel on the richer basis (nested Legendre bases on one domain), else None."""
+    if not (type(rich.basis) is Polynomial and type(model.basis) is Polynomial
+            and tuple(rich.basis.domain) == tuple(model.basis.domain)):
+        return None
+    coefficients = np.array(rich.coefficients, dtype=float)
+    coefficients[: model.basis.degree] -= model.coefficients
+    return LinearModel(rich.basis, rich.intercept - model.intercept, coefficients)
 
 
 def _held_commands(command: np.ndarray, observation: np.ndarray) -> np.ndarray:
@@ -120,7 +143,8 @@ def _held_commands(command: np.ndarray, observation: np.ndarray) -> np.ndarray:
 BANDS = {
     "none": None,
     "discrepancy": Discrepancy(),
-    "discrepancy1": Discrepancy(extra_degree=1, extra_centers=2),
+    "constant": Discrepancy(local=False),
+    "discrepancy3": Discrepancy(extra_degree=3, extra_centers=6),
     "discrepancy+nis": Discrepancy(nis_scale=True),
 }
 

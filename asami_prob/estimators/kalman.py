@@ -372,7 +372,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
 
     def _validate(self) -> None:
         resolve_bands(self.bands)
-        self._bands_estimate = (0.0, 0.0, 1.0)  # (delta_S, delta_A, covariance scale): set by fit
+        self._bands_estimate = (0.0, 0.0, 1.0, None, None)  # (delta_S, delta_A, covariance scale, d_S, d_A): by fit
         check_units(self.units)
         as_constraints(getattr(self, "sensor_constraints", None))  # a TypeError for anything else
         as_constraints(getattr(self, "action_constraints", None))
@@ -599,21 +599,21 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         kf, layout = self.filter_, self._layout
         s = layout.sensor_coefficients(self._reported_mean()[layout.iu])
         cov = layout.null @ kf.P[layout.iu, layout.iu] @ layout.null.T
-        delta, _, scale = self._bands_estimate
+        delta, _, scale, local, _ = self._bands_estimate
         if scale != 1.0:
             cov = scale * cov
-        return GaussianLinearModel(layout.sensor, s[0], s[1:], covariance=cov, discrepancy=delta)
+        return GaussianLinearModel(layout.sensor, s[0], s[1:], covariance=cov, discrepancy=delta, local_discrepancy=local)
 
     def _action_model_raw(self) -> GaussianLinearModel:
         """Posterior action model A(c) = [1, phi(c)] . a, state units (of D) per second."""
         self._require_started()
         kf, layout = self.filter_, self._layout
         a = self._reported_mean()[layout.ia]
-        _, delta, scale = self._bands_estimate
+        _, delta, scale, _, local = self._bands_estimate
         cov = kf.P[layout.ia, layout.ia]
         if scale != 1.0:
             cov = scale * cov
-        return GaussianLinearModel(layout.action, a[0], a[1:], covariance=cov, discrepancy=delta)
+        return GaussianLinearModel(layout.action, a[0], a[1:], covariance=cov, discrepancy=delta, local_discrepancy=local)
 
     def _drift_model_raw(self):
         """Posterior drift model D(W) = psi(W) . d, with ``std(W)``; the ``drift`` option.

@@ -72,8 +72,11 @@ def unit_map(sensor_model, units) -> tuple[float, float]:
 def _scaled(model: LinearModel, intercept: float, coefficients, factor: float, basis=None) -> LinearModel:
     basis = model.basis if basis is None else basis
     if isinstance(model, GaussianLinearModel):
+        local = model.local_discrepancy
+        if local is not None:
+            local = LinearModel(local.basis, factor * local.intercept, factor * np.asarray(local.coefficients))
         return GaussianLinearModel(basis, intercept, coefficients, covariance=factor * factor * model.covariance,
-                                   discrepancy=abs(factor) * model.discrepancy)
+                                   discrepancy=abs(factor) * model.discrepancy, local_discrepancy=local)
     return LinearModel(basis, intercept, coefficients)
 
 

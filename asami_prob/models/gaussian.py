@@ -21,10 +21,12 @@ class GaussianLinearModel(LinearModel):
 
     ``discrepancy`` (default 0) is the standard deviation of the model's
     discrepancy, the misfit of the basis to the true function, in the model's
-    output units: independent of the coefficients, it is added in quadrature,
-    ``std(x) = sqrt(g(x)^T P g(x) + discrepancy**2)`` with g(x) = [1, phi(x)];
-    ``coefficient_std(x)`` is the coefficients' part alone
-    (:mod:`asami_prob.estimators.discrepancy` estimates it from a run).
+    output units, and ``local_discrepancy`` (default None) an optional model
+    of its local part, a function of x; independent of the coefficients,
+    both are added in quadrature,
+    ``std(x) = sqrt(g(x)^T P g(x) + discrepancy**2 + local_discrepancy(x)**2)``
+    with g(x) = [1, phi(x)]; ``coefficient_std(x)`` is the coefficients' part
+    alone (:mod:`asami_prob.estimators.discrepancy` estimates both from a run).
 
     Examples
     --------
@@ -37,6 +39,7 @@ class GaussianLinearModel(LinearModel):
 
     covariance: np.ndarray = None
     discrepancy: float = 0.0
+    local_discrepancy: LinearModel | None = None
 
     def __post_init__(self):
         super().__post_init__()
@@ -62,6 +65,9 @@ class GaussianLinearModel(LinearModel):
 
     def std(self, x):
         """Predictive standard deviation of the model at inputs ``x`` (same shape): coefficients and discrepancy."""
-        if self.discrepancy == 0.0:
+        if self.discrepancy == 0.0 and self.local_discrepancy is None:
             return self.coefficient_std(x)
-        return np.hypot(self.coefficient_std(x), self.discrepancy)
+        std = np.hypot(self.coefficient_std(x), self.discrepancy)
+        if self.local_discrepancy is not None:
+            std = np.hypot(std, np.asarray(self.local_discrepancy(np.asarray(x, dtype=float)), dtype=float))
+        return std
