@@ -119,20 +119,22 @@ def truth_in_gauge(truth: GroundTruth, gauge: str = "pinned", references=None, s
         order = np.argsort(truth.observations)
         o, w = truth.observations[order], truth.states[order]
         o1, o2 = (float(r) for r in references)
-        margin = 0.1 * (o[-1] - o[0])  # the monotone cubic extrapolates a little past the measured readings
-        if not (o[0] - margin <= min(o1, o2) and max(o1, o2) <= o[-1] + margin):
-            raise ValueError(f"the references {references} are outside the truth's readings [{o[0]}, {o[-1]}]")
-        if domain is not None:  # invert the mean reading on a dense grid of states (10 % past the truth's range)
-            pad = 0.1 * (w[-1] - w[0]) if w[-1] != w[0] else 1.0
+        if domain is not None:  # invert the mean reading on a dense grid of states (a fifth of the range past the truth's)
+            pad = 0.2 * (w[-1] - w[0]) if w[-1] != w[0] else 1.0
             low, high = min(w[0], w[-1]) - abs(pad), max(w[0], w[-1]) + abs(pad)
             dense = np.linspace(low, high, 200001)
             readings = np.asarray(domain.mean_reading(dense), dtype=float)
             if not (np.all(np.diff(readings) > 0) or np.all(np.diff(readings) < 0)):
                 domain = None  # a staircase (the Aibo's standing-still readings): W(o) is not one number
             else:
+                if not (readings.min() <= min(o1, o2) and max(o1, o2) <= readings.max()):
+                    raise ValueError(f"the references {references} are outside the domain's readings")
                 ascending = np.argsort(readings)
                 w1, w2 = np.interp([o1, o2], readings[ascending], dense[ascending])
         if domain is None:
+            margin = 0.1 * (o[-1] - o[0])  # the monotone cubic extrapolates a little past the measured readings
+            if not (o[0] - margin <= min(o1, o2) and max(o1, o2) <= o[-1] + margin):
+                raise ValueError(f"the references {references} are outside the truth's readings [{o[0]}, {o[-1]}]")
             w1, w2 = PchipInterpolator(o, w)([o1, o2])
         scale = span / (w2 - w1)  # state units -> units of D
         sensor = (truth.states - w1) * scale

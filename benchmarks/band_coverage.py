@@ -62,7 +62,7 @@ def make_estimator(name: str, bands: str, drift: bool):
     s, a = Polynomial(3), Polynomial(4)
     options = {"drift": Polynomial(1)} if drift else {}
     if name == "classic":
-        return ClassicASAMI(s, a, **options)
+        return ClassicASAMI(s, a, bands="sandwich", **options)
     if bands != "default":
         options["bands"] = BANDS[bands]
     return KalmanASAMI(s, a, **options)

@@ -164,6 +164,14 @@ class ClassicASAMI(StreamingEstimator):
     forgetting : Forgetting or None
         The forgetting as an object (:class:`~asami_prob.estimators.options.Forgetting`): per
         observation or a half-life. Not with ``gamma`` or ``half_life`` (an error).
+    bands : None, "sandwich" or Sandwich
+        None (default): the models are plain ``LinearModel``. ``"sandwich"`` (``Sandwich()``) or a
+        :class:`~asami_prob.models.sandwich.Sandwich`: after ``fit``, ``GaussianLinearModel`` with
+        the block sandwich covariance of each regression (:func:`classic_sandwich`), ``std(x)``
+        as on the Kalman estimator's models. These are least-squares intervals conditional on
+        the regressions' targets (each model's targets are the other's state estimates): they
+        carry neither the gauge nor the targets' errors, and cover the truth far below their
+        level (docs/uncertainty.md). Not with a drift, constraints, ``robust`` or a restart.
 
     Attributes
     ----------
@@ -245,8 +253,8 @@ class ClassicASAMI(StreamingEstimator):
             Domains for the sensor and action bases, where they have none.
         """
         check_units(self.units)
-        if self.bands is not None and not isinstance(self.bands, Sandwich):
-            raise TypeError(f"bands must be None or a Sandwich, got {self.bands!r}")
+        if not (self.bands is None or self.bands == "sandwich" or isinstance(self.bands, Sandwich)):
+            raise TypeError(f"bands must be None, 'sandwich' or a Sandwich, got {self.bands!r}")
         self._sandwich = None  # (sensor covariance, action covariance): set by fit with bands=Sandwich()
         number("lam", self.lam, "lie in [0, 1]", lambda v: 0.0 <= v <= 1.0)
         if not isinstance(self.robust, bool):
@@ -573,7 +581,8 @@ class ClassicASAMI(StreamingEstimator):
             events, _ = screen_for_fit(as_events(log), screening)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # the screening's warnings were issued once by the fit
-                self._sandwich = classic_sandwich(self, events, self.bands.blocks)
+                bands = Sandwich() if self.bands == "sandwich" else self.bands
+                self._sandwich = classic_sandwich(self, events, bands.blocks)
         return self
 
     def _drift_model_raw(self) -> LinearModel:

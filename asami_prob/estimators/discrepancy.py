@@ -27,8 +27,10 @@ domain are nested); for RBF bases only delta is added. The richer fit's own nois
 (the estimate is conservative early in a run). The reported means are untouched (bit for bit): only
 ``std`` changes; ``coefficient_std`` gives the coefficients' part alone.
 
-The options (``extra_degree``) were chosen on the tuning seeds of ``benchmarks/band_coverage.py``
-(5000-5019) and are reported on 6000 and up; see docs/uncertainty.md.
+The options (``extra_degree``, ``local``) were chosen on the tuning seeds of
+``benchmarks/band_coverage.py`` (5000-5029) and are reported on 6000 and up; see
+docs/uncertainty.md. ``KalmanASAMI``'s default is ``bands="discrepancy"``; ``bands="coefficients"``
+gives the coefficients' posterior alone (what the filter's state says).
 """
 
 from __future__ import annotations
@@ -51,9 +53,10 @@ class Discrepancy:
     Parameters
     ----------
     extra_degree : int
-        Degrees the richer fit adds to a ``Polynomial`` basis.
+        Degrees the richer fit adds to a ``Polynomial`` basis (3: chosen on the tuning seeds over 1
+        and 2, which leave the 95 % bands further below their level, docs/uncertainty.md).
     extra_centers : int
-        Centres the richer fit adds to an ``RBF`` basis.
+        Centres the richer fit adds to an ``RBF`` basis (twice extra_degree; not measured).
     local : bool
         Add the local term d(x) (``Polynomial`` bases).
     nis_scale : bool
@@ -71,8 +74,8 @@ class Discrepancy:
     (True, True)
     """
 
-    extra_degree: int = 2
-    extra_centers: int = 4
+    extra_degree: int = 3
+    extra_centers: int = 6
     local: bool = True
     nis_scale: bool = False
 
@@ -139,18 +142,21 @@ def _held_commands(command: np.ndarray, observation: np.ndarray) -> np.ndarray:
     return command[last[seen]]
 
 
-#: Named settings of the bands (``benchmarks/band_coverage.py --bands``): None, the coefficients' posterior alone.
+#: Named settings of the bands (``benchmarks/band_coverage.py --bands``): "none", the coefficients' posterior alone.
 BANDS = {
     "none": None,
     "discrepancy": Discrepancy(),
     "constant": Discrepancy(local=False),
-    "discrepancy3": Discrepancy(extra_degree=3, extra_centers=6),
+    "discrepancy2": Discrepancy(extra_degree=2, extra_centers=4),
     "discrepancy+nis": Discrepancy(nis_scale=True),
 }
 
 
 def resolve_bands(bands):
-    """A :class:`Discrepancy` or None; a TypeError for anything else."""
+    """A :class:`Discrepancy` or None, from ``bands``: None or ``"coefficients"`` (the coefficients'
+    posterior alone), ``"discrepancy"`` (``Discrepancy()``, the default), or a Discrepancy."""
     if bands is None or isinstance(bands, Discrepancy):
         return bands
-    raise TypeError(f"bands must be None or a Discrepancy, got {bands!r}")
+    if isinstance(bands, str) and bands in ("coefficients", "discrepancy"):
+        return None if bands == "coefficients" else Discrepancy()
+    raise TypeError(f"bands must be None, 'coefficients', 'discrepancy' or a Discrepancy, got {bands!r}")

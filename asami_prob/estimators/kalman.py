@@ -224,10 +224,18 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         times. ``"restart"``: also restart the filter from its prior there (noise estimates
         included); the history, the clock and the held command go on. The readable code path.
 
+    bands : {"discrepancy", "coefficients"} or Discrepancy
+        What ``std(x)`` of the models carries. ``"discrepancy"`` (default,
+        ``Discrepancy()``): the coefficients' posterior and the bases' misfit, estimated
+        by ``fit`` from an embedded richer fit of the same log
+        (:mod:`asami_prob.estimators.discrepancy`; a streaming run and the snapshots carry
+        the coefficients' part only). ``"coefficients"``: the posterior alone. The means
+        are the same either way, bit for bit.
+
     Attributes
     ----------
     sensor_model, action_model : GaussianLinearModel
-        Posterior means with ``std(x)``.
+        Posterior means with ``std(x)`` (see ``bands``) and ``coefficient_std(x)``.
     history : History
         At each observation: the predicted W (``state_from_action``), the
         sensor model's reading of it before the update (``state_from_sensor``),
@@ -278,7 +286,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         record_history: bool = True,
         divergence=None,
         noise: Noise | None = None,
-        bands=None,
+        bands="discrepancy",
     ):
         self.sensor = sensor
         self.action = action
