@@ -75,6 +75,7 @@ from ..models.regressions import DirectRegression, IntegratedRegression, constan
 from ..models.selection import SelectsDegree
 from ..models.spec import as_basis
 from .base import ExtendedHistory, Snapshot, StreamingEstimator, as_events, resolve_bases
+from .discrepancy import resolve_bands
 from .divergence import DivergenceWarning, InnovationWatch, check_divergence
 from .gauge import default_references, pin_sensor, robust_reading_range, secant_slope
 from .layout import StateLayout
@@ -223,10 +224,18 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         times. ``"restart"``: also restart the filter from its prior there (noise estimates
         included); the history, the clock and the held command go on. The readable code path.
 
+    bands : {"discrepancy", "coefficients"} or Discrepancy
+        What ``std(x)`` of the models carries. ``"discrepancy"`` (default,
+        ``Discrepancy()``): the coefficients' posterior and the bases' misfit, estimated
+        by ``fit`` from an embedded richer fit of the same log
+        (:mod:`asami_prob.estimators.discrepancy`; a streaming run and the snapshots carry
+        the coefficients' part only). ``"coefficients"``: the posterior alone. The means
+        are the same either way, bit for bit.
+
     Attributes
     ----------
     sensor_model, action_model : GaussianLinearModel
-        Posterior means with ``std(x)``.
+        Posterior means with ``std(x)`` (see ``bands``) and ``coefficient_std(x)``.
     history : History
         At each observation: the predicted W (``state_from_action``), the
         sensor model's reading of it before the update (``state_from_sensor``),
@@ -290,6 +299,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         record_history: bool = True,
         divergence=None,
         noise: Noise | None = None,
+        bands="discrepancy",
     ):
         self.sensor = sensor
         self.action = action
@@ -315,6 +325,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         self.record_history = record_history
         self.divergence = divergence
         self.noise = noise
+        self.bands = bands
 
     _STEP_MODULE = _steps
 
@@ -372,11 +383,17 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         events = as_events(log)
         self._fit_range = robust_reading_range(events.observation)
         try:
-            return super().fit(events, progress, screening)
+            super().fit(events, progress, screening)
         finally:
             self._fit_range = None
+        bands = resolve_bands(self.bands)
+        if bands is not None:  # the bases' misfit, from an embedded richer fit of the same events
+            self._bands_estimate = bands.estimate(self, events)
+        return self
 
     def _validate(self) -> None:
+        resolve_bands(self.bands)
+        self._bands_estimate = (0.0, 0.0, 1.0, None, None)  # (delta_S, delta_A, covariance scale, d_S, d_A): by fit
         check_units(self.units)
         as_constraints(getattr(self, "sensor_constraints", None))  # a TypeError for anything else
         as_constraints(getattr(self, "action_constraints", None))
@@ -603,14 +620,21 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         kf, layout = self.filter_, self._layout
         s = layout.sensor_coefficients(self._reported_mean()[layout.iu])
         cov = layout.null @ kf.P[layout.iu, layout.iu] @ layout.null.T
-        return GaussianLinearModel(layout.sensor, s[0], s[1:], covariance=cov)
+        delta, _, scale, local, _ = self._bands_estimate
+        if scale != 1.0:
+            cov = scale * cov
+        return GaussianLinearModel(layout.sensor, s[0], s[1:], covariance=cov, discrepancy=delta, local_discrepancy=local)
 
     def _action_model_raw(self) -> GaussianLinearModel:
         """Posterior action model A(c) = [1, phi(c)] . a, state units (of D) per second."""
         self._require_started()
         kf, layout = self.filter_, self._layout
         a = self._reported_mean()[layout.ia]
-        return GaussianLinearModel(layout.action, a[0], a[1:], covariance=kf.P[layout.ia, layout.ia])
+        _, delta, scale, _, local = self._bands_estimate
+        cov = kf.P[layout.ia, layout.ia]
+        if scale != 1.0:
+            cov = scale * cov
+        return GaussianLinearModel(layout.action, a[0], a[1:], covariance=cov, discrepancy=delta, local_discrepancy=local)
 
     def _drift_model_raw(self):
         """Posterior drift model D(W) = psi(W) . d, with ``std(W)``; the ``drift`` option.

@@ -1,0 +1,162 @@
+"""Model discrepancy for the Kalman estimator's bands: the misfit of the bases, estimated from the run.
+
+The filter's posterior is that of the coefficients *given that the bases can represent the true
+models*. They cannot (a cubic is not an NTC thermistor): as the run grows the coefficients' band
+shrinks as 1 / sqrt(n) while the misfit stays, and the bands cover the truth at a fraction of
+their level (``benchmarks/band_coverage.py``). :class:`Discrepancy` adds the misfit as an
+independent term of the predictive variance (Kennedy and O'Hagan's model discrepancy, here with a
+constant variance per model):
+
+    std(x)**2 = g(x)^T P g(x) + delta**2 + d(x)**2.
+
+delta is estimated from the same log, without the truth, by an embedded richer fit (as an
+embedded Runge-Kutta pair estimates its step's error by the difference with a higher order): the
+estimator is refitted on the same events with each basis given ``extra_degree`` more degrees (an
+RBF basis ``extra_centers`` more centres), in the same pinned gauge (the same references and
+span), and
+
+    delta_S**2 = mean over the log's readings o_k of (S_rich(o_k) - S(o_k))**2,
+    delta_A**2 = mean over the observations of (A_rich(c_k) - A(c_k))**2, c_k the command held,
+
+so the misfit is weighted where the run went, and (``local=True``) the local term
+d(x) = S_rich(x) - S(x) (A_rich(x) - A(x)), which is large where the basis bends away from the
+data, at the ends of the range above all: the errors of a too-simple basis are not spread evenly
+(the standardised errors have heavy tails at the ends, ``benchmarks/band_coverage.py``). For
+``Polynomial`` bases d is itself a linear model on the richer basis (the Legendre bases on one
+domain are nested); for RBF bases only delta is added. The richer fit's own noise enters both
+(the estimate is conservative early in a run). The reported means are untouched (bit for bit): only
+``std`` changes; ``coefficient_std`` gives the coefficients' part alone.
+
+The options (``extra_degree``, ``local``) were chosen on the tuning seeds of
+``benchmarks/band_coverage.py`` (5000-5029) and are reported on 6000 and up; see
+docs/uncertainty.md. ``KalmanASAMI``'s default is ``bands="discrepancy"``; ``bands="coefficients"``
+gives the coefficients' posterior alone (what the filter's state says).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..models.bases import RBF, Polynomial
+from ..models.regressions import LinearModel
+
+__all__ = ["Discrepancy", "BANDS", "resolve_bands"]
+
+
+@dataclass(frozen=True)
+class Discrepancy:
+    """Add the bases' misfit, estimated by an embedded richer fit, to the Kalman estimator's bands.
+
+    Parameters
+    ----------
+    extra_degree : int
+        Degrees the richer fit adds to a ``Polynomial`` basis (3: chosen on the tuning seeds over 1
+        and 2, which leave the 95 % bands further below their level, docs/uncertainty.md).
+    extra_centers : int
+        Centres the richer fit adds to an ``RBF`` basis (twice extra_degree; not measured).
+    local : bool
+        Add the local term d(x) (``Polynomial`` bases).
+    nis_scale : bool
+        Also multiply the coefficients' covariance by the run's mean normalised innovation squared
+        where it is above 1 (the filter's own overconfidence, measured by its innovations).
+
+    Examples
+    --------
+    >>> from asami_prob.estimators import KalmanASAMI
+    >>> from asami_prob.models import Polynomial
+    >>> from asami_prob.sims import Temperature
+    >>> log = Temperature().simulate(900.0, seed=5)
+    >>> k = KalmanASAMI(Polynomial(3), Polynomial(4), bands=Discrepancy()).fit(log)
+    >>> k.sensor_model.discrepancy > 0, bool(k.sensor_model.std([20.0]) > k.sensor_model.coefficient_std([20.0]))
+    (True, True)
+    """
+
+    extra_degree: int = 3
+    extra_centers: int = 6
+    local: bool = True
+    nis_scale: bool = False
+
+    def __post_init__(self):
+        for name in ("extra_degree", "extra_centers"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+
+    def richer(self, basis):
+        """The richer basis of the embedded fit (same domain), or None for a basis it does not know."""
+        if type(basis) is Polynomial:
+            return Polynomial(basis.degree + self.extra_degree, basis.domain)
+        if type(basis) is RBF:
+            return RBF(basis.n_centers + self.extra_centers, basis.domain)
+        return None
+
+    def estimate(self, estimator, events) -> tuple:
+        """(delta_S, delta_A, covariance scale, d_S, d_A) of a Kalman estimator just fitted on ``events``.
+
+        In the filter's own units; d_S, d_A are LinearModels (or None). (0, 0, scale, None, None)
+        for bases without a richer version (degree selection).
+        """
+        layout = estimator._layout
+        sensor, action = self.richer(layout.sensor), self.richer(layout.action)
+        scale = 1.0
+        history = estimator.history
+        if self.nis_scale and "innovation" in history.columns and len(history.t):
+            nis = history.normalised_innovation_squared()
+            scale = max(1.0, float(np.mean(nis[np.isfinite(nis)])))
+        if sensor is None or action is None:
+            return 0.0, 0.0, scale, None, None
+        rich = type(estimator)(**{**estimator.get_params(deep=False), "sensor": sensor, "action": action,
+                                  "references": estimator.references_, "bands": None, "record_history": False,
+                                  "units": None, "divergence": None})
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the richer fit's own warnings (undetermined coefficients) are not the user's
+            rich.fit(events)
+        observation = events.observation[np.isfinite(events.observation)]
+        held = _held_commands(events.command, events.observation)
+        pairs = ((rich._sensor_model_raw(), estimator._sensor_model_raw()),
+                 (rich._action_model_raw(), estimator._action_model_raw()))
+        d_s = pairs[0][0](observation) - pairs[0][1](observation)
+        d_a = pairs[1][0](held) - pairs[1][1](held)
+        local = [_difference(*pair) if self.local else None for pair in pairs]
+        return float(np.sqrt(np.mean(d_s * d_s))), float(np.sqrt(np.mean(d_a * d_a))), scale, local[0], local[1]
+
+
+def _difference(rich, model):
+    """rich - model as a LinearModel on the richer basis (nested Legendre bases on one domain), else None."""
+    if not (type(rich.basis) is Polynomial and type(model.basis) is Polynomial
+            and tuple(rich.basis.domain) == tuple(model.basis.domain)):
+        return None
+    coefficients = np.array(rich.coefficients, dtype=float)
+    coefficients[: model.basis.degree] -= model.coefficients
+    return LinearModel(rich.basis, rich.intercept - model.intercept, coefficients)
+
+
+def _held_commands(command: np.ndarray, observation: np.ndarray) -> np.ndarray:
+    """The command in effect at each observation (the last one given before it); those before any command dropped."""
+    index = np.where(np.isfinite(command), np.arange(command.size), -1)
+    last = np.maximum.accumulate(index)
+    seen = np.isfinite(observation) & (last >= 0)
+    return command[last[seen]]
+
+
+#: Named settings of the bands (``benchmarks/band_coverage.py --bands``): "none", the coefficients' posterior alone.
+BANDS = {
+    "none": None,
+    "discrepancy": Discrepancy(),
+    "constant": Discrepancy(local=False),
+    "discrepancy2": Discrepancy(extra_degree=2, extra_centers=4),
+    "discrepancy+nis": Discrepancy(nis_scale=True),
+}
+
+
+def resolve_bands(bands):
+    """A :class:`Discrepancy` or None, from ``bands``: None or ``"coefficients"`` (the coefficients'
+    posterior alone), ``"discrepancy"`` (``Discrepancy()``, the default), or a Discrepancy."""
+    if bands is None or isinstance(bands, Discrepancy):
+        return bands
+    if isinstance(bands, str) and bands in ("coefficients", "discrepancy"):
+        return None if bands == "coefficients" else Discrepancy()
+    raise TypeError(f"bands must be None, 'coefficients', 'discrepancy' or a Discrepancy, got {bands!r}")
