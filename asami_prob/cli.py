@@ -424,10 +424,15 @@ def _fit(args) -> int:
         print("asami-prob fit: --plant auto|drift is not offered with --estimator batch (it has no drift model)",
               file=sys.stderr)
         return 2
+    lag = None
     if plant is not None and plant != "auto":
         from .structure import parse_structure
 
-        args.drift, plant = parse_structure(plant).drift, None
+        structure = parse_structure(plant)
+        args.drift, lag, plant = structure.drift, structure.lag, None
+        if lag is not None and cls is not KalmanASAMI:
+            print("asami-prob fit: a lag in --plant is for --estimator kalman", file=sys.stderr)
+            return 2
     if cls is BatchASAMI:  # the offline optimum has no drift model
         if args.drift is not None:
             print("asami-prob fit: --drift is not offered with --estimator batch", file=sys.stderr)
@@ -435,6 +440,8 @@ def _fit(args) -> int:
         estimator = cls(args.sensor, args.action, units=args.units)
     else:
         estimator = cls(args.sensor, args.action, drift=args.drift, units=args.units)
+        if lag is not None:
+            estimator.set_params(lag=lag)
     if getattr(args, "noise", None):
         if cls is not KalmanASAMI:
             print("asami-prob fit: --noise is for --estimator kalman", file=sys.stderr)
@@ -699,8 +706,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--drift", type=_basis, default=None, help="a drift basis, e.g. poly:1 (default none)")
     p.add_argument("--plant", type=_plant, default=None, metavar="auto|command|drift[:poly:D]",
                    help="the plant's structure: auto (chosen from the log by held-out free-run prediction, "
-                        "docs/structure.md), command (dW/dt = A(c)) or drift[:poly:D] (+ D(W)); default: "
-                        "command, or the --drift given")
+                        "docs/structure.md), command (dW/dt = A(c)) or drift[:poly:D] (+ D(W)), and with the "
+                        "kalman estimator the learned lags lag (rate behind command) and sensor-lag (reading "
+                        "behind state), joined by +, e.g. lag+sensor-lag; default: command, or the --drift given")
     p.add_argument(
         "--units", type=_units, default=None, metavar="R1:S1,R2:S2",
         help="two readings at known states, to give the models your units",

@@ -108,7 +108,8 @@ BASIS, a feature map (:mod:`asami_prob.models.bases`)
 VALUE, a setting
     null, booleans, numbers and strings as they are; tuples and lists as
     arrays; a basis as BASIS; numpy scalars and arrays as numbers and
-    arrays; an object (string keys) member by member; a callable (such as a
+    arrays; an object (string keys) and an option object (``Noise``, ``Lag``, ``Forgetting``)
+    member by member; a callable (such as a
     function given as ``a0``) as ``{"callable": repr(it)}``. A callable
     cannot be saved: the file records only that it was one and its repr
     (e.g. ``"<function <lambda> at 0x7f...>"``), so an estimator cannot be
@@ -150,6 +151,7 @@ from typing import Any
 
 import numpy as np
 
+from .estimators.options import _Option
 from .models.bases import RBF, Polynomial
 from .models.gaussian import GaussianLinearModel
 from .models.regressions import LinearModel
@@ -456,6 +458,8 @@ def _value(value, where: str):
         return out
     if callable(value):
         return {"callable": repr(value)}
+    if isinstance(value, _Option):  # an option object (Noise, Lag, Forgetting): its fields
+        return {f.name: _value(getattr(value, f.name), f"{where}.{f.name}") for f in dataclasses.fields(value)}
     raise TypeError(f"{where}: {type(value).__name__} has no JSON form in the models file ({value!r})")
 
 

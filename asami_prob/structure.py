@@ -4,12 +4,13 @@ A :class:`Structure` says which parts the learned plant has:
 
 * **command only**: dW/dt = A(c), the paper's ASAMI plant (``Structure()``);
 * **drift**: dW/dt = A(c) + D(W), D in a basis (``Structure(drift=Polynomial(1))``): Newton
-  cooling, drag, a tank's outflow.
-
-(Lags between the command and the rate and between the state and the reading come with the
-estimators' lag states: they will be new fields of :class:`Structure`, each off by default, and
-:meth:`Structure.options` will pass them on; a caller that builds, prints or compares structures
-does not change.)
+  cooling, drag, a tank's outflow;
+* **lags** (the Kalman estimator's lag states, :class:`~asami_prob.estimators.options.Lag`): the
+  rate lagging the command, dr/dt = (A(c) - r) / tau_a (``Structure(actuation_lag="learn")``,
+  short form ``lag``), the sensed state lagging the state, dL/dt = (W - L) / tau_s
+  (``Structure(sensing_lag="learn")``, ``sensor-lag``); each off by default, tau learned or given
+  (``lag:0.25``). Short forms combine with ``+``: ``lag+sensor-lag``. Not with a drift yet (the
+  estimator refuses it; such a candidate scores as failed).
 
 :func:`choose_structure` fits every candidate on the first ``1 - holdout`` of a log, scores
 each by how well it predicts the readings of the rest (a part it was not fitted on), keeps the
@@ -97,53 +98,77 @@ class Structure:
         (the estimators' ``drift=`` argument). A basis without a domain takes the states the
         log maps to, as the estimators do.
 
-    Notes
-    -----
-    Lag parts (a first-order lag of the rate behind the command, of the reading behind the
-    state; a dead time) will be further fields, each off by default: ``Structure()`` and
-    ``Structure(drift=...)`` keep their meaning, and :meth:`options`, :attr:`name` and
-    :attr:`n_parameters` take the new parts in.
+    actuation_lag, sensing_lag : None, float or "learn"
+        A first-order lag of the rate behind the command (tau_a) and of the sensed state behind
+        the state (tau_s): None (none, the default), a time constant in seconds, or ``"learn"``
+        (the estimator's ``lag=Lag(actuation=..., sensing=...)``; Kalman estimator only).
 
     Examples
     --------
-    >>> Structure().name, Structure(drift=Polynomial(1)).name
-    ('command', 'drift:poly:1')
+    >>> Structure().name, Structure(drift=Polynomial(1)).name, Structure(actuation_lag="learn").name
+    ('command', 'drift:poly:1', 'lag')
     >>> Structure(drift=Polynomial(2)).options()
     {'drift': Polynomial(degree=2, domain=None)}
+    >>> Structure(sensing_lag="learn").options()["lag"]
+    Lag(actuation=None, sensing='learn', prior_tau=None, prior_log_std=1.5)
     >>> parse_structure("drift:poly:2") == Structure(drift=Polynomial(2))
     True
+    >>> parse_structure("lag+sensor-lag:8").name
+    'lag+sensor-lag:8'
     """
 
     drift: Basis | None = None
+    actuation_lag: float | str | None = None
+    sensing_lag: float | str | None = None
 
     def __post_init__(self):
         if self.drift is not None and not isinstance(self.drift, Basis):
             raise TypeError(f"drift must be a Basis (e.g. Polynomial(1)) or None, got {type(self.drift).__name__}")
+        self.lag  # a ValueError / TypeError for a bad time constant
+
+    @property
+    def lag(self):
+        """The estimator's ``lag=`` option for this structure (a Lag), or None without lags."""
+        from .estimators.options import Lag
+
+        if self.actuation_lag is None and self.sensing_lag is None:
+            return None
+        return Lag(actuation=self.actuation_lag, sensing=self.sensing_lag)
 
     @property
     def name(self) -> str:
-        """Short form: ``"command"``, ``"drift:poly:D"`` (another basis: its repr)."""
-        if self.drift is None:
-            return "command"
+        """Short form: ``"command"``, ``"drift:poly:D"`` (another basis: its repr), ``"lag"``, ``"sensor-lag"``
+        (``:tau`` where tau is given), joined by ``+``."""
+        parts = []
         if isinstance(self.drift, Polynomial):
-            return f"drift:poly:{self.drift.degree}"
-        return f"drift:{self.drift!r}"
+            parts.append(f"drift:poly:{self.drift.degree}")
+        elif self.drift is not None:
+            parts.append(f"drift:{self.drift!r}")
+        for token, tau in (("lag", self.actuation_lag), ("sensor-lag", self.sensing_lag)):
+            if tau is not None:
+                parts.append(token if tau == "learn" else f"{token}:{float(tau):g}")
+        return "+".join(parts) or "command"
 
     @property
     def n_parameters(self) -> int:
-        """Coefficients the structure adds to the command-only plant (its complexity)."""
-        return 0 if self.drift is None else int(self.drift.n_features)
+        """Coefficients the structure adds to the command-only plant (its complexity; a learned tau is one)."""
+        drift = 0 if self.drift is None else int(self.drift.n_features)
+        return drift + sum(tau == "learn" for tau in (self.actuation_lag, self.sensing_lag))
 
     def options(self) -> dict:
-        """The estimator constructor's keywords that build this structure (``{"drift": ...}``)."""
-        return {"drift": self.drift}
+        """The estimator constructor's keywords that build this structure (``{"drift": ...}``, and ``"lag"``
+        where it has lags)."""
+        lag = self.lag
+        return {"drift": self.drift} if lag is None else {"drift": self.drift, "lag": lag}
 
     def __str__(self) -> str:
         return self.name
 
 
 def parse_structure(text: str) -> Structure:
-    """A structure from its short form: ``command``, ``drift`` (= ``drift:poly:1``) or ``drift:poly:D``.
+    """A structure from its short form: ``command``, ``drift`` (= ``drift:poly:1``) or ``drift:poly:D``,
+    ``lag`` / ``lag:TAU`` (actuation lag, learned / TAU seconds), ``sensor-lag`` / ``sensor-lag:TAU``;
+    parts joined by ``+`` (``drift:poly:1+lag``, ``lag+sensor-lag``).
 
     Raises
     ------
@@ -157,25 +182,48 @@ def parse_structure(text: str) -> Structure:
     """
     if not isinstance(text, str):
         raise TypeError(f"plant must be a string such as 'drift:poly:1', got {type(text).__name__}")
-    parts = text.strip().lower().split(":")
-    if parts == ["command"]:
-        return Structure()
-    if parts == ["drift"]:
-        return Structure(drift=Polynomial(1))
-    if len(parts) == 3 and parts[0] == "drift" and parts[1] in ("poly", "polynomial"):
-        try:
-            degree = int(parts[2])
-        except ValueError:
-            degree = -1
-        if 1 <= degree <= 5:
-            return Structure(drift=Polynomial(degree))
-    raise ValueError(f"plant must be 'auto', 'command', 'drift' or 'drift:poly:D' (D = 1..5), got {text!r}")
+    tokens = text.strip().lower().split("+")
+    fields = {}
+    for token in tokens:
+        parts = token.strip().split(":")
+        key, value = None, None
+        if parts == ["command"] and len(tokens) == 1:
+            key, value = "command", None
+        elif parts == ["drift"]:
+            key, value = "drift", Polynomial(1)
+        elif len(parts) == 3 and parts[0] == "drift" and parts[1] in ("poly", "polynomial"):
+            try:
+                degree = int(parts[2])
+            except ValueError:
+                degree = -1
+            if 1 <= degree <= 5:
+                key, value = "drift", Polynomial(degree)
+        elif parts[0] in ("lag", "sensor-lag") and len(parts) <= 2:
+            key = "actuation_lag" if parts[0] == "lag" else "sensing_lag"
+            value = "learn"
+            if len(parts) == 2:
+                try:
+                    value = float(parts[1])
+                except ValueError:
+                    key = None
+                if key is not None and not (math.isfinite(value) and value > 0):
+                    key = None
+        if key is None or key in fields:
+            raise ValueError(f"plant must be 'auto', 'command', or parts joined by '+': 'drift' or 'drift:poly:D' "
+                             f"(D = 1..5), 'lag' or 'lag:TAU', 'sensor-lag' or 'sensor-lag:TAU' (TAU seconds > 0), "
+                             f"each at most once; got {text!r}")
+        fields[key] = value
+    fields.pop("command", None)
+    return Structure(**fields)
 
 
 def structure_of(estimator) -> Structure:
-    """The :class:`Structure` an estimator was built with (from its ``drift`` parameter)."""
+    """The :class:`Structure` an estimator was built with (from its ``drift`` and ``lag`` parameters)."""
     params = estimator.get_params() if hasattr(estimator, "get_params") else {}
-    return Structure(drift=params.get("drift"))
+    lag = params.get("lag")
+    if lag is None or not lag.active:
+        return Structure(drift=params.get("drift"))
+    return Structure(drift=params.get("drift"), actuation_lag=lag.actuation, sensing_lag=lag.sensing)
 
 
 def default_candidates() -> tuple[Structure, ...]:
@@ -321,7 +369,10 @@ def _build(estimator, structure: Structure, sensor, action, options: dict):
         cls = {"kalman": KalmanASAMI, "classic": ClassicASAMI}[estimator]
         return cls(sensor, action, **structure.options(), **options)
     new = clone(estimator)
-    new.set_params(**structure.options())
+    settings = structure.options()
+    if "lag" in new.get_params(deep=False):
+        settings.setdefault("lag", None)  # a candidate without lags has none, whatever the estimator had
+    new.set_params(**settings)
     return new
 
 
@@ -378,6 +429,9 @@ def _check(log, candidates, estimator, holdout, criterion, threshold, margin):
     for c in candidates:
         if not isinstance(c, Structure):
             raise TypeError(f"candidates must be Structures (or their short forms), got {type(c).__name__}")
+        if c.lag is not None and (estimator == "classic" or isinstance(estimator, ClassicASAMI)):
+            raise ValueError(f"candidates: {c.name!r} has a lag, which only the Kalman estimator has (estimator="
+                             f"'kalman')")
     if len({c.name for c in candidates}) != len(candidates):
         raise ValueError(f"candidates must differ, got {[c.name for c in candidates]}")
     if not hasattr(log, "t") and not hasattr(log, "events"):

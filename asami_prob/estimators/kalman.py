@@ -85,7 +85,7 @@ from .kalman_extended import MAX_DRIFT_SUBSTEPS, KalmanObjectPath  # noqa: F401
 from .kalman_views import FilterView, NoiseView
 from .kernels.linear import pack_basis, supports_basis
 from .checks import number
-from .options import Noise, starting_action_model
+from .options import LEARN, Lag, Noise, starting_action_model
 from .units import check_units
 from . import noise as _noise
 from .noise import NoiseSettings
@@ -222,6 +222,20 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         :class:`~asami_prob.estimators.divergence.DivergenceWarning` is issued, ``restarts_`` lists the
         times. ``"restart"``: also restart the filter from its prior there (noise estimates
         included); the history, the clock and the held command go on. The readable code path.
+    noise : Noise or None
+        The noise levels as one object (:class:`~asami_prob.estimators.options.Noise`), instead of
+        their shorthands.
+    lag : Lag or None
+        First-order lags of the plant as extra filter states
+        (:class:`~asami_prob.estimators.options.Lag`; None, the default: none). Actuation lag: a
+        rate r with dr/dt = (A(c) - r) / tau_a, dW/dt = r; sensing lag: the sensor reads L with
+        dL/dt = (W - L) / tau_s (the pseudo-measurement is then 0 = S(obs) - L + e, the reading
+        obs = S^{-1}(L) + n). Each tau known (fixed) or learned (log tau a filter state, its
+        prior in :class:`~asami_prob.estimators.options.Lag`); the prediction is the exact
+        transition over each interval (:func:`~asami_prob.estimators.kernels.kalman._lag_coefficients`),
+        extended in log tau. Priors: r(0) ~ N(0, prior_std**2), L(0) = W(0) + N(0, (prior_std / 10)**2).
+        On the steps only: not with ``drift`` or degree selection (a ValueError). The learned
+        time constants: :attr:`time_constants_`, :attr:`lag_`.
 
     Attributes
     ----------
@@ -277,6 +291,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         record_history: bool = True,
         divergence=None,
         noise: Noise | None = None,
+        lag: Lag | None = None,
     ):
         self.sensor = sensor
         self.action = action
@@ -302,6 +317,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         self.record_history = record_history
         self.divergence = divergence
         self.noise = noise
+        self.lag = lag
 
     _STEP_MODULE = _steps
 
@@ -326,6 +342,10 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         self._drift = self._resolve_drift(sensor)
         if self._adaptive and self._drift is not None:
             raise ValueError("a drift basis cannot be combined with degree selection: use fixed bases")
+        if self._lag is not None and (self._adaptive or self._drift is not None):
+            raise ValueError(f"lag={self.lag!r} cannot be combined with "
+                             f"{'degree selection' if self._adaptive else 'a drift basis (drift=)'} yet: the lag "
+                             f"states run on the filter's steps, which do not cover it")
         if self._adaptive:
             self._sensor_side = DirectRegression(sensor, SIDE_GAMMA)
             self._action_side = IntegratedRegression(action, SIDE_GAMMA)
@@ -338,16 +358,42 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         x[layout.ia], a_std = action_prior(self.a0, action, self.prior_std)
         variances = np.full(layout.dim, self.prior_std**2)  # W(0), u and d: prior_std
         variances[layout.ia] = a_std**2
+        prior = np.diag(variances)
+        if self._lag is not None:
+            prior = self._lag_prior(layout, x, prior)
         self._start_run()
-        engine = choose_engine(self.engine, self._steps_unsupported(sensor, action))
+        unsupported = self._steps_unsupported(sensor, action)
+        if self._lag is not None and unsupported is not None:
+            raise ValueError(f"lag={self.lag!r} runs on the filter's steps only, which do not cover {unsupported}")
+        engine = choose_engine(self.engine, unsupported)
         self._kernel = engine == "compiled"
         if engine is None:
-            self._start_objects(sensor, x, np.diag(variances))
+            self._start_objects(sensor, x, prior)
         else:
-            self._start_steps(engine, x, np.diag(variances))
+            self._start_steps(engine, x, prior)
         self._bind_events()
 
+    def _lag_prior(self, layout: StateLayout, x: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """The lag states' prior, in place in x and returned P: r(0) ~ N(0, prior_std^2) (its variance is
+        already there), L(0) = W(0) + N(0, (prior_std / 10)^2), log tau ~ N(log prior_tau, prior_log_std^2)."""
+        if layout.il is not None:
+            p[layout.il, 0] = p[0, layout.il] = p[0, 0]
+            p[layout.il, layout.il] = p[0, 0] + (0.1 * self.prior_std) ** 2
+        for index in (layout.ita, layout.its):
+            if index is not None:
+                x[index] = math.log(self._prior_tau)
+                p[index, index] = self._lag.prior_log_std**2
+        return p
+
     _fit_range = None
+    _fit_interval = None
+
+    @property
+    def _prior_tau(self) -> float:
+        """The learned lags' prior median, seconds: ``lag.prior_tau``, else two reading intervals (1 s streaming)."""
+        if self._lag.prior_tau is not None:
+            return float(self._lag.prior_tau)
+        return 2.0 * self._fit_interval if self._fit_interval is not None else 1.0
 
     def fit(self, log, progress=None, screening=None):
         """Consume a whole log (see :meth:`StreamingEstimator.fit`).
@@ -358,16 +404,26 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         """
         events = as_events(log)
         self._fit_range = robust_reading_range(events.observation)
+        times = np.asarray(events.t)[np.isfinite(np.asarray(events.observation, dtype=float))]
+        gaps = np.diff(times)
+        gaps = gaps[gaps > 0]
+        self._fit_interval = float(np.median(gaps)) if gaps.size else None  # a learned lag's default prior
         try:
             return super().fit(events, progress, screening)
         finally:
             self._fit_range = None
+            self._fit_interval = None
 
     def _validate(self) -> None:
         check_units(self.units)
         as_constraints(getattr(self, "sensor_constraints", None))  # a TypeError for anything else
         as_constraints(getattr(self, "action_constraints", None))
         self._noise = Noise.resolve(self.noise, self.measurement_noise, self.process_noise, self.reading_noise)
+        lag = getattr(self, "lag", None)
+        if lag is not None and not isinstance(lag, Lag):
+            raise TypeError(f"lag must be a Lag (e.g. Lag(actuation='learn')) or None, got {lag!r} "
+                            f"({type(lag).__name__})")
+        self._lag = lag if lag is not None and lag.active else None
         for name in ("prior_std", "snapshot_interval", "span"):
             number(name, getattr(self, name), "be positive and finite" if name != "span" else "be finite and nonzero",
                    (lambda v: math.isfinite(v) and v > 0) if name != "span" else (lambda v: math.isfinite(v) and v != 0))
@@ -391,10 +447,11 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         return drift.with_domain(tuple(ends))
 
     def _make_layout(self, sensor: Basis, action: Basis) -> StateLayout:
+        lag = getattr(self, "_lag", None)
         if self.gauge == "pinned":
-            return StateLayout.pinned(sensor, action, self.references_, self.span, self._drift)  # s = s_p + N u
+            return StateLayout.pinned(sensor, action, self.references_, self.span, self._drift, lag)  # s = s_p + N u
         pin_sensor(sensor, self.references_, self.span)  # the references must still be usable
-        return StateLayout.free(sensor, action, self._drift)  # the prior alone holds the gauge: s = u
+        return StateLayout.free(sensor, action, self._drift, lag)  # the prior alone holds the gauge: s = u
 
     def _u_prior_mean(self, layout: StateLayout) -> np.ndarray:
         """The prior mean of u: the pinned minimum-norm model (0 when pinned, s_p when free)."""
@@ -439,6 +496,8 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         return _steps.new_state(
             x, p, pack_basis(layout.sensor), pack_basis(layout.action), plain(layout.offset), plain(layout.null),
             fixed.r, fixed.q, fixed.tuned, self.history_.keep,
+            lag_slots=(layout.measured, layout.ir, layout.il, layout.ita, layout.its),
+            taus=self._fixed_taus(),
             READING_MODE=self.measurement == "reading", FIXED_R=noise.measurement,
             FIXED_Q=noise.process, READING_NOISE=noise.reading,
             SECANT=secant_slope(self.references_, self.span), SWITCH_RATIO=self.switch_ratio, GATE=self.gate,
@@ -449,6 +508,13 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
             R_RATIO=_noise.R_RATIO, Q_RATIO=_noise.Q_RATIO, ADAPT_RATE=_noise.ADAPT_RATE,
             NIS_CLIP=_noise.NIS_CLIP, MAX_REJECTIONS=_noise.MAX_REJECTIONS,
         )
+
+    def _fixed_taus(self):
+        """(tau_a, tau_s) where fixed, None where learned or absent."""
+        lag = self._lag
+        if lag is None:
+            return None, None
+        return tuple(None if v is None or v == LEARN else float(v) for v in (lag.actuation, lag.sensing))
 
     def _watch_step(self, t: float) -> None:
         """After an observation's step, with ``divergence``: its normalised innovation squared to the watch."""
@@ -616,6 +682,41 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         cov = np.zeros((layout.n_d + 1, layout.n_d + 1))
         cov[1:, 1:] = kf.P[layout.id, layout.id]
         return GaussianLinearModel(layout.drift, 0.0, d, covariance=cov)
+
+    @property
+    def time_constants_(self) -> dict:
+        """The lags' time constants, seconds: ``{"actuation": (tau, std), "sensing": (tau, std)}`` for each lag.
+
+        A learned tau is exp of the posterior mean of log tau (the posterior median), its std by the
+        delta method, tau sqrt(Var log tau); a fixed tau has std 0. Empty without lags.
+        """
+        self._require_started()
+        layout, out = self._layout, {}
+        if self._lag is None:
+            return out
+        x, p = self.filter_.x[:, 0], self.filter_.P
+        for name, index, fixed in (("actuation", layout.ita, self._lag.actuation),
+                                   ("sensing", layout.its, self._lag.sensing)):
+            if fixed is None:
+                continue
+            if index is None:
+                out[name] = (float(fixed), 0.0)
+            else:
+                tau = math.exp(float(x[index]))
+                out[name] = (tau, tau * math.sqrt(max(float(p[index, index]), 0.0)))
+        return out
+
+    @property
+    def lag_(self):
+        """The lags as fitted: a :class:`~asami_prob.estimators.options.Lag` with the learned taus in seconds
+        (None without lags); their standard deviations are in :attr:`time_constants_`."""
+        self._require_started()
+        if self._lag is None:
+            return None
+        taus = self.time_constants_
+        return Lag(actuation=taus["actuation"][0] if "actuation" in taus else None,
+                   sensing=taus["sensing"][0] if "sensing" in taus else None,
+                   prior_log_std=self._lag.prior_log_std)
 
     def _snapshot_models(self):
         return self._sensor_model_raw(), self._action_model_raw()

@@ -1,9 +1,11 @@
 """The Kalman estimator's augmented state, and carrying its posterior to new bases.
 
-The state is x = [W, u, a]: the state W, the free sensor coefficients u
-(s = s_p + N u, see :mod:`asami_prob.estimators.gauge`) and the action
-coefficients a (A(c) = [1, phi(c)] . a). Its explicit form is z = [W, s, a]
-= M x + m. :func:`resize_posterior` moves a Gaussian posterior from one pair
+The state is x = [W, u, a (, d) (, r) (, L) (, log tau_a) (, log tau_s)]: the state W, the
+free sensor coefficients u (s = s_p + N u, see :mod:`asami_prob.estimators.gauge`), the action
+coefficients a (A(c) = [1, phi(c)] . a), the drift coefficients d, and with the lags of
+:class:`~asami_prob.estimators.options.Lag` the lagged rate r, the lagged (sensed) state L and
+the logs of the learned time constants. Its explicit form is z = [W, s, a, ...] = M x + m; the
+gauge (s_p, N) is the same with or without lags. :func:`resize_posterior` moves a Gaussian posterior from one pair
 of bases to another (degree selection), as a pure function.
 """
 
@@ -45,18 +47,20 @@ class StateLayout:
     offset: np.ndarray
     null: np.ndarray
     drift: Basis | None = None
+    lag: object = None  # a Lag (options.py) or None
 
     @classmethod
-    def pinned(cls, sensor: Basis, action: Basis, references, span: float, drift: Basis | None = None) -> "StateLayout":
+    def pinned(cls, sensor: Basis, action: Basis, references, span: float, drift: Basis | None = None,
+               lag=None) -> "StateLayout":
         """The gauge pinned at the references: S(o_1) = 0, S(o_2) = span."""
         offset, null = pin_sensor(sensor, references, span)
-        return cls(sensor, action, offset, null, drift)
+        return cls(sensor, action, offset, null, drift, lag)
 
     @classmethod
-    def free(cls, sensor: Basis, action: Basis, drift: Basis | None = None) -> "StateLayout":
+    def free(cls, sensor: Basis, action: Basis, drift: Basis | None = None, lag=None) -> "StateLayout":
         """Every sensor coefficient free (s = u): the gauge is left to the prior."""
         n_s = sensor.n_features + 1
-        return cls(sensor, action, np.zeros(n_s), np.eye(n_s), drift)
+        return cls(sensor, action, np.zeros(n_s), np.eye(n_s), drift, lag)
 
     @property
     def n_s(self) -> int:
@@ -76,8 +80,47 @@ class StateLayout:
         return 0 if self.drift is None else self.drift.n_features
 
     @property
+    def n_lag(self) -> int:
+        """The lag slots after d: r, L, log tau_a, log tau_s (those present)."""
+        return sum(index is not None for index in (self.ir, self.il, self.ita, self.its))
+
+    def _lag_slot(self, k: int):
+        """The index of lag slot k (0: r, 1: L, 2: log tau_a, 3: log tau_s), None where absent."""
+        lag = self.lag
+        present = (lag is not None and lag.actuation is not None, lag is not None and lag.sensing is not None,
+                   lag is not None and lag.actuation == "learn", lag is not None and lag.sensing == "learn")
+        if not present[k]:
+            return None
+        return 1 + self.n_u + self.n_a + self.n_d + sum(present[:k])
+
+    @property
+    def ir(self):
+        """The lagged rate r (actuation lag), or None."""
+        return self._lag_slot(0)
+
+    @property
+    def il(self):
+        """The lagged state L the sensor reads (sensing lag), or None."""
+        return self._lag_slot(1)
+
+    @property
+    def ita(self):
+        """log tau_a (a learned actuation lag), or None."""
+        return self._lag_slot(2)
+
+    @property
+    def its(self):
+        """log tau_s (a learned sensing lag), or None."""
+        return self._lag_slot(3)
+
+    @property
+    def measured(self) -> int:
+        """The slot the sensor reads: L with a sensing lag, else W (0)."""
+        return 0 if self.il is None else self.il
+
+    @property
     def dim(self) -> int:
-        return 1 + self.n_u + self.n_a + self.n_d
+        return 1 + self.n_u + self.n_a + self.n_d + self.n_lag
 
     @property
     def id(self) -> slice:
@@ -122,8 +165,8 @@ def resize_posterior(
     -------
     x, P : ndarray, shapes (new.dim,) and (new.dim, new.dim)
     """
-    if old.n_d or new.n_d:
-        raise ValueError("a posterior with drift coefficients is not resized")
+    if old.n_d or new.n_d or old.n_lag or new.n_lag:
+        raise ValueError("a posterior with drift coefficients or lag states is not resized")
     old_ns, old_na = old.n_s, old.n_a
     m_old = np.zeros((1 + old_ns + old_na, old.dim))
     m_old[0, 0] = 1.0

@@ -5,6 +5,9 @@
 * :class:`Noise` -- the Kalman estimator's noise levels, each fixed or tuned from the log
   (:mod:`asami_prob.estimators.noise`); ``measurement_noise=``, ``process_noise=``,
   ``reading_noise=`` are its shorthands.
+* :class:`Lag` -- first-order lags of the Kalman estimator's plant: of the rate behind the command
+  (actuation) and of the sensed state behind the state (sensing), each off, of a known time
+  constant, or learned.
 
 An option given both ways (the object and one of its shorthands) is refused at ``reset`` /
 ``fit``, naming both, as are two shorthands that contradict each other.
@@ -28,7 +31,7 @@ import numpy as np
 
 from .checks import number
 
-__all__ = ["Forgetting", "Noise", "PAPER_GAMMA", "starting_action_model"]
+__all__ = ["Forgetting", "Noise", "Lag", "LEARN", "PAPER_GAMMA", "starting_action_model"]
 
 #: The paper's per-observation forgetting factor (Table 1).
 PAPER_GAMMA = 0.999
@@ -154,6 +157,80 @@ class Noise(_Option):
                                  + ", ".join(f"{k}={v!r}" for k, v in given.items()))
             return noise
         return cls(measurement_noise, process_noise, reading_noise)
+
+
+#: The value of a :class:`Lag` field whose time constant the filter learns.
+LEARN = "learn"
+
+
+def _check_tau(name: str, value):
+    if value is None or (isinstance(value, str) and value == LEARN):
+        return
+    if isinstance(value, str):
+        raise ValueError(f"{name} must be None, a time constant in seconds or {LEARN!r}, got {value!r}")
+    number(name, value, f"be None, a positive number of seconds or {LEARN!r}",
+           lambda v: math.isfinite(v) and v > 0)
+
+
+@dataclass(frozen=True)
+class Lag(_Option):
+    """First-order lags of the plant, as extra states of the Kalman estimator's filter.
+
+    Actuation lag: the rate r follows the action model with time constant tau_a, and the state
+    integrates the rate; sensing lag: the sensor reads a lagged state L with time constant tau_s,
+
+        dr/dt = (A(c) - r) / tau_a,   dW/dt = r,   dL/dt = (W - L) / tau_s,   reading = S^{-1}(L) + n
+
+    (without an actuation lag dW/dt = A(c); without a sensing lag the sensor reads W). Each is
+    None (no lag), a known time constant in seconds (fixed), or ``"learn"``: log(tau) is a
+    state of the filter with the prior log(tau) ~ N(log(prior_tau), prior_log_std**2).
+    The prior's median: by default two reading intervals (the median interval of the log under
+    ``fit``; 1 s streaming): a lag shorter than the sampling is invisible, and on tuning seeds 1-3
+    (the throttle's 0.25 s lags at 20 Hz, the temperature block's 8 s at 1 Hz) a prior median of
+    1 s or 0.1 s whatever the log got stuck on a wrong local solution on some of them.
+
+    Parameters
+    ----------
+    actuation, sensing : None, float or "learn"
+        tau_a and tau_s, seconds.
+    prior_tau : float or None
+        Prior median of a learned time constant, seconds (None: two reading intervals, above).
+    prior_log_std : float
+        Prior standard deviation of a learned log(tau) (default 1.5: a factor e^1.5 = 4.5 a
+        standard deviation, so 0.05 s to 20 s lie within two).
+
+    Raises
+    ------
+    ValueError
+        For a value out of range; TypeError for one that is not a number.
+
+    Examples
+    --------
+    >>> Lag(actuation="learn").learned, Lag(sensing=8.0).active, Lag().active
+    (('actuation',), True, False)
+    """
+
+    actuation: float | str | None = None
+    sensing: float | str | None = None
+    prior_tau: float | None = None
+    prior_log_std: float = 1.5
+
+    def __post_init__(self):
+        _check_tau("actuation", self.actuation)
+        _check_tau("sensing", self.sensing)
+        number("prior_tau", self.prior_tau, "be a positive number of seconds or None",
+               lambda v: math.isfinite(v) and v > 0, none=True)
+        number("prior_log_std", self.prior_log_std, "be positive and finite", lambda v: math.isfinite(v) and v > 0)
+
+    @property
+    def active(self) -> bool:
+        """Whether there is any lag."""
+        return self.actuation is not None or self.sensing is not None
+
+    @property
+    def learned(self) -> tuple[str, ...]:
+        """The lags whose time constant is learned (``"actuation"``, ``"sensing"``)."""
+        return tuple(name for name in ("actuation", "sensing") if getattr(self, name) == LEARN)
 
 
 def _identity(c: float) -> float:

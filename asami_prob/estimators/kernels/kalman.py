@@ -10,9 +10,20 @@ on x and P held in the state vector, updated in place:
                P <- (I - K h^T) P (I - K h^T)^T + r K K^T                       (Joseph form)
                   = P - K u^T - u K^T + S K K^T            (expanded, grouped: symmetric to the bit)
 
-with the two measurements of :mod:`asami_prob.estimators.measurements` (the pseudo-measurement
+with lags (:class:`~asami_prob.estimators.options.Lag`; the slots of r, L, log tau_a, log tau_s
+after the coefficients, :class:`~asami_prob.estimators.layout.StateLayout`) the prediction is
+:func:`_predict_lag` instead: the exact transition of
+
+    dr/dt = (A(c) - r) / tau_a,   dW/dt = r (A(c) without the actuation lag),   dL/dt = (W - L) / tau_s
+
+over dt with c held (:func:`_lag_coefficients`: r' = A + (r - A) e^{-dt/tau_a}, and so on), linear in
+[W, r, L, a] and extended in log tau (its Jacobian column by a central difference); the measurements
+below read L instead of W where there is a sensing lag (the slot ``MEASURED``). Without lags every
+step is the lag-free one, operation for operation.
+
+The two measurements are those of :mod:`asami_prob.estimators.measurements` (the pseudo-measurement
 0 = S(obs) - W + e, and the reading obs = S^{-1}(W) + n linearised about o_hat by Newton's
-inversion) and the self-tuned noise of :mod:`asami_prob.estimators.noise` (sigma_o from reading
+inversion), with the self-tuned noise of :mod:`asami_prob.estimators.noise` (sigma_o from reading
 triples, r and q_W from it, q_W matched to NIS = 1). The whole state is one float64 vector ``st``
 (:func:`new_state`): the scalar slots and settings named below, then the arrays (x, P, the
 packed bases, the pinned sensor's offset s_p and null space N, work vectors), found through
@@ -47,9 +58,15 @@ READING_MODE, FIXED_R, FIXED_Q, READING_NOISE, SECANT, SWITCH_RATIO, GATE, ROBUS
 EPS, COEFFICIENT_NOISE, LOW, HIGH, MINIMUM_TRIPLES, CLIP, SNAPSHOT_INTERVAL = 32, 33, 34, 35, 36, 37, 38
 # the noise constants of :mod:`asami_prob.estimators.noise`, passed in (not frozen into the cached code)
 R_RATIO, Q_RATIO, ADAPT_RATE, NIS_CLIP, MAX_REJECTIONS = 39, 40, 41, 42, 43
+# the lags (:func:`_predict_lag`): the slot the sensor reads (0: W; L with a sensing lag), the slots of
+# r, L, log tau_a, log tau_s in x (-1: absent), the fixed time constants (NaN: learned or absent)
+MEASURED, LAG_R, LAG_L, LAG_TA, LAG_TS, TAU_A, TAU_S = 44, 45, 46, 47, 48, 49, 50
 # ---- the arrays (ARRAY_SLOTS header slots each) ----------------------------------------------
-X, P, S_BASIS, A_BASIS, OFFSET, NULL, INTEGRAND, G, V, H, ROW, ROW2, S = (44 + ARRAY_SLOTS * k for k in range(13))
-HEADER = 44 + ARRAY_SLOTS * 13
+X, P, S_BASIS, A_BASIS, OFFSET, NULL, INTEGRAND, G, V, H, ROW, ROW2, S, LAG_G, LAG_V, LAG_C = (
+    51 + ARRAY_SLOTS * k for k in range(16))
+HEADER = 51 + ARRAY_SLOTS * 16
+#: The step of log tau in the central difference of the lag's Jacobian column (relative error ~1e-10).
+LOG_TAU_STEP = 1e-5
 #: The columns a step writes into a history row.
 HISTORY_WIDTH = 9
 #: The settings :func:`new_state` takes, by name (the slots above).
@@ -58,15 +75,23 @@ SETTINGS = ("READING_MODE", "FIXED_R", "FIXED_Q", "READING_NOISE", "SECANT", "SW
             "ADAPT_RATE", "NIS_CLIP", "MAX_REJECTIONS")
 
 
-def new_state(x, p, s_basis, a_basis, offset, null, r, q, tuned, keep, **settings) -> np.ndarray:
+def new_state(x, p, s_basis, a_basis, offset, null, r, q, tuned, keep, lag_slots=(0, None, None, None, None),
+              taus=(None, None), **settings) -> np.ndarray:
     """The state of a new run: the prior (x, P), the packed bases, the pinned sensor (s_p, N), the noise levels.
 
-    ``settings``: one value (None: not given) per name of :data:`SETTINGS`; ``keep``: False for no snapshots.
+    ``settings``: one value (None: not given) per name of :data:`SETTINGS`; ``keep``: False for no snapshots;
+    ``lag_slots``: the slot the sensor reads and those of r, L, log tau_a, log tau_s (None: absent);
+    ``taus``: the fixed tau_a, tau_s in seconds (None: learned or absent).
     """
     dim, n_s, n_a = x.size, offset.size, int(a_basis[1]) + 1
     shapes = ((dim,), (dim, dim), (s_basis.size,), (a_basis.size,), (n_s,), null.shape, (n_a,), (dim,), (dim,),
-              (dim,), (n_s,), (n_s,), (n_s,))
-    st = allocate(HEADER, (X, P, S_BASIS, A_BASIS, OFFSET, NULL, INTEGRAND, G, V, H, ROW, ROW2, S), shapes)
+              (dim,), (n_s,), (n_s,), (n_s,), (3, dim), (dim, 3), (3, 8))
+    st = allocate(HEADER, (X, P, S_BASIS, A_BASIS, OFFSET, NULL, INTEGRAND, G, V, H, ROW, ROW2, S, LAG_G, LAG_V,
+                           LAG_C), shapes)
+    for slot, index in zip((MEASURED, LAG_R, LAG_L, LAG_TA, LAG_TS), lag_slots):
+        st[slot] = -1.0 if index is None else float(index)
+    for slot, tau in zip((TAU_A, TAU_S), taus):
+        st[slot] = math.nan if tau is None else float(tau)
     st[T0] = st[T] = st[FIRST_T] = st[LAST_T] = st[SWITCH_TIME] = math.nan
     st[R], st[Q], st[TUNED] = r, q, float(tuned)
     st[NEXT_SNAPSHOT] = 0.0 if keep else math.inf
@@ -83,14 +108,15 @@ def new_state(x, p, s_basis, a_basis, offset, null, r, q, tuned, keep, **setting
 
 
 #: The state's arrays as one argument (built once per call from Python, once per replay).
-Views = namedtuple("Views", "x p g v h row row2 s integrand offset null s_basis a_basis")
+Views = namedtuple("Views", "x p g v h row row2 s integrand offset null s_basis a_basis lag_g lag_v lag_c")
 
 
 @step(inline=True)
 def views(st):
     """The arrays of the state vector, as :data:`Views` (no copy)."""
     return Views(vec(st, X), mat(st, P), vec(st, G), vec(st, V), vec(st, H), vec(st, ROW), vec(st, ROW2), vec(st, S),
-                 vec(st, INTEGRAND), vec(st, OFFSET), mat(st, NULL), vec(st, S_BASIS), vec(st, A_BASIS))
+                 vec(st, INTEGRAND), vec(st, OFFSET), mat(st, NULL), vec(st, S_BASIS), vec(st, A_BASIS),
+                 mat(st, LAG_G), mat(st, LAG_V), mat(st, LAG_C))
 
 
 @step(inline=True)
@@ -133,6 +159,8 @@ def _predict(st, a, t):
     dt = t - previous
     if dt == 0.0:
         return OK
+    if st[LAG_R] >= 0.0 or st[LAG_L] >= 0.0:
+        return _predict_lag(st, a, dt)
     x, p, g, v, integrand = a.x, a.p, a.g, a.v, a.integrand
     dim = x.size
     ia = 1 + a.null.shape[1]
@@ -152,6 +180,150 @@ def _predict(st, a, t):
         qc = st[COEFFICIENT_NOISE] * st[COEFFICIENT_NOISE] * dt
         for j in range(1, dim):
             p[j, j] += qc  # + q_c dt I
+    if not (math.isfinite(x[0]) and math.isfinite(p[0, 0])):
+        return ERR_ARITHMETIC
+    return OK
+
+
+@step(inline=True)
+def _lag_coefficients(dt, ta, ts, out):
+    """The exact transition of the lagged plant over ``dt`` under a held rate target A, as 8 coefficients.
+
+    With tau_a = ``ta`` and tau_s = ``ts`` (0: that lag absent), e_a = e^{-dt/tau_a}, e_s = e^{-dt/tau_s}:
+
+        W' = W + out[0] r + out[1] A                  out[0] = tau_a (1 - e_a), out[1] = dt - out[0]
+        r' =     out[2] r + out[3] A                  out[2] = e_a,             out[3] = 1 - e_a
+        L' = out[4] W + out[5] L + out[6] r + out[7] A,   out[4] = 1 - e_s, out[5] = e_s,
+             out[6] = tau_a (1 - e_s) - tau_a^2 E,   out[7] = dt - tau_s (1 - e_s) - out[6],
+             E = (e_a - e_s) / (tau_a - tau_s)  (= e_s dt expm1(z) / (z tau_a tau_s), z = dt (tau_a - tau_s) /
+             (tau_a tau_s), where |z| < 1: no cancellation, and the resonant tau_a = tau_s is its limit)
+
+    (the solution of dr/dt = (A - r) / tau_a, dW/dt = r, dL/dt = (W - L) / tau_s; without an
+    actuation lag W' = W + A dt: out[0] = 0, out[1] = dt, out[6] = 0).
+    """
+    if ta > 0.0:
+        one_minus = -math.expm1(-dt / ta)  # 1 - e_a
+        out[0] = ta * one_minus
+        out[1] = dt - out[0]
+        out[2] = 1.0 - one_minus
+        out[3] = one_minus
+    else:
+        out[0], out[1], out[2], out[3] = 0.0, dt, 0.0, 1.0
+    if ts > 0.0:
+        one_minus_s = -math.expm1(-dt / ts)  # 1 - e_s
+        es = 1.0 - one_minus_s
+        out[4] = one_minus_s
+        out[5] = es
+        gc = 0.0
+        if ta > 0.0:
+            z = dt * (ta - ts) / (ta * ts)
+            if abs(z) < 1.0:
+                e = es * dt / (ta * ts) * (math.expm1(z) / z if z != 0.0 else 1.0)
+            else:
+                e = (out[2] - es) / (ta - ts)
+            gc = ta * one_minus_s - ta * ta * e
+        out[6] = gc
+        out[7] = dt - ts * one_minus_s - gc
+    else:
+        out[4], out[5], out[6], out[7] = 0.0, 0.0, 0.0, 0.0
+
+
+@step(inline=True)
+def _predict_lag(st, a, dt):
+    """The prediction with lag states: the exact transition of :func:`_lag_coefficients`, O(dim^2).
+
+    The rows of W, r and L change (G, up to 3 rows); the Jacobian's columns of log tau by a central
+    difference of the coefficients (step :data:`LOG_TAU_STEP`; the transition is linear in the rest):
+    P <- G-rows of F P F^T, + Q, with Q = q_W^2 dt on W and q_c^2 dt on the coefficients and log taus
+    (the lag states r and L take no noise of their own).
+    """
+    x, p, integrand, lg, lv, lc = a.x, a.p, a.integrand, a.lag_g, a.lag_v, a.lag_c
+    dim = x.size
+    ia = 1 + a.null.shape[1]
+    ir, il, ita, its = int(st[LAG_R]), int(st[LAG_L]), int(st[LAG_TA]), int(st[LAG_TS])
+    ta = 0.0 if ir < 0 else (st[TAU_A] if ita < 0 else math.exp(x[ita]))
+    ts = 0.0 if il < 0 else (st[TAU_S] if its < 0 else math.exp(x[its]))
+    holding = st[HOLDING] != 0.0
+    target = 0.0  # A(c) = [1, phi(c)] . a (0 before the first command)
+    if holding:
+        for j in range(integrand.size):
+            target += integrand[j] * x[ia + j]
+    w = x[0]
+    r = x[ir] if ir >= 0 else 0.0
+    lw = x[il] if il >= 0 else 0.0
+    c = lc[0]
+    _lag_coefficients(dt, ta, ts, c)
+    rows = (0, ir, il)
+    lg[:, :] = 0.0
+    lg[0, 0] = 1.0  # W' = W + c0 r + c1 A
+    if ir >= 0:
+        lg[0, ir] = c[0]
+        lg[1, ir] = c[2]  # r' = c2 r + c3 A
+    if il >= 0:
+        lg[2, 0] = c[4]  # L' = c4 W + c5 L + c6 r + c7 A
+        lg[2, il] = c[5]
+        if ir >= 0:
+            lg[2, ir] = c[6]
+    if holding:
+        for j in range(integrand.size):
+            lg[0, ia + j] = c[1] * integrand[j]
+            if ir >= 0:
+                lg[1, ia + j] = c[3] * integrand[j]
+            if il >= 0:
+                lg[2, ia + j] = c[7] * integrand[j]
+    h = LOG_TAU_STEP
+    if ita >= 0:  # d/d log tau_a
+        up, down = lc[1], lc[2]
+        _lag_coefficients(dt, ta * math.exp(h), ts, up)
+        _lag_coefficients(dt, ta * math.exp(-h), ts, down)
+        lg[0, ita] = ((up[0] - down[0]) * r + (up[1] - down[1]) * target) / (2.0 * h)
+        lg[1, ita] = ((up[2] - down[2]) * r + (up[3] - down[3]) * target) / (2.0 * h)
+        if il >= 0:
+            lg[2, ita] = ((up[6] - down[6]) * r + (up[7] - down[7]) * target) / (2.0 * h)
+    if its >= 0:  # d/d log tau_s
+        up, down = lc[1], lc[2]
+        _lag_coefficients(dt, ta, ts * math.exp(h), up)
+        _lag_coefficients(dt, ta, ts * math.exp(-h), down)
+        lg[2, its] = ((up[4] - down[4]) * w + (up[5] - down[5]) * lw + (up[6] - down[6]) * r
+                      + (up[7] - down[7]) * target) / (2.0 * h)
+    # the means, exactly (from the old values)
+    x[0] = w + c[0] * r + c[1] * target
+    if ir >= 0:
+        x[ir] = c[2] * r + c[3] * target
+    if il >= 0:
+        x[il] = c[4] * w + c[5] * lw + c[6] * r + c[7] * target
+    # F P F^T with F = I but the rows of W, r, L: V = P G^T, then those rows and columns
+    for k in range(3):
+        if rows[k] < 0:
+            continue
+        for i in range(dim):
+            acc = 0.0
+            for j in range(dim):
+                acc += p[i, j] * lg[k, j]
+            lv[i, k] = acc
+    for k in range(3):
+        if rows[k] < 0:
+            continue
+        for j in range(dim):
+            p[rows[k], j] = lv[j, k]
+            p[j, rows[k]] = lv[j, k]
+    for k in range(3):
+        if rows[k] < 0:
+            continue
+        for m in range(k, 3):
+            if rows[m] < 0:
+                continue
+            acc = 0.0
+            for j in range(dim):
+                acc += lg[k, j] * lv[j, m]  # g_k . P g_m
+            p[rows[k], rows[m]] = acc
+            p[rows[m], rows[k]] = acc
+    p[0, 0] += st[Q] * st[Q] * dt  # + q_W dt
+    if st[COEFFICIENT_NOISE] > 0:
+        qc = st[COEFFICIENT_NOISE] * st[COEFFICIENT_NOISE] * dt
+        for j in range(1, dim):
+            if j != ir and j != il:
+                p[j, j] += qc  # + q_c dt on the coefficients (and log taus)
     if not (math.isfinite(x[0]) and math.isfinite(p[0, 0])):
         return ERR_ARITHMETIC
     return OK
@@ -257,7 +429,7 @@ def _pseudo(st, a):
     """0 = S(obs) - W + e, i.e. -psi . s_p = [-1, psi . N] . [W, u] + e; True when the robust gate refused it."""
     x, p, row, h, u, offset, null = a.x, a.p, a.row, a.h, a.v, a.offset, a.null
     h[:] = 0.0
-    h[0] = -1.0  # -W
+    h[int(st[MEASURED])] = -1.0  # -W (-L with a sensing lag)
     for k in range(null.shape[1]):  # + psi . N u
         s = 0.0
         for j in range(row.size):
@@ -283,7 +455,8 @@ def _reading(st, a, t, obs, enforce):
     if not sigma > 0:
         return 0
     x, p, s, h, u, s_basis = a.x, a.p, a.s, a.h, a.v, a.s_basis
-    o_hat = invert(st, s_basis, s, x[0], obs)  # o_hat = S^{-1}(W_hat)
+    im = int(st[MEASURED])  # W, or L with a sensing lag
+    o_hat = invert(st, s_basis, s, x[im], obs)  # o_hat = S^{-1}(W_hat)
     if math.isnan(o_hat):
         return 0
     slope = _sensor_slope(s_basis, s, o_hat, st[EPS])
@@ -293,7 +466,7 @@ def _reading(st, a, t, obs, enforce):
     row2[0] = 1.0
     features(s_basis, o_hat, row2, 1)  # row2 = [1, psi(o_hat)]
     h[:] = 0.0
-    h[0] = 1.0 / slope  # d o_hat / dW
+    h[im] = 1.0 / slope  # d o_hat / dW
     for k in range(null.shape[1]):
         acc = 0.0
         for j in range(row2.size):
@@ -348,7 +521,7 @@ def _observation(st, a, history, hrow, t, obs):
         return status
     x, p, s, row, offset, null = a.x, a.p, a.s, a.row, a.offset, a.null
     rel = t - st[T0]
-    w_pred = x[0]
+    w_pred = x[int(st[MEASURED])]  # the predicted state the sensor reads (W; L with a sensing lag)
     for j in range(s.size):  # s = s_p + N u
         acc = offset[j]
         for k in range(null.shape[1]):
