@@ -7,7 +7,8 @@ prior's default was chosen on seeds 1-3, the tests use 301-304), trial-length lo
 * the sensor and action errors as ratios to the floors of the bases (``evaluation.floors``) and to
   the oracle fit (``evaluation.oracle_fit`` / ``evaluate``): means over the seeds;
 * the learned time constant: median, and each seed's, against the truth;
-* the CPU per observation of the compiled fit (after a warm-up fit, so no compile time).
+* the CPU per observation of the compiled fit (after a warm-up fit, so no compile time);
+* what ``choose_structure`` picks among command only, ``lag`` and ``sensor-lag`` (free-run criterion).
 
 Domains: the throttle with its 0.25 s actuation lag (the default); the throttle with a 0.25 s
 sensing lag and no actuation lag; the temperature block with an 8 s sensing lag and no heater lag;
@@ -28,6 +29,7 @@ from asami_prob.estimators.options import Lag
 from asami_prob.evaluation import evaluate, floors, oracle_fit
 from asami_prob.models import Polynomial
 from asami_prob.sims import Temperature, Throttle
+from asami_prob.structure import choose_structure
 
 CASES = (
     ("throttle, actuation lag 0.25 s", Throttle(), "actuation", 0.25),
@@ -69,6 +71,9 @@ def main(argv=None):
             taus = [r[5][kind][0] for r in rows] if lag is not None else []
             tau = f"{np.median(taus):.3g} [{', '.join(f'{t:.3g}' for t in taus)}]" if taus else ""
             print(f"  {label:<22}{m[0]:>7.2f}{m[1]:>7.2f}{m[2]:>7.2f}{m[3]:>7.2f}{1e6 * m[4]:>8.1f}  {tau}")
+        picks = [choose_structure(domain.simulate(domain.trial_duration, seed),
+                                  candidates=["command", "lag", "sensor-lag"]).plant_.name for seed in args.seeds]
+        print(f"  choose_structure among command, lag, sensor-lag picked: {', '.join(picks)}")
 
 
 if __name__ == "__main__":
