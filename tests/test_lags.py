@@ -103,9 +103,7 @@ def test_streaming_is_fit_with_lags():
     log = Throttle().simulate(15.0, 8)
     lag = Lag(actuation="learn", prior_tau=0.1)
     fitted = _kalman(lag=lag).fit(log)
-    stream = _kalman(lag=lag)
-    stream.reset(fitted.sensor_model.basis.domain, fitted.action_model.basis.domain)
-    stream.references = fitted.references_
+    stream = _kalman(lag=lag, references=fitted.references_)
     stream.reset(fitted.sensor_model.basis.domain, fitted.action_model.basis.domain)
     for t, c, o in zip(log.t, log.command, log.observation):
         if not math.isnan(c):

@@ -242,7 +242,8 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
     sensor_model, action_model : GaussianLinearModel
         Posterior means with ``std(x)``.
     history : History
-        At each observation: the predicted W (``state_from_action``), the
+        At each observation: the predicted W (``state_from_action``; with a sensing lag the
+        predicted L, the state the sensor reads, so that it compares with the next column), the
         sensor model's reading of it before the update (``state_from_sensor``),
         the posterior W (``state``) and its standard deviation (``state_std``),
         the innovation and its variance (``innovation``, ``innovation_variance``),
@@ -254,6 +255,9 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         The reference readings in use.
     switch_time_ : float or None
         When the reading measurement started (seconds since the first event).
+    time_constants_ : dict
+        With ``lag``: ``{"actuation": (tau, std), "sensing": (tau, std)}`` in seconds, for the lags
+        present (std 0 for a fixed tau); empty without. ``lag_``: the same as a fitted ``Lag``.
 
     Examples
     --------
