@@ -110,7 +110,7 @@ class Structure:
     >>> Structure(drift=Polynomial(2)).options()
     {'drift': Polynomial(degree=2, domain=None)}
     >>> Structure(sensing_lag="learn").options()["lag"]
-    Lag(actuation=None, sensing='learn', prior_tau=None, prior_log_std=1.5)
+    Lag(actuation=None, sensing='learn', prior_tau=None, prior_log_std=1.5, log_tau_noise=0.01)
     >>> parse_structure("drift:poly:2") == Structure(drift=Polynomial(2))
     True
     >>> parse_structure("lag+sensor-lag:8").name

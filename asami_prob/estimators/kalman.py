@@ -501,7 +501,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
             x, p, pack_basis(layout.sensor), pack_basis(layout.action), plain(layout.offset), plain(layout.null),
             fixed.r, fixed.q, fixed.tuned, self.history_.keep,
             lag_slots=(layout.measured, layout.ir, layout.il, layout.ita, layout.its),
-            taus=self._fixed_taus(),
+            taus=self._fixed_taus(), log_tau_noise=0.0 if self._lag is None else self._lag.log_tau_noise,
             READING_MODE=self.measurement == "reading", FIXED_R=noise.measurement,
             FIXED_Q=noise.process, READING_NOISE=noise.reading,
             SECANT=secant_slope(self.references_, self.span), SWITCH_RATIO=self.switch_ratio, GATE=self.gate,
@@ -720,7 +720,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         taus = self.time_constants_
         return Lag(actuation=taus["actuation"][0] if "actuation" in taus else None,
                    sensing=taus["sensing"][0] if "sensing" in taus else None,
-                   prior_log_std=self._lag.prior_log_std)
+                   prior_log_std=self._lag.prior_log_std, log_tau_noise=self._lag.log_tau_noise)
 
     def _snapshot_models(self):
         return self._sensor_model_raw(), self._action_model_raw()

@@ -197,7 +197,14 @@ class Lag(_Option):
         Prior median of a learned time constant, seconds (None: two reading intervals, above).
     prior_log_std : float
         Prior standard deviation of a learned log(tau) (default 1.5: a factor e^1.5 = 4.5 a
-        standard deviation, so 0.05 s to 20 s lie within two).
+        standard deviation).
+    log_tau_noise : float
+        Random walk of a learned log(tau), per sqrt(second) (default 0.01). Without it (0) the
+        extended filter's variance of log tau collapses on the early linearisations, made while the
+        models are still unknown, and tau stays near its prior: on the temperature block tau_a was
+        learned as 7.3, 4.7, 2.2 s for 8 s with 0, and 8.4, 8.4, 6.6 s with 0.01 (tuning seeds 1-3;
+        0.003, 0.006, 0.01, 0.03 and 0.1 tried on the throttle's and the temperature block's lags,
+        0.03 and more let tau run away).
 
     Raises
     ------
@@ -214,6 +221,7 @@ class Lag(_Option):
     sensing: float | str | None = None
     prior_tau: float | None = None
     prior_log_std: float = 1.5
+    log_tau_noise: float = 0.01
 
     def __post_init__(self):
         _check_tau("actuation", self.actuation)
@@ -221,6 +229,7 @@ class Lag(_Option):
         number("prior_tau", self.prior_tau, "be a positive number of seconds or None",
                lambda v: math.isfinite(v) and v > 0, none=True)
         number("prior_log_std", self.prior_log_std, "be positive and finite", lambda v: math.isfinite(v) and v > 0)
+        number("log_tau_noise", self.log_tau_noise, "be nonnegative and finite", lambda v: math.isfinite(v) and v >= 0)
 
     @property
     def active(self) -> bool:

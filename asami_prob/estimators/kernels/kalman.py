@@ -61,10 +61,11 @@ R_RATIO, Q_RATIO, ADAPT_RATE, NIS_CLIP, MAX_REJECTIONS = 39, 40, 41, 42, 43
 # the lags (:func:`_predict_lag`): the slot the sensor reads (0: W; L with a sensing lag), the slots of
 # r, L, log tau_a, log tau_s in x (-1: absent), the fixed time constants (NaN: learned or absent)
 MEASURED, LAG_R, LAG_L, LAG_TA, LAG_TS, TAU_A, TAU_S = 44, 45, 46, 47, 48, 49, 50
+LOG_TAU_NOISE = 51  # the random walk of a learned log tau, per sqrt(second)
 # ---- the arrays (ARRAY_SLOTS header slots each) ----------------------------------------------
 X, P, S_BASIS, A_BASIS, OFFSET, NULL, INTEGRAND, G, V, H, ROW, ROW2, S, LAG_G, LAG_V, LAG_C = (
-    51 + ARRAY_SLOTS * k for k in range(16))
-HEADER = 51 + ARRAY_SLOTS * 16
+    52 + ARRAY_SLOTS * k for k in range(16))
+HEADER = 52 + ARRAY_SLOTS * 16
 #: The step of log tau in the central difference of the lag's Jacobian column (relative error ~1e-10).
 LOG_TAU_STEP = 1e-5
 #: The columns a step writes into a history row.
@@ -76,7 +77,7 @@ SETTINGS = ("READING_MODE", "FIXED_R", "FIXED_Q", "READING_NOISE", "SECANT", "SW
 
 
 def new_state(x, p, s_basis, a_basis, offset, null, r, q, tuned, keep, lag_slots=(0, None, None, None, None),
-              taus=(None, None), **settings) -> np.ndarray:
+              taus=(None, None), log_tau_noise=0.0, **settings) -> np.ndarray:
     """The state of a new run: the prior (x, P), the packed bases, the pinned sensor (s_p, N), the noise levels.
 
     ``settings``: one value (None: not given) per name of :data:`SETTINGS`; ``keep``: False for no snapshots;
@@ -92,6 +93,7 @@ def new_state(x, p, s_basis, a_basis, offset, null, r, q, tuned, keep, lag_slots
         st[slot] = -1.0 if index is None else float(index)
     for slot, tau in zip((TAU_A, TAU_S), taus):
         st[slot] = math.nan if tau is None else float(tau)
+    st[LOG_TAU_NOISE] = float(log_tau_noise)
     st[T0] = st[T] = st[FIRST_T] = st[LAST_T] = st[SWITCH_TIME] = math.nan
     st[R], st[Q], st[TUNED] = r, q, float(tuned)
     st[NEXT_SNAPSHOT] = 0.0 if keep else math.inf
@@ -324,6 +326,11 @@ def _predict_lag(st, a, dt):
         for j in range(1, dim):
             if j != ir and j != il:
                 p[j, j] += qc  # + q_c dt on the coefficients (and log taus)
+    if st[LOG_TAU_NOISE] > 0:
+        qt = st[LOG_TAU_NOISE] * st[LOG_TAU_NOISE] * dt
+        for j in (ita, its):
+            if j >= 0:
+                p[j, j] += qt  # + q_tau dt on a learned log tau
     if not (math.isfinite(x[0]) and math.isfinite(p[0, 0])):
         return ERR_ARITHMETIC
     return OK
