@@ -28,9 +28,9 @@ domain are nested); for RBF bases only delta is added. The richer fit's own nois
 ``std`` changes; ``coefficient_std`` gives the coefficients' part alone.
 
 The options (``extra_degree``, ``local``) were chosen on the tuning seeds of
-``benchmarks/band_coverage.py`` (5000-5029) and are reported on 6000 and up; see
-docs/uncertainty.md. ``KalmanASAMI``'s default is ``bands="discrepancy"``; ``bands="coefficients"``
-gives the coefficients' posterior alone (what the filter's state says).
+``benchmarks/band_coverage.py`` (5000-5029) and are to be reported on 6000 and up (issue 24).
+``KalmanASAMI``'s default is ``bands="coefficients"``, the coefficients' posterior alone (what the
+filter's state says); ``bands="discrepancy"`` adds this term.
 """
 
 from __future__ import annotations
@@ -154,7 +154,7 @@ BANDS = {
 
 def resolve_bands(bands):
     """A :class:`Discrepancy` or None, from ``bands``: None or ``"coefficients"`` (the coefficients'
-    posterior alone), ``"discrepancy"`` (``Discrepancy()``, the default), or a Discrepancy."""
+    posterior alone, KalmanASAMI's default), ``"discrepancy"`` (``Discrepancy()``), or a Discrepancy."""
     if bands is None or isinstance(bands, Discrepancy):
         return bands
     if isinstance(bands, str) and bands in ("coefficients", "discrepancy"):

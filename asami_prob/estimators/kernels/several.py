@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 
 from .jit import mat, step, vec
-from .kalman import (A_BASIS, G, H, HIGH, INTEGRAND, LOW, NEXT_SNAPSHOT, NULL, OFFSET, OK, DUE, P, R, R_RATIO, ROW,
+from .kalman import (A_BASIS, G, H, HIGH, INTEGRAND, LAG_C, LAG_G, LAG_V, LOW, NEXT_SNAPSHOT, NULL, OFFSET, OK, DUE, P, R, R_RATIO, ROW,
                      ROW2, S, S_BASIS, SECANT, T0, TRIPLE_LENGTH, V, X, Views, _command, _predict, measure,
                      reading_std, views)
 from .linear import ERR_VALUE, features, series
@@ -42,10 +42,10 @@ DETERMINED = 0.1
 
 @step(inline=True)
 def joint_views(first, st):
-    """Sensor ``st``'s views with the shared x, P, work vectors and integrand of the ``first`` sensor's vector."""
+    """Sensor ``st``'s views with the shared x, P, work vectors, integrand and lag work arrays of the ``first`` sensor's vector."""
     return Views(vec(first, X), mat(first, P), vec(first, G), vec(first, V), vec(st, H), vec(st, ROW), vec(st, ROW2),
                  vec(st, S), vec(first, INTEGRAND), vec(st, OFFSET), mat(st, NULL), vec(st, S_BASIS),
-                 vec(first, A_BASIS))
+                 vec(first, A_BASIS), mat(first, LAG_G), mat(first, LAG_V), mat(first, LAG_C))
 
 
 @step
