@@ -160,7 +160,11 @@ def test_forgetting(log):
 
 def test_fit_and_streaming_give_bit_identical_models(log):
     fitted = ClassicASAMI(Polynomial(3), Polynomial(4)).fit(log)
-    live = ClassicASAMI(Polynomial(3), Polynomial(4))
+    # fit knows the log's length: t_start (stated in readings) is its min(400, n // 4)-th reading's time;
+    # streaming, given that t_start, is the same path
+    readings = np.flatnonzero(~np.isnan(log.observation))
+    assert fitted.t_start_ == log.t[readings[min(400, readings.size // 4) - 1]] - log.t[0]
+    live = ClassicASAMI(Polynomial(3), Polynomial(4), t_start=fitted.t_start_)
     live.reset(
         observation_domain=(np.nanmin(log.observation), np.nanmax(log.observation)),
         command_domain=(np.nanmin(log.command), np.nanmax(log.command)),

@@ -50,6 +50,8 @@ def place(tmp_path_factory):
     (root / "good.csv").write_text("t,command,observation\n" + "".join(
         f"{0.05 * i!r},{'' if i % 20 else (100.0 if i % 40 else -100.0)},{30.0 + np.sin(i / 40):.3f}\n"
         for i in range(380)))  # 19 s
+    (root / "short.csv").write_text("t,command,observation\n" + "".join(
+        f"{0.05 * i!r},{'' if i % 20 else 100.0},{30.0 + np.sin(i / 40):.3f}\n" for i in range(90)))  # 90 readings
     (root / "good.toml").write_text(CONFIG)
     (root / "bad.toml").write_text('domains = ["aibo"\n')
     (root / "neg_seed.toml").write_text(CONFIG.replace("seeds = 2", "seeds = [-1]"))
@@ -171,11 +173,12 @@ def test_a_read_only_place_is_one_line(place, capsys, tmp_path):
         locked.chmod(0o700)
 
 
-def test_a_short_classic_fit_is_one_line(place, capsys):
-    """Classic ASAMI on a log shorter than t_start has no models: said in one line, not a traceback."""
-    assert main(["fit", str(place / "good.csv"), "--estimator", "classic"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "no action model yet" in err[0] and "t_start = 20.0 s" in err[0]
+def test_a_short_classic_fit_learns_from_its_last_three_quarters(place, capsys):
+    """Classic ASAMI on a log shorter than the paper's t_start (90 readings in 4.5 s): before issue 23 the
+    default t_start = 20 s left it without an action model (an error); fit now ends the ramp-up at the
+    log's 22nd reading (a quarter of them) and learns both models."""
+    assert main(["fit", str(place / "short.csv"), "--estimator", "classic"]) == 0
+    assert "90 readings" in capsys.readouterr().out
 
 
 def test_version_descriptions_and_examples(capsys):

@@ -234,10 +234,11 @@ def test_the_fixed_noise_filter_on_the_heater_is_a_noise_mismatch():
 
 def test_the_classic_estimator_failing_on_the_heater_is_flagged_not_monotone():
     """Classic ASAMI with its per-observation gamma and t_start chosen at 20 Hz fails on the 1 Hz heater
-    (4 of the 10 tuning seeds, this one among them, sensor reversal 0.95): a true finding."""
+    (4 of the 10 tuning seeds, this one among them, sensor reversal 0.95): a true finding. (t_start = 20 s,
+    20 readings at 1 Hz, was the default until issue 23; the default is now stated in readings.)"""
     block = Temperature()
     log = block.simulate(block.trial_duration, seed=1004)
-    est = ClassicASAMI(Polynomial(3), Polynomial(4)).fit(log)
+    est = ClassicASAMI(Polynomial(3), Polynomial(4), t_start=20.0).fit(log)
     d = diagnose(est, without_state(log))
     assert "not-monotone" in d.codes
     assert not evaluate(est.sensor_model, est.action_model, block.ground_truth()).success

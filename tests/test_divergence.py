@@ -94,11 +94,25 @@ def test_restart_runs_the_ramp_up_again(log, monkeypatch):
     # after a restart classic ASAMI integrates A_0 again: W_s is not used for t_start seconds
     monkeypatch.setitem(dv.CLASSIC_SETTINGS, "threshold", 1e-9)
     with pytest.warns(DivergenceWarning):
-        est = ClassicASAMI(Polynomial(3), Polynomial(4), divergence="restart").fit(log)
+        est = ClassicASAMI(Polynomial(3), Polynomial(4), divergence="restart", t_start=20.0).fit(log)
     h, first = est.history, est.restarts_[0]
     after = (h.t > first) & (h.t <= first + est.t_start)
     assert after.any() and np.isnan(h.state_from_sensor[after]).all()
     assert np.isfinite(h.state_from_sensor[(h.t > first + est.t_start + 1)][:10]).all()
+
+
+def test_restart_counts_the_ramp_up_in_readings_again(log, monkeypatch):
+    # t_start stated in readings (the default): after a restart the count starts again, so the
+    # START_READINGS readings after it have no W_s, and the next one has
+    from asami_prob.estimators.classic import START_READINGS
+
+    monkeypatch.setitem(dv.CLASSIC_SETTINGS, "threshold", 1e-9)
+    with pytest.warns(DivergenceWarning):
+        est = ClassicASAMI(Polynomial(3), Polynomial(4), divergence="restart").fit(log)
+    h, first = est.history, est.restarts_[0]
+    after = np.flatnonzero(h.t > first)
+    assert np.isnan(h.state_from_sensor[after[:START_READINGS]]).all()
+    assert np.isfinite(h.state_from_sensor[after[START_READINGS : START_READINGS + 10]]).all()
 
 
 def test_robust_classic_refuses_mostly_outliers_and_leaves_a_clean_run_alone(log):

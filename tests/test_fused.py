@@ -52,7 +52,7 @@ def test_scalar_filter_recursion_and_shared_target():
 def test_differs_from_classic_only_after_t_start():
     log = Aibo().simulate(30.0, seed=9)
     a = ScalarFusedASAMI(Polynomial(3), Polynomial(4)).fit(log).history
-    b = ClassicASAMI(Polynomial(3), Polynomial(4)).fit(log).history
+    b = ClassicASAMI(Polynomial(3), Polynomial(4), t_start=20.0).fit(log).history  # the ablation's t_start
     early = a.t <= 20.0
     assert a.state_from_action[early].tobytes() == b.state_from_action[early].tobytes()
     assert not np.allclose(a.state_from_action[~early], b.state_from_action[~early])

@@ -143,6 +143,8 @@ def test_streaming_fit_and_fit_many_are_one_computation(config):
         streamed = make("compiled")
         if isinstance(streamed, KalmanASAMI):
             streamed.set_params(references=one.references_)
+        elif streamed.t_start is None:  # fit knows the log's length, and sets t_start from it
+            streamed.set_params(t_start=one.t_start_)
         streamed.reset(one.sensor_model.basis.domain, one.action_model.basis.domain)
         events = log.events()
         for t, c, o in zip(events.t.tolist(), events.command.tolist(), events.observation.tolist()):

@@ -62,7 +62,7 @@ BACKENDS = {
 FIXED = {"measurement_noise": 0.2, "process_noise": 0.01}
 
 ESTIMATORS = {
-    "classic": lambda s, a: ClassicASAMI(s, a),
+    "classic": lambda s, a: ClassicASAMI(s, a, t_start=20.0),  # the default until issue 23 (now in readings)
     "classic-sign": lambda s, a: ClassicASAMI(s, a, a0="sign", gamma=0.995, lam=0.05, t_start=10.0),
     "scalar-fused": lambda s, a: ScalarFusedASAMI(s, a),
     "kalman": lambda s, a: KalmanASAMI(s, a, **FIXED),

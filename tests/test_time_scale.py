@@ -48,10 +48,33 @@ def test_classic_in_time_form_is_invariant_to_the_time_unit(log):
 
 def test_classic_in_the_papers_form_depends_on_the_frame_rate_not_the_unit(log):
     """gamma and lam are per observation: free of the time unit (t_start scaled), tied to the frame rate."""
-    a = ClassicASAMI(Polynomial(3), Polynomial(4)).fit(log)
+    a = ClassicASAMI(Polynomial(3), Polynomial(4), t_start=20.0).fit(log)
     b = ClassicASAMI(Polynomial(3), Polynomial(4), t_start=20.0 * SCALE).fit(rescaled(log, SCALE))
     obs = np.linspace(20.0, 50.0, 7)
     np.testing.assert_allclose(b.sensor_model(obs), SCALE * a.sensor_model(obs), rtol=1e-8)
+
+
+def test_classic_default_ramp_up_is_stated_in_readings_so_any_unit_fits():
+    """Issue 23's classic crashes: the default t_start (then 20, read in the log's unit) was 20
+    minutes on a log in minutes, and a log shorter than that had no action model. The default is
+    now the time of the START_READINGS-th reading: a 3-minute log in minutes fits, with the same
+    sensor model as in seconds, and the old setting still says why it cannot."""
+    from asami_prob.estimators.classic import START_READINGS
+
+    log = Aibo().simulate(180.0, seed=41)
+    minutes = rescaled(log, 1.0 / SCALE)
+    with pytest.raises(ValueError, match="no action model yet"):
+        ClassicASAMI(Polynomial(3), Polynomial(4), t_start=20.0).fit(minutes).action_model
+    a = ClassicASAMI(Polynomial(3), Polynomial(4)).fit(log)
+    b = ClassicASAMI(Polynomial(3), Polynomial(4)).fit(minutes)
+    t = log.t[np.isfinite(log.observation)]
+    assert a.t_start_ == t[START_READINGS - 1] - log.t[0]
+    np.testing.assert_allclose(b.t_start_ * SCALE, a.t_start_, rtol=1e-12)
+    obs = np.linspace(20.0, 50.0, 7)
+    # times divided by 60 are not exact in floating point: rounding's 1e-7 (the test above multiplies)
+    np.testing.assert_allclose(b.sensor_model(obs), a.sensor_model(obs) / SCALE, rtol=1e-6)
+    commands = np.linspace(-300.0, 300.0, 7)
+    np.testing.assert_allclose(b.action_model(commands), a.action_model(commands), rtol=1e-6, atol=1e-8)  # (W / 60) per minute
 
 
 def test_the_two_forms_do_not_mix():

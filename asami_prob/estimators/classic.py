@@ -51,6 +51,13 @@ __all__ = ["ClassicASAMI", "starting_action_model", "PAPER_GAMMA", "PAPER_LAM"]
 PAPER_LAM = 1.0 / 30.0
 
 
+#: The ramp-up stated in readings (``t_start=None``): t_start is the time of this reading.
+START_READINGS = _steps.START_READINGS
+
+#: The time that scales a drift basis's default domain when ``t_start`` is stated in readings
+#: (the paper's t_start; for a polynomial basis it sets only the conditioning).
+DRIFT_SCALE_TIME = 20.0
+
 #: Robust classic ASAMI's model-free reading gate (:class:`~asami_prob.estimators.divergence.ReadingGate`).
 _READING_GATE = True
 
@@ -86,8 +93,16 @@ class ClassicASAMI(StreamingEstimator):
     lam : float
         Strength of the pull of W_a towards W_s *per observation* (the
         paper's, 1/30). Not used when ``pull_rate`` is given.
-    t_start : float
-        Length of each ramp-up phase, seconds (paper: 20).
+    t_start : float or None
+        Length of each ramp-up phase, in the log's time unit (paper: 20 s). None (the default):
+        stated in readings instead, t_start = the time (since the run's start) of its
+        ``START_READINGS``-th reading (400: the paper's 20 s at 20 Hz), the same in any time
+        unit; under ``fit(log)``, of its ``min(400, n // 4)``-th reading, n the log's readings,
+        so that a log of fewer than 1600 readings still learns from its last three quarters
+        (``benchmarks/tune_on_random_machines.py --grid classic-start``, tuning machines). After
+        a divergence restart the ramp-up is counted again, 400 readings. A number is read in the log's unit, so the paper's 20 on a log in minutes is 20
+        minutes. The default was 20 until issue 23, and a log in minutes shorter than 20 minutes
+        then had no action model (issue 23: 16 of 500 random machines crashed).
     half_life : float or None
         Forgetting stated in time instead: a point's weight halves every
         ``half_life`` seconds, whatever the frame rate (each update discounts
@@ -122,7 +137,7 @@ class ClassicASAMI(StreamingEstimator):
         features int psi(W_a(s)) ds along W_a, and after the ramp-up W_a
         integrates A_t(C) + D_t(W_a) (Heun's rule between events). Without a
         domain the basis is given (-m, m), m = t_start max |A_0(c)| over the
-        command domain: the scale of W_a at the end of the first ramp-up (for
+        command domain (t_start = 20 when it is stated in readings): the scale of W_a at the end of the first ramp-up (for
         a polynomial basis this sets only the conditioning: the span is the
         same on any domain). See :attr:`drift_model` for what is identifiable.
     engine : {"auto", "compiled", "python"}
@@ -197,7 +212,7 @@ class ClassicASAMI(StreamingEstimator):
         a0="identity",
         gamma: float | None = None,
         lam: float = 1.0 / 30.0,
-        t_start: float = 20.0,
+        t_start: float | None = None,
         snapshot_interval: float = 10.0,
         drift: Basis | None = None,
         half_life: float | None = None,
@@ -243,7 +258,9 @@ class ClassicASAMI(StreamingEstimator):
         number("lam", self.lam, "lie in [0, 1]", lambda v: 0.0 <= v <= 1.0)
         if not isinstance(self.robust, bool):
             raise TypeError(f"robust must be True or False, got {self.robust!r} ({type(self.robust).__name__})")
-        number("t_start", self.t_start, "be a nonnegative number of seconds", lambda v: math.isfinite(v) and v >= 0)
+        number("t_start", self.t_start, "be a nonnegative number of seconds (or None: stated in readings)",
+               lambda v: math.isfinite(v) and v >= 0, none=True)
+        self._t_start = math.nan if self.t_start is None else float(self.t_start)  # NaN: not reached yet
         number("snapshot_interval", self.snapshot_interval, "be positive", lambda v: v > 0)
         number("pull_rate", self.pull_rate, "be a nonnegative rate per second", lambda v: math.isfinite(v) and v >= 0,
                none=True)
@@ -309,6 +326,8 @@ class ClassicASAMI(StreamingEstimator):
     def _replay(self, events, progress=None) -> None:
         """``fit``'s replay: the whole log through the steps' replay (event by event on the object path or with
         the divergence watch)."""
+        if self.t_start is None:  # stated in readings: fit knows how many the log has
+            self._fit_start(events)
         if self._steps is None or self.divergence is not None:
             return super()._replay(events, progress)
         commands = plain(events.command)
@@ -322,6 +341,18 @@ class ClassicASAMI(StreamingEstimator):
             return replay_steps(st, t[part], commands[part], observations[part], a0[part], rows, snapshots)
 
         self._replay_steps(events, progress, chunk, self._snapshot_width())
+
+    def _fit_start(self, events) -> None:
+        """``fit``'s t_start stated in readings: the time of the log's ``min(START_READINGS, n // 4)``-th reading."""
+        readings = np.flatnonzero(~np.isnan(events.observation))
+        if readings.size == 0:
+            return
+        k = min(START_READINGS, max(1, readings.size // 4))
+        value = float(events.t[readings[k - 1]] - events.t[0])
+        if self._steps is None:
+            self._set_start(value)
+        else:
+            self._st[_steps.T_START] = value
 
     def _solution(self, which: int) -> np.ndarray | None:
         """[alpha, beta] of the sensor (0) or action (1) regression from the steps' state, or None without data."""
@@ -374,7 +405,8 @@ class ClassicASAMI(StreamingEstimator):
         drift = as_basis(self.drift, "drift", none=True)
         if drift is not None and drift.domain is None:
             grid = np.linspace(*action.domain, 61)
-            m = self.t_start * max(abs(self._a0(float(c))) for c in grid)
+            span = DRIFT_SCALE_TIME if self.t_start is None else self.t_start
+            m = span * max(abs(self._a0(float(c))) for c in grid)
             drift = drift.with_domain((-m, m) if m > 0 else (-1.0, 1.0))
         self._sensor_regression = DirectRegression(  # S_t, Eqs. 1-2
             sensor, self._forgetting.per_observation, constraints=getattr(self, "sensor_constraints", None))
@@ -403,7 +435,7 @@ class ClassicASAMI(StreamingEstimator):
         if self.robust and self._reading_gate is not None and self._reading_gate.refuses(rel, observation, may_refuse):
             return self._refuse(t, rel, w_a_before, w_s)  # robust: far from the readings' own line
         row = sensor.features(observation)
-        if rel > self.t_start and sensor.n_updates:
+        if rel > self._t_start and sensor.n_updates:
             w_s = sensor.value(observation, row)  # W_s <- S_t(obs)
             if self.robust and self._gate.refuses(rel, w_s - w_a_before, may_refuse):  # robust: nothing updated
                 return self._refuse(t, rel, w_a_before, w_s)
@@ -412,6 +444,8 @@ class ClassicASAMI(StreamingEstimator):
         self._refusal_run = 0
         sensor.update(observation, self._w_a, t=rel, row=row, gamma=self._discount("sensor", rel))  # UPDATE S_t
         self._last_update["observation"] = rel
+        if math.isnan(self._t_start) and sensor.n_updates >= START_READINGS:  # t_start stated in readings: reached
+            self._set_start(rel)
         if self.divergence is not None:  # may restart; the history's time goes on from the first event
             rel = self._watch_divergence(t, rel, w_a_before, w_s)
         self.history_.record(t=rel, state_from_action=w_a_before, state_from_sensor=w_s, state=self._w_a)
@@ -454,13 +488,19 @@ class ClassicASAMI(StreamingEstimator):
         pending = {}
         if self.robust:
             pending["rejected"] = False
-            self._gate = DisagreementGate(warmup=3.0 * self.t_start)
+            self._gate = DisagreementGate(warmup=3.0 * self._t_start if math.isfinite(self._t_start) else math.inf)
             self._reading_gate = ReadingGate() if _READING_GATE else None
         self._refusal_run = 0  # readings refused in a row, by either gate
         if self.divergence is not None:
             pending.update(divergence=math.nan, diverged=False)
             self._watch = DisagreementWatch()
         self.history_ = ExtendedHistory(self.history_columns, keep=self.history_.keep, pending=pending)
+
+    def _set_start(self, value: float) -> None:
+        """t_start stated in readings, now known (``value``, the log's time unit); the robust gate's warmup with it."""
+        self._t_start = value
+        if self.robust:
+            self._gate.warmup = 3.0 * value
 
     def _refuse(self, t: float, rel: float, w_a: float, w_s: float) -> None:
         """Record a refused reading (nothing learned from it, W_a not pulled)."""
@@ -546,7 +586,7 @@ class ClassicASAMI(StreamingEstimator):
         model = self._model(1)
         if model is None:
             raise ValueError(
-                f"no action model yet: it is learned from observations after t_start = {self.t_start} s"
+                f"no action model yet: it is learned from observations after t_start ({self._start_text()})"
             )
         return model
 
@@ -563,8 +603,20 @@ class ClassicASAMI(StreamingEstimator):
         if self.drift is None:
             raise ValueError("no drift model: construct the estimator with drift=a basis")
         if not self._action_regression.n_updates:
-            raise ValueError(f"no drift model yet: it is learned from observations after t_start = {self.t_start} s")
+            raise ValueError(f"no drift model yet: it is learned from observations after t_start ({self._start_text()})")
         return self._action_regression.drift_model()
+
+    def _start_text(self) -> str:
+        if self.t_start is not None:
+            return f"{self.t_start:g} in the log's time unit"
+        return f"the time of the run's {START_READINGS}th reading"
+
+    @property
+    def t_start_(self) -> float | None:
+        """The ramp-up's t_start in use, in the log's time unit (None: its reading not reached yet)."""
+        self._require_started()
+        value = self._t_start if self._steps is None else float(self._st[_steps.T_START])
+        return None if math.isnan(value) else value
 
     @property
     def degree_changes(self) -> dict[str, list[tuple[float, int]]]:
@@ -594,7 +646,7 @@ class ClassicASAMI(StreamingEstimator):
             return  # before the first command nothing is known to move the state
         t = self._t
         w_start = self._w_a
-        switch = self._t0 + 2.0 * self.t_start
+        switch = math.inf if math.isnan(self._t_start) else self._t0 + 2.0 * self._t_start  # NaN: not reached yet
         ramp = min(t, switch) - previous
         if ramp > 0:
             self._w_a += self._a0_velocity * ramp  # W_a <- W_a + A_0(C) dt

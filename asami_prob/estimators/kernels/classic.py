@@ -35,6 +35,11 @@ from .jit import ARRAY_SLOTS, allocate, mat, step, vec, view
 from .linear import (CLOCK_T, CLOCK_T0, DUE, ERR_ARITHMETIC, ERR_FEATURES, ERR_VALUE, OK, clock, features, next_snapshot,
                      wls_solve, wls_update)
 
+#: With ``t_start`` not given (NaN in its slot): the ramp-up's first half ends at the run's
+#: ``START_READINGS``-th reading, t_start = the time of that reading since the run's start
+#: (the paper's 20 s at 20 Hz; :class:`~asami_prob.estimators.ClassicASAMI`).
+START_READINGS = 400
+
 #: log 2: 2**x is computed as exp(x log 2) (compiled, 2**x becomes exp2, which rounds otherwise than Python's pow)
 LN2 = math.log(2.0)
 
@@ -61,7 +66,8 @@ HISTORY_WIDTH = 4
 def new_state(s_basis, a_basis, t_start, gamma, lam, half_life, pull_rate, snapshot_interval, keep) -> np.ndarray:
     """The state of a new run for packed bases (:func:`.linear.pack_basis`) and the settings.
 
-    ``half_life``, ``pull_rate``: None for the per-observation gamma and lambda; ``keep``:
+    ``t_start``: None for the ramp-up stated in readings (:data:`START_READINGS`); ``half_life``,
+    ``pull_rate``: None for the per-observation gamma and lambda; ``keep``:
     False for no snapshots.
     """
     n_s = int(s_basis[1]) + 1  # [psi(obs), W]
@@ -74,7 +80,8 @@ def new_state(s_basis, a_basis, t_start, gamma, lam, half_life, pull_rate, snaps
     st[T0] = st[T] = st[A0_VELOCITY] = st[ORIGIN] = math.nan
     st[LAST_SENSOR] = st[LAST_ACTION] = st[LAST_OBSERVATION] = math.nan
     st[NEXT_SNAPSHOT] = 0.0 if keep else math.inf
-    st[T_START], st[GAMMA], st[LAM], st[SNAPSHOT_INTERVAL] = t_start, gamma, lam, snapshot_interval
+    st[GAMMA], st[LAM], st[SNAPSHOT_INTERVAL] = gamma, lam, snapshot_interval
+    st[T_START] = math.nan if t_start is None else t_start  # None: set at the START_READINGS-th reading
     st[HALF_LIFE] = math.nan if half_life is None else half_life
     st[PULL_RATE] = math.nan if pull_rate is None else pull_rate
     view(st, S_BASIS)[:] = s_basis
@@ -136,7 +143,7 @@ def advance(st, t):
     dt = t - previous
     if dt == 0.0 or st[HOLDING] == 0.0:
         return OK  # before the first command nothing is known to move the state
-    switch = st[T0] + 2.0 * st[T_START]
+    switch = math.inf if math.isnan(st[T_START]) else st[T0] + 2.0 * st[T_START]  # NaN: not reached yet
     ramp = min(t, switch) - previous
     if ramp > 0:
         st[W_A] += st[A0_VELOCITY] * ramp  # W_a <- W_a + A_0(C) dt
@@ -227,6 +234,8 @@ def observation(st, history, row, t, obs):
     s_com = mat(st, S_COM)
     if not wls_update(vec(st, S_MEAN), s_com, st[S_N : S_N + 3], scratch[: n_s + 1], 1.0, gamma):  # UPDATE S_t
         return ERR_FEATURES
+    if math.isnan(st[T_START]) and st[S_COUNT] >= START_READINGS:  # t_start stated in readings: reached
+        st[T_START] = rel
     st[LAST_OBSERVATION] = rel
     st[W_A_BEFORE], st[W_S] = w_a_before, w_s
     since = t - st[ORIGIN]  # the history's time: from the run's first event, through restarts
