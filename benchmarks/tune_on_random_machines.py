@@ -63,7 +63,33 @@ GRIDS = {
         "t_start=400 readings": _classic_observations(400),
     },
     "kalman-default": {"default": _kalman()},
+    "kalman": {
+        "default": _kalman(),
+        "switch_ratio=0.5": _kalman(switch_ratio=0.5),
+        "switch_ratio=2": _kalman(switch_ratio=2.0),
+        "measurement=state": _kalman(measurement="state"),
+        "gate=8": _kalman(gate=8.0),
+        "prior_std=100": _kalman(prior_std=100.0),
+        "references 10/90 %": lambda log: KalmanASAMI(S, A, references=_references(log, 0.1, 0.9)),
+        "references 40/60 %": lambda log: KalmanASAMI(S, A, references=_references(log, 0.4, 0.6)),
+    },
+    "kalman-references": {
+        "references 25/75 % (default before)": _kalman(),
+        "references 10/90 %": lambda log: KalmanASAMI(S, A, references=_references(log, 0.1, 0.9)),
+        "references 5/95 %": lambda log: KalmanASAMI(S, A, references=_references(log, 0.05, 0.95)),
+        "references 0/100 %": lambda log: KalmanASAMI(S, A, references=_references(log, 0.0, 1.0)),
+        "10/90 % + switch_ratio=0.5": lambda log: KalmanASAMI(S, A, references=_references(log, 0.1, 0.9),
+                                                               switch_ratio=0.5),
+    },
 }
+
+
+def _references(log, f1: float, f2: float) -> tuple[float, float]:
+    """References at fractions f1, f2 of the log's robust reading range (the default is 0.25, 0.75)."""
+    from asami_prob.estimators.gauge import robust_reading_range
+
+    low, high = robust_reading_range(log.observation)
+    return low + f1 * (high - low), low + f2 * (high - low)
 
 
 def trial(seed: int, grid: str, name: str) -> dict:
