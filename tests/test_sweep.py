@@ -330,13 +330,13 @@ def test_cli_bad_config_one_line(tmp_path, capsys, text, message):
 
 
 def test_a_trial_that_raises_is_a_recorded_failure_and_the_sweep_goes_on(tmp_path):
-    """Classic ASAMI on 10 s logs has no action model (t_start is 20 s): each trial fails with its reason."""
+    """Classic ASAMI on 10 s logs with t_start = 20 s has no action model: each trial fails with its reason."""
     from asami_prob.estimators import ClassicASAMI, KalmanASAMI
     from asami_prob.experiments import Sweep
     from asami_prob.models import Polynomial
 
     sweep = Sweep(
-        configurations=[("classic", lambda: ClassicASAMI(Polynomial(3), Polynomial(4))),
+        configurations=[("classic", lambda: ClassicASAMI(Polynomial(3), Polynomial(4), t_start=20.0)),
                         ("kalman", lambda: KalmanASAMI(Polynomial(3), Polynomial(4)))],
         domains=["aibo"], seeds=2, duration=10.0, snapshots=2,
     )
