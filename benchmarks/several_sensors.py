@@ -37,6 +37,7 @@ from asami_prob.sims import TwoSensorAibo
 from asami_prob.sims.faults import dead_sensor
 
 DEAD_FROM = 0.5  # fraction of the run: 75 s of 150
+SWITCH = 1.0  # the switch_ratio reported (per sensor: a dict); ir=4, 16 looked at on tuning seeds 101-103, not adopted (docs/several_sensors.md)
 NEAR = 1500.0  # mm: the IR's range, where it can take over (the state error there is also reported)
 
 
@@ -67,6 +68,13 @@ def tracked(kf, log: Log, names, alive: Log, start: float):
     return np.array(times), np.array(states), np.interp(times, alive.t, alive.state)
 
 
+def reading_share(kf, start: float) -> float:
+    """The share (%) of the last sensor's readings from ``start`` s on that were reading updates."""
+    h = kf.history_
+    mine = (h.sensor == len(h.names) - 1) & (h.t >= start)
+    return 100.0 * float(np.mean(h.reading_update[mine])) if mine.any() else float("nan")
+
+
 def state_error(estimate, truth) -> float:
     """RMSE (mm) of the true state against the best affine map of the estimate."""
     design = np.column_stack([np.ones(estimate.size), estimate])
@@ -74,7 +82,7 @@ def state_error(estimate, truth) -> float:
     return float(np.sqrt(np.mean((design @ fit - truth) ** 2)))
 
 
-def one_seed(seed: int, duration: float) -> dict:
+def one_seed(seed: int, duration: float, switch=1.0) -> dict:
     domain = TwoSensorAibo()
     truths = domain.ground_truths()
     log = domain.simulate(duration, seed)
@@ -82,7 +90,11 @@ def one_seed(seed: int, duration: float) -> dict:
     row = {}
 
     def run(of, sensors):
-        kf = KalmanASAMI(sensors={name: Polynomial(3) for name in sensors}, action=Polynomial(4)).fit(of)
+        ratios = {name: switch[name] for name in sensors if name in switch} if isinstance(switch, dict) else switch
+        kf = KalmanASAMI(sensors={name: Polynomial(3) for name in sensors}, action=Polynomial(4),
+                         switch_ratio=ratios).fit(of)
+        row[f"reading updates, {'+'.join(sensors)}{', camera dead' if of is not log and len(sensors) > 1 else ''}"] = (
+            reading_share(kf, start))
         models, action = kf.sensor_models, kf.action_model
         # the state at every reading of the full log from `start` on, same times for every run (refit, streamed)
         _, states, truth = tracked(kf, of, sensors, log, start)
@@ -109,12 +121,23 @@ def one_seed(seed: int, duration: float) -> dict:
     return row
 
 
+def parse_switch(text: str):
+    """``"2"`` -> 2.0; ``"camera=1,ir=4"`` -> {"camera": 1.0, "ir": 4.0}."""
+    if "=" not in text:
+        return float(text)
+    return {name.strip(): float(value) for name, value in (part.split("=") for part in text.split(","))}
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--duration", type=float, default=150.0)
+    parser.add_argument("--switch", default=None,
+                        help="switch_ratio: a number, or per sensor as camera=1,ir=4 (default: the estimator's)")
     args = parser.parse_args(argv)
-    rows = {seed: one_seed(seed, args.duration) for seed in args.seeds}
+    switch = SWITCH if args.switch is None else parse_switch(args.switch)
+    print(f"switch_ratio {switch}")
+    rows = {seed: one_seed(seed, args.duration, switch) for seed in args.seeds}
     keys = list(next(iter(rows.values())))
     print(f"two-sensor Aibo, {args.duration:g} s, seeds {args.seeds}: errors (sensor and state mm, action mm/s)")
     print(f"{'':24s}" + "".join(f"{seed:>9d}" for seed in args.seeds) + f"{'mean':>9s}")

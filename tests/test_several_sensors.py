@@ -315,3 +315,26 @@ def test_the_filter_of_several_sensors_pickles_and_clones():
     back.on_observation(float(log.t[-1]) + 0.2, 40.0, sensor="camera")
     again = clone(kf).fit(log)
     np.testing.assert_array_equal(again.action_model.coefficients, kf.action_model.coefficients)
+
+
+def test_each_sensor_may_take_its_own_switch_ratio():
+    """A mapping gives some sensors their own switch ratio (the rest 1.0); a number is every sensor's."""
+    from asami_prob.estimators import KalmanASAMI
+    from asami_prob.models import Polynomial
+    from asami_prob.sims import TwoSensorAibo
+
+    log = TwoSensorAibo().simulate(30.0, seed=3)
+    make = lambda ratio: KalmanASAMI(sensors={"camera": Polynomial(3), "ir": Polynomial(2)},  # noqa: E731
+                                     action=Polynomial(4), switch_ratio=ratio).fit(log)
+    plain, named = make(1.0), make({"camera": 1.0})
+    np.testing.assert_array_equal(plain.history_.state, named.history_.state)  # the same run, bit for bit
+    early = make({"ir": 1e6})  # the IR switches to its reading measurement as soon as its noise is tuned
+    ir = early.history_.sensor == 1
+    assert np.any(early.history_.reading_update[ir]) and not np.any(plain.history_.reading_update[ir])
+    camera = early.history_.sensor == 0  # the camera's own ratio is unchanged: it stays on the pseudo-measurement
+    assert not np.any(early.history_.reading_update[camera]) and not np.any(plain.history_.reading_update[camera])
+    with pytest.raises(ValueError, match=r"names no sensor\(s\) \['sonar'\]"):
+        make({"sonar": 2.0})
+    for bad in (0.0, -1.0, float("nan"), True):
+        with pytest.raises(ValueError, match="switch_ratio for 'ir'"):
+            make({"ir": bad})

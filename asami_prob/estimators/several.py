@@ -81,8 +81,13 @@ class SeveralSensorKalman(StreamingEstimator):
     references : (float, float) or None
         The first sensor's reference readings (S_1(o_1) = 0, S_1(o_2) = D); default, under
         ``fit``, the 25 % and 75 % points of the robust range of its readings, else of its domain.
-    span, prior_std, a0, measurement, switch_ratio, gate, coefficient_noise :
+    span, prior_std, a0, measurement, gate, coefficient_noise :
         As :class:`~asami_prob.estimators.KalmanASAMI`'s; the noise levels are self-tuned.
+    switch_ratio : float or mapping of str to float
+        As :class:`~asami_prob.estimators.KalmanASAMI`'s (a sensor switches to the reading
+        measurement once its predicted reading's std is below ``switch_ratio`` times its own reading
+        noise), one for every sensor, or each sensor's own: ``{"ir": 4.0}`` (a sensor not named
+        takes 1.0).
     engine : {"auto", "compiled", "python"}
         ``"python"``: the readable steps; ``"auto"`` and ``"compiled"``: the same steps compiled
         (numba, cached on disk; the first use compiles, about a minute). The same models to the bit
@@ -149,6 +154,21 @@ class SeveralSensorKalman(StreamingEstimator):
             raise TypeError(f"sensors must be a non-empty mapping of sensor names to bases, got {self.sensors!r}")
         return tuple(self.sensors)
 
+    def _switch_ratios(self, names) -> dict:
+        """Each sensor's switch ratio (``switch_ratio`` a number, or a mapping of some sensors to theirs)."""
+        given = self.switch_ratio
+        if isinstance(given, Mapping):
+            unknown = [name for name in given if name not in names]
+            if unknown:
+                raise ValueError(f"switch_ratio names no sensor(s) {unknown}; the sensors are {list(names)}")
+            ratios = {name: given.get(name, 1.0) for name in names}
+        else:
+            ratios = {name: given for name in names}
+        for name, ratio in ratios.items():
+            if isinstance(ratio, bool) or not isinstance(ratio, (int, float)) or not ratio > 0 or not math.isfinite(ratio):
+                raise ValueError(f"switch_ratio for {name!r} must be a positive finite number, got {ratio!r}")
+        return {name: float(ratio) for name, ratio in ratios.items()}
+
     def reset(self, observation_domains=None, command_domain=None) -> None:
         """Start a new run from the prior; ``observation_domains``: each sensor's (name to (low, high))."""
         from .kalman import action_prior
@@ -189,6 +209,7 @@ class SeveralSensorKalman(StreamingEstimator):
         variances = np.full(dim, self.prior_std**2)
         variances[self._ia] = a_std**2
         secant = secant_slope(self.references_, self.span)
+        ratios = self._switch_ratios(names)
         states = []
         for k, name in enumerate(names):
             basis, offset, null, block = self._blocks[name]
@@ -201,7 +222,7 @@ class SeveralSensorKalman(StreamingEstimator):
                 fixed.r if k == 0 else FALLBACK_R, fixed.q if k == 0 else 0.0, fixed.tuned if k == 0 else True, False,
                 READING_MODE=self.measurement == "reading", FIXED_R=None if k == 0 else FALLBACK_R,
                 FIXED_Q=None if k == 0 else 0.0, READING_NOISE=None, SECANT=secant if k == 0 else 0.0,
-                SWITCH_RATIO=self.switch_ratio, GATE=self.gate, ROBUST=False, EPS=1e-6 * (high - low), LOW=low,
+                SWITCH_RATIO=ratios[name], GATE=self.gate, ROBUST=False, EPS=1e-6 * (high - low), LOW=low,
                 HIGH=high, COEFFICIENT_NOISE=self.coefficient_noise, MINIMUM_TRIPLES=fixed.readings.minimum,
                 CLIP=fixed.readings.clip, SNAPSHOT_INTERVAL=math.inf, R_RATIO=_noise.R_RATIO, Q_RATIO=_noise.Q_RATIO,
                 ADAPT_RATE=_noise.ADAPT_RATE, NIS_CLIP=_noise.NIS_CLIP, MAX_REJECTIONS=_noise.MAX_REJECTIONS,
