@@ -27,7 +27,8 @@ import math
 
 import numpy as np
 
-from .prediction import _events, _held
+from .log import held_commands
+from .prediction import _events
 
 __all__ = ["Persistence", "FOPDT", "ARX", "fit_baselines", "BASELINES"]
 
@@ -37,7 +38,7 @@ def _readings(events):
     obs = np.asarray(events.observation, dtype=float)
     command = np.asarray(events.command, dtype=float)
     mask = np.isfinite(obs)
-    held = _held(command)
+    held = held_commands(command)
     first = held[np.isfinite(held)]
     fill = float(first[0]) if first.size else 0.0
     u_at = np.where(np.isfinite(held), held, fill)  # before the first command: as the first (rest)

@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .log import Events
-from .prediction import GRID, _events, _held, invert_sensor_on_grid, predict  # noqa: F401 (invert_sensor_on_grid: public here too)
+from .log import held_commands
+from .prediction import GRID, _events, invert_sensor_on_grid, predict  # noqa: F401 (invert_sensor_on_grid: public here too)
 from .warnings_rules import (  # noqa: F401 (re-exported: the warnings live there)
     WARNING_CODES,
     COMMAND_SPREAD,
@@ -416,7 +417,7 @@ def _predict_readings(estimator, events, horizon: float, start: float):
     j = np.searchsorted(t_obs, t_obs + horizon, side="left")
     i = np.flatnonzero((t_obs >= start) & (j < t_obs.size))
     j = j[i]
-    held = _held(events.command)
+    held = held_commands(events.command)
     known = ~np.isnan(held)
     rate = np.zeros(t.size)
     rate[known] = estimator.action_model(held[known])

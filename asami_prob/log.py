@@ -104,7 +104,33 @@ from typing import NamedTuple
 import numpy as np
 
 __all__ = ["Log", "Events", "SensorEvents", "LogFormatError", "LogFormatWarning", "read_log", "parse_column_mapping", "MAX_BYTES",
-           "MAX_MAGNITUDE"]
+           "MAX_MAGNITUDE", "held_commands"]
+
+def held_commands(command) -> np.ndarray:
+    """The command in force at each row: a NaN command means "unchanged", so each is forward-filled.
+
+    Parameters
+    ----------
+    command : array_like, shape (n,)
+        A log's command column (NaN: no new command at that row).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The last command given at or before each row; NaN before the first.
+
+    Examples
+    --------
+    >>> held_commands([np.nan, 1.0, np.nan, 2.0, np.nan])
+    array([nan,  1.,  1.,  2.,  2.])
+    """
+    command = np.asarray(command, dtype=float)
+    index = np.maximum.accumulate(np.where(np.isnan(command), -1, np.arange(command.size)))
+    held = np.full(command.size, np.nan)
+    given = index >= 0
+    held[given] = command[index[given]]
+    return held
+
 
 #: The largest file :func:`read_log` reads by default (bytes): 256 MiB, about ten million events.
 MAX_BYTES = 256 * 1024 * 1024

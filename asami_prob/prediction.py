@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .log import Events
+from .log import Events, held_commands
 from .screening import second_difference_noise
 
 __all__ = ["Plant", "Prediction", "predict", "plant_of", "reading_noise_estimate", "invert_sensor_on_grid", "INIT_READINGS"]
@@ -213,20 +213,6 @@ def _events(log) -> Events:
     return events_of(log)
 
 
-def _held(command: np.ndarray) -> np.ndarray:
-    """The command held at each event (NaN = unchanged, forward-filled); NaN before the first."""
-    held = np.array(command, dtype=float)
-    known = ~np.isnan(held)
-    if not known.any():
-        return held
-    index = np.where(known, np.arange(held.size), -1)
-    index = np.maximum.accumulate(index)
-    out = np.full(held.size, np.nan)
-    ok = index >= 0
-    out[ok] = held[index[ok]]
-    return out
-
-
 def invert_sensor_on_grid(sensor_model, low: float, high: float, states, near, n: int = GRID) -> np.ndarray:
     """Readings o with S(o) = w, found on a grid of ``n`` readings over [low, high].
 
@@ -338,7 +324,7 @@ def reading_noise_estimate(t, observation, command) -> float:
     """
     t = np.asarray(t, dtype=float)
     obs = np.asarray(observation, dtype=float)
-    held = _held(np.asarray(command, dtype=float))
+    held = held_commands(command)
     mask = ~np.isnan(obs)
     o = obs[mask]
     segment = np.where(np.isnan(held[mask]), -np.inf, held[mask])
@@ -365,7 +351,7 @@ class _Rates:
     def __init__(self, plant: Plant, t: np.ndarray, command: np.ndarray):
         self.plant = plant
         self.t = t
-        held = _held(command)
+        held = held_commands(command)
         self.known = ~np.isnan(held)
         self.held = held
         rate = np.zeros(t.size)  # before the first command: at rest

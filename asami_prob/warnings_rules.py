@@ -164,7 +164,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .prediction import _events, _held
+from .log import held_commands
+from .prediction import _events
 
 __all__ = ["WARNING_CODES", "Thresholds", "command_levels", "rate_slope_test", "history_states"]
 
@@ -404,7 +405,7 @@ def rate_slope_test(estimator, events, windows: int = RATE_WINDOWS) -> tuple[flo
     """
     events = _events(events)
     t = np.asarray(events.t, dtype=float)
-    held = _held(events.command)
+    held = held_commands(events.command)
     known = ~np.isnan(held)
     if np.unique(held[known]).size < 2:
         return None
@@ -528,7 +529,7 @@ def replayed_stretch(events, min_readings: int = REPLAY_MIN_READINGS, min_distin
 def _timing_parts(estimator, events):
     """What every timing's residual needs: event times, int A(C) ds at them, reading times, S(readings)."""
     t = np.asarray(events.t, dtype=float)
-    held = _held(events.command)
+    held = held_commands(events.command)
     known = ~np.isnan(held)
     rate = np.zeros(t.size)
     rate[known] = estimator.action_model(held[known])
@@ -598,7 +599,7 @@ def timing_fit(estimator, events):
     """
     events = _events(events)
     t = np.asarray(events.t, dtype=float)
-    held = _held(events.command)
+    held = held_commands(events.command)
     if np.unique(held[~np.isnan(held)]).size < 2:
         return None
     mask = ~np.isnan(np.asarray(events.observation, dtype=float))

@@ -854,3 +854,19 @@ def test_arrays_need_only_be_finite_and_raise_no_numpy_warning():
     Log([-1.7e308, 1.7e308], [1.0, np.nan], [1.0, 2.0])
     with pytest.raises(LogFormatError, match="time goes backwards"):
         Log([1.7e308, -1.7e308], [1.0, np.nan], [1.0, 2.0])
+
+
+def test_held_commands_is_the_command_in_force_at_each_row():
+    """Against a plain loop, on random command columns with gaps, a NaN first row and none at all."""
+    from asami_prob.log import held_commands
+
+    rng = np.random.default_rng(20261222)
+    for n in (0, 1, 5, 200):
+        for p_given in (0.0, 0.1, 0.9, 1.0):
+            command = np.where(rng.random(n) < p_given, rng.normal(size=n), np.nan)
+            expected, last = [], math.nan
+            for c in command:
+                last = last if math.isnan(c) else c
+                expected.append(last)
+            np.testing.assert_array_equal(held_commands(command), np.array(expected, dtype=float))
+    assert held_commands([1, np.nan]).dtype == float

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..log import held_commands
 from ..models.bases import RBF, Polynomial
 from ..models.regressions import LinearModel
 
@@ -115,7 +116,8 @@ class Discrepancy:
             warnings.simplefilter("ignore")  # the richer fit's own warnings (undetermined coefficients) are not the user's
             rich.fit(events)
         observation = events.observation[np.isfinite(events.observation)]
-        held = _held_commands(events.command, events.observation)
+        held = held_commands(events.command)[np.isfinite(events.observation)]  # the command at each reading
+        held = held[np.isfinite(held)]  # readings before any command: none
         pairs = ((rich._sensor_model_raw(), estimator._sensor_model_raw()),
                  (rich._action_model_raw(), estimator._action_model_raw()))
         d_s = pairs[0][0](observation) - pairs[0][1](observation)
@@ -132,14 +134,6 @@ def _difference(rich, model):
     coefficients = np.array(rich.coefficients, dtype=float)
     coefficients[: model.basis.degree] -= model.coefficients
     return LinearModel(rich.basis, rich.intercept - model.intercept, coefficients)
-
-
-def _held_commands(command: np.ndarray, observation: np.ndarray) -> np.ndarray:
-    """The command in effect at each observation (the last one given before it); those before any command dropped."""
-    index = np.where(np.isfinite(command), np.arange(command.size), -1)
-    last = np.maximum.accumulate(index)
-    seen = np.isfinite(observation) & (last >= 0)
-    return command[last[seen]]
 
 
 #: Named settings of the bands (``benchmarks/band_coverage.py --bands``): "none", the coefficients' posterior alone.

@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from ..log import held_commands
 from ..models.bases import Basis, resolve_domain
 from ..models.regressions import DirectRegression, IntegratedRegression, LinearModel
 from .base import as_events
@@ -30,18 +31,6 @@ __all__ = ["sensor_from_constant_action", "sensor_from_action", "sensor_regressi
 def _observed(events):
     keep = ~np.isnan(events.observation)
     return events.t[keep], events.observation[keep]
-
-
-def _held_commands(events) -> np.ndarray:
-    """The command in force from each event on (NaN before the first command)."""
-    held = events.command.copy()
-    last = math.nan
-    for i, c in enumerate(held.tolist()):
-        if math.isnan(c):
-            held[i] = last
-        else:
-            last = c
-    return held
 
 
 def state_from_action(log, action_model) -> tuple[np.ndarray, np.ndarray]:
@@ -63,7 +52,7 @@ def state_from_action(log, action_model) -> tuple[np.ndarray, np.ndarray]:
         W_a at those times, with W_a(t_0) = 0.
     """
     events = as_events(log)
-    held = _held_commands(events)
+    held = held_commands(events.command)
     velocity = np.zeros_like(held)
     moving = ~np.isnan(held)
     velocity[moving] = action_model(held[moving])

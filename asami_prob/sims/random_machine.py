@@ -35,7 +35,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..log import Log
+from ..log import Log, held_commands
 from . import plant
 from .base import GroundTruth, measured_truth
 from .machine import MachineDomain
@@ -448,7 +448,7 @@ class RandomMachine(MachineDomain):
         if s.sensor_period > 0:
             observation = _sample_and_hold(log.t, observation, s.sensor_period / TIME_UNITS[s.time_unit])
         if s.repeat_command:
-            command = _forward_fill(command)
+            command = held_commands(command)
         if observation is log.observation and command is log.command:
             return log
         return Log(t=log.t, command=command, observation=observation, state=log.state)
@@ -463,12 +463,6 @@ def _sample_and_hold(t: np.ndarray, observation: np.ndarray, period: float) -> n
     held = np.maximum.accumulate(np.where(first, np.arange(rows.size), 0))
     out[rows] = observation[rows[held]]
     return out
-
-
-def _forward_fill(command: np.ndarray) -> np.ndarray:
-    """The command in force at every row (the first row always has one)."""
-    index = np.where(np.isfinite(command), np.arange(command.size), 0)
-    return command[np.maximum.accumulate(index)]
 
 
 def random_machine(rng: np.random.Generator) -> RandomMachine:
