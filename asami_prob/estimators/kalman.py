@@ -183,7 +183,19 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         (exponential-Euler substeps, exact for a linear D; Jacobian dW'/dW =
         e^{h D'(W)} ~ 1 + h D'(W)). Without a domain the basis is given the states the pinned
         secant maps the observation domain to (in units of D). Not with
-        degree selection. See :attr:`drift_model`.
+        degree selection. See :attr:`drift_model`. The prior of d keeps D at zero until the
+        data say otherwise: d is held at 0 for the first ``DRIFT_PRIOR_AFTER`` readings, then
+        given a zero-mean prior whose slope D' has standard deviation 1 / (``DRIFT_PRIOR_READINGS``
+        mean reading intervals) (:func:`drift_prior_std`), not ``prior_std``; see
+        ``docs/structure.md``, "Drift that converges".
+    passes : int or None
+        How many times ``fit`` replays the log; each pass after the first starts from the previous
+        pass's coefficients (u, a, d) as the prior mean, with the prior's width unchanged (the data
+        are counted once; only the point the extended filter linearises about moves). None
+        (default): 2 with a ``drift`` basis (the drift's extended prediction, started far from its
+        solution, can lock onto a wrong one in the first minutes), else 1. Streaming
+        (``on_command`` / ``on_observation``) is always one pass, so with a drift basis ``fit``
+        and a streamed run differ by design.
     units : ((float, float), (float, float)) or None
         Two readings at known states, ((o_a, w_a), (o_b, w_b)), measured once by
         hand: the models are then in those units (states, and states per second),
@@ -319,6 +331,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         noise: Noise | None = None,
         bands="coefficients",
         lag: Lag | None = None,
+        passes: int | None = None,
     ):
         self.sensor = sensor
         self.action = action
@@ -346,6 +359,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         self.noise = noise
         self.bands = bands
         self.lag = lag
+        self.passes = passes
 
     _STEP_MODULE = _steps
 
@@ -384,11 +398,14 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         x = np.zeros(layout.dim)
         x[layout.iu] = self._u_prior_mean(layout)
         x[layout.ia], a_std = action_prior(self.a0, action, self.prior_std)
-        variances = np.full(layout.dim, self.prior_std**2)  # W(0), u and d: prior_std
+        variances = np.full(layout.dim, self.prior_std**2)  # W(0), u: prior_std
         variances[layout.ia] = a_std**2
+        variances[layout.id] = 0.0  # d: held at 0 until the drift prior is given (drift_prior_std)
         prior = np.diag(variances)
         if self._lag is not None:
             prior = self._lag_prior(layout, x, prior)
+        if self._pass_start is not None and self._pass_start.size == layout.dim:  # a later pass of fit
+            x[1:] = self._pass_start[1:]  # the previous pass's u, a, d: the prior's mean, its width unchanged
         self._start_run()
         unsupported = self._steps_unsupported(sensor, action)
         if self._lag is not None and unsupported is not None:
@@ -423,6 +440,13 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
             return float(self._lag.prior_tau)
         return 2.0 * self._fit_interval if self._fit_interval is not None else 1.0
 
+    _pass_start = None  # fit's later passes: the previous pass's mean x
+
+    def _n_passes(self) -> int:
+        if self.passes is not None:
+            return self.passes
+        return 2 if self.drift is not None else 1
+
     def fit(self, log, progress=None, screening=None):
         """Consume a whole log (see :meth:`StreamingEstimator.fit`).
 
@@ -436,11 +460,17 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         gaps = np.diff(times)
         gaps = gaps[gaps > 0]
         self._fit_interval = float(np.median(gaps)) if gaps.size else None  # a learned lag's default prior
+        n_passes = self._n_passes()
         try:
-            super().fit(events, progress, screening)
+            for k in range(n_passes):
+                inner = None if progress is None else (lambda f, k=k: progress((k + f) / n_passes))
+                super().fit(events, inner, screening)
+                if k + 1 < n_passes:
+                    self._pass_start = np.array(self.filter_.x[:, 0], dtype=float)
         finally:
             self._fit_range = None
             self._fit_interval = None
+            self._pass_start = None
         bands = resolve_bands(self.bands)
         if bands is not None:  # the bases' misfit, from an embedded richer fit of the same events
             self._bands_estimate = bands.estimate(self, events)
@@ -467,6 +497,9 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
             raise ValueError(f"measurement must be 'reading' or 'state', got {self.measurement!r}")
         for name in ("switch_ratio", "gate"):
             number(name, getattr(self, name), "be positive", lambda v: v > 0)
+        if self.passes is not None and not (isinstance(self.passes, int) and not isinstance(self.passes, bool)
+                                            and self.passes >= 1):
+            raise ValueError(f"passes must be None or an integer >= 1, got {self.passes!r}")
         if not isinstance(self.robust, bool):
             raise TypeError(f"robust must be True or False, got {self.robust!r} ({type(self.robust).__name__})")
         if self.gauge not in ("pinned", "prior"):

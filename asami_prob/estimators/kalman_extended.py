@@ -23,10 +23,37 @@ from .layout import resize_posterior
 from .measurements import Measurement, PseudoMeasurement, ReadingMeasurement
 from .noise import NoiseSettings
 
-__all__ = ["KalmanObjectPath", "MAX_DRIFT_SUBSTEPS"]
+__all__ = ["KalmanObjectPath", "MAX_DRIFT_SUBSTEPS", "DRIFT_PRIOR_AFTER", "DRIFT_PRIOR_READINGS", "drift_prior_std"]
 
 #: Most substeps of the drift prediction over one interval between events.
 MAX_DRIFT_SUBSTEPS = 200
+#: The drift coefficients d are held at 0 for this many readings; then their prior is given.
+DRIFT_PRIOR_AFTER = 10
+#: A priori the drift's slope D' is about 1 / (this many mean reading intervals): a time constant of
+#: ~100 readings or more (chosen on tank tuning seeds 5000-5019; ``docs/structure.md``).
+DRIFT_PRIOR_READINGS = 100.0
+
+
+def drift_prior_std(drift: Basis, interval: float) -> np.ndarray:
+    """Prior standard deviation of each drift coefficient d_j, shape (n_d,).
+
+    The prior keeps D at zero until the data say otherwise: coefficient j's standard deviation is
+    1 / (``DRIFT_PRIOR_READINGS`` ``interval`` max |psi_j'(W)|), the largest slope of its feature over
+    the drift basis's domain (on 201 points), so that each term alone gives a slope D' of about
+    1 / (``DRIFT_PRIOR_READINGS`` readings) a priori. For ``Polynomial(1)`` on a domain of
+    half-width h: h / (``DRIFT_PRIOR_READINGS`` ``interval``). Time-equivariant: a log whose times are
+    multiplied by k gets a slope prior divided by k.
+
+    Examples
+    --------
+    >>> from asami_prob.models import Polynomial
+    >>> drift_prior_std(Polynomial(1, domain=(-1.0, 3.0)), interval=1.0).round(6)
+    array([0.02])
+    """
+    low, high = drift.domain
+    grid = np.linspace(low, high, 201)
+    slopes = np.abs(np.gradient(np.atleast_2d(drift.features(grid)).reshape(grid.size, -1), grid, axis=0)).max(axis=0)
+    return 1.0 / (DRIFT_PRIOR_READINGS * interval * np.maximum(slopes, 1e-300))
 
 
 class KalmanObjectPath:
@@ -64,6 +91,7 @@ class KalmanObjectPath:
         self._integrand = None  # [1, phi(c)] of the held command, in the filter's action basis
         self._command = math.nan
         self._steps = None
+        self._drift_readings = []  # times of the first readings, until the drift prior is given
         if self.divergence is not None:  # the option's history columns and detector
             self._start_watch()
 
@@ -82,6 +110,8 @@ class KalmanObjectPath:
     def _observation_objects(self, t: float, observation: float) -> None:
         observation = finite(observation, "observation")
         self._predict(t)
+        if self._drift is not None and self._drift_readings is not None:
+            self._give_drift_prior(t)
         kf, layout = self.filter_, self._layout
         rel = t - self._t0
         w_pred = float(kf.x[0, 0])
@@ -114,6 +144,21 @@ class KalmanObjectPath:
             # the predictions carry the prior, not the data, and would swamp the test
             self._select_degrees(rel, observation, w_pred, s_pred)
         self._snapshot(rel)
+
+    def _give_drift_prior(self, t: float) -> None:
+        """At the ``DRIFT_PRIOR_AFTER``-th reading: d (held at 0 so far) gets its prior (:func:`drift_prior_std`).
+
+        d has had zero variance and no correlation with the rest, so adding its prior variance now is
+        the prior it would have had from the start, less what the first readings said about it.
+        """
+        times = self._drift_readings
+        times.append(t)
+        if len(times) < DRIFT_PRIOR_AFTER or times[-1] <= times[0]:
+            return
+        interval = (times[-1] - times[0]) / (len(times) - 1)
+        i_d = self._layout.id
+        self.filter_.P[i_d, i_d] += np.diag(drift_prior_std(self._layout.drift, interval) ** 2)
+        self._drift_readings = None
 
     # ---- degree selection ------------------------------------------------
     def _select_degrees(self, rel: float, observation: float, w_pred: float, s_pred: float) -> None:
