@@ -134,3 +134,64 @@ def test_domains_table_runs_and_has_every_row(tmp_path):
     with_drift = [r for r in rows if r["estimator"] == "kalman+drift" and r["state_dependent"]]
     assert with_drift[0]["time_constant"]["n"] == 1
     assert Temperature(state_dependent=True).time_constant == pytest.approx(with_drift[0]["true_time_constant"], rel=1e-9)
+
+
+# ---- the drift prior and fit(passes=): the tank's drift fit ------------------------------------
+
+
+@pytest.mark.parametrize("passes", [0, -1, 1.5, True, "2"])
+def test_passes_must_be_a_positive_integer(logs, passes):
+    with pytest.raises(ValueError, match="passes must be None or an integer >= 1"):
+        KalmanASAMI(Polynomial(1), Polynomial(1), drift=Polynomial(1), passes=passes).fit(logs[0])
+
+
+def test_one_pass_is_the_single_replay(logs):
+    """passes=1 is fit's single replay, bit for bit: without drift it is the default (main's fit,
+    pinned in test_pinned.py); with drift, passes=2 moves the coefficients (its second pass starts from them)."""
+    log = logs[0]
+    default = KalmanASAMI(Polynomial(1), Polynomial(1)).fit(log)
+    one = KalmanASAMI(Polynomial(1), Polynomial(1), passes=1).fit(log)
+    np.testing.assert_array_equal(one.filter_.x, default.filter_.x)
+    np.testing.assert_array_equal(one.filter_.P, default.filter_.P)
+    np.testing.assert_array_equal(one.history.innovation, default.history.innovation)
+    drift_one = KalmanASAMI(Polynomial(1), Polynomial(1), drift=Polynomial(1), measurement="state", passes=1).fit(log)
+    drift_two = KalmanASAMI(Polynomial(1), Polynomial(1), drift=Polynomial(1), measurement="state").fit(log)
+    assert not np.array_equal(drift_one.filter_.x, drift_two.filter_.x)
+    assert time_constant(drift_two.drift_model) == pytest.approx(TAU, rel=0.05)
+
+
+def test_drift_prior_std_is_a_slope_per_reading_interval():
+    """1 / (DRIFT_PRIOR_READINGS interval) in D' per unit feature slope; time-equivariant (the doctest too)."""
+    import doctest
+
+    from asami_prob.estimators import kalman_extended
+    from asami_prob.estimators.kalman_extended import DRIFT_PRIOR_READINGS, drift_prior_std
+
+    failures, _ = doctest.testmod(kalman_extended, verbose=False)
+    assert failures == 0
+    basis = Polynomial(1, domain=(-1.0, 3.0))  # half-width 2
+    np.testing.assert_allclose(drift_prior_std(basis, 1.0), [2.0 / DRIFT_PRIOR_READINGS])
+    np.testing.assert_allclose(drift_prior_std(basis, 4.0), drift_prior_std(basis, 1.0) / 4.0)
+
+
+def test_a_short_tank_drift_fit_has_a_stable_slope():
+    """Half an hour of the tank, tuning seed 5002 (main's 2 h fit lost the slope there: D' +0.0069).
+
+    The slope D' of the learned linear drift is negative (a stable plant) and near the oracle's (same
+    bases, true state). Measured on 30 min tank logs, tuning seeds 5000-5019
+    (``benchmarks/drift_probe.py --slope-only 1800 --n 20``): D'/D'_oracle median 0.95, robust spread (1.4826 MAD) 0.12
+    over the 19 stable fits, one fit (5018) unstable; this seed 0.91. Band 1 +- 0.35 (3 spreads): the
+    wrong modes seen are D' > 0 or ratio < 0.5; without the drift prior and the second pass this seed
+    gives D'/D'_oracle = -1.68 (D' > 0) and only 7/20 seeds fall in the band (17/20 with them).
+    """
+    from asami_prob.evaluation import oracle_fit
+    from asami_prob.sims import Tank
+
+    log = Tank().simulate(1800.0, seed=5002)
+    bare = Log(t=log.t, command=log.command, observation=log.observation)
+    est = KalmanASAMI(Polynomial(3), Polynomial(4), drift=Polynomial(1)).fit(bare)
+    oracle = oracle_fit(log, est.sensor_model.basis, est.action_model.basis, est.drift_model.basis)
+    slope = float(np.diff(est.drift_model(np.array([0.0, 1.0])))[0])  # linear: D' (1/s, gauge-free)
+    slope_oracle = float(np.diff(oracle.drift_model(np.array([300.0, 700.0])))[0]) / 400.0
+    assert slope < 0.0
+    assert slope / slope_oracle == pytest.approx(1.0, abs=0.35)

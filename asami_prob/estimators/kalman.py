@@ -443,9 +443,12 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
     _pass_start = None  # fit's later passes: the previous pass's mean x
 
     def _n_passes(self) -> int:
-        if self.passes is not None:
-            return self.passes
-        return 2 if self.drift is not None else 1
+        """How many times ``fit`` replays the log (the ``passes`` option; a ValueError if it is not valid)."""
+        if self.passes is None:
+            return 2 if self.drift is not None else 1
+        if not (isinstance(self.passes, int) and not isinstance(self.passes, bool) and self.passes >= 1):
+            raise ValueError(f"passes must be None or an integer >= 1, got {self.passes!r}")
+        return self.passes
 
     def fit(self, log, progress=None, screening=None):
         """Consume a whole log (see :meth:`StreamingEstimator.fit`).
@@ -497,9 +500,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
             raise ValueError(f"measurement must be 'reading' or 'state', got {self.measurement!r}")
         for name in ("switch_ratio", "gate"):
             number(name, getattr(self, name), "be positive", lambda v: v > 0)
-        if self.passes is not None and not (isinstance(self.passes, int) and not isinstance(self.passes, bool)
-                                            and self.passes >= 1):
-            raise ValueError(f"passes must be None or an integer >= 1, got {self.passes!r}")
+        self._n_passes()  # a ValueError for anything but None or an integer >= 1
         if not isinstance(self.robust, bool):
             raise TypeError(f"robust must be True or False, got {self.robust!r} ({type(self.robust).__name__})")
         if self.gauge not in ("pinned", "prior"):

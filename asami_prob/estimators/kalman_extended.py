@@ -30,7 +30,8 @@ MAX_DRIFT_SUBSTEPS = 200
 #: The drift coefficients d are held at 0 for this many readings; then their prior is given.
 DRIFT_PRIOR_AFTER = 10
 #: A priori the drift's slope D' is about 1 / (this many mean reading intervals): a time constant of
-#: ~100 readings or more (chosen on tank tuning seeds 5000-5019; ``docs/structure.md``).
+#: ~100 readings or more (a round value, not swept; measured with it on tank tuning seeds 5000-5019,
+#: ``docs/structure.md``, "Drift that converges").
 DRIFT_PRIOR_READINGS = 100.0
 
 
