@@ -16,9 +16,11 @@ Each is run free from the held-out hour's commands by :func:`asami_prob.predict`
 from the first readings, as ``asami-prob validate`` does) and scored by the RMSE of the predicted
 readings (reading units, raw ADC counts). The ratio learned / oracle is the issue's figure.
 
-Seeds: report 6000+ (the default ``--start``; nothing was chosen on them). Run::
+Seeds: report 6000+ (the default ``--start``; nothing was chosen on them); tuning 5000+
+(``--start 5000``, and benchmarks/drift_probe.py for the drift fit alone). Run::
 
     python benchmarks/tank_free_run.py --n 5
+    python benchmarks/tank_free_run.py --start 6000 --n 3   # docs/structure.md, "Drift that converges"
 """
 
 from __future__ import annotations

@@ -195,3 +195,20 @@ def test_a_short_tank_drift_fit_has_a_stable_slope():
     slope_oracle = float(np.diff(oracle.drift_model(np.array([300.0, 700.0])))[0]) / 400.0
     assert slope < 0.0
     assert slope / slope_oracle == pytest.approx(1.0, abs=0.35)
+
+
+def test_the_earlier_passes_do_not_warn_again(logs):
+    """fit's warnings are the last pass's: a flagged reading is reported once with passes=2, as with passes=1."""
+    import warnings
+
+    log = logs[0]
+    observation = np.array(log.observation, dtype=float)
+    observation[100] = 1e9  # out of the readings' range: skipped, with a FitWarning
+    bad = Log(t=log.t, command=log.command, observation=observation)
+    counts = []
+    for passes in (1, 2):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            KalmanASAMI(Polynomial(1), Polynomial(1), drift=Polynomial(1), passes=passes).fit(bad)
+        counts.append(sum("skipped 1 value" in str(w.message) for w in caught))
+    assert counts == [1, 1]

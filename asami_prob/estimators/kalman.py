@@ -75,6 +75,7 @@ from ..models.regressions import DirectRegression, IntegratedRegression, constan
 from ..models.selection import SelectsDegree
 from ..models.spec import as_basis
 from .base import ExtendedHistory, Snapshot, StreamingEstimator, as_events, resolve_bases
+from ..screening import FitWarning
 from .discrepancy import resolve_bands
 from .divergence import DivergenceWarning, InnovationWatch, check_divergence
 from .gauge import default_references, pin_sensor, robust_reading_range, secant_slope
@@ -195,7 +196,8 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         (default): 2 with a ``drift`` basis (the drift's extended prediction, started far from its
         solution, can lock onto a wrong one in the first minutes), else 1. Streaming
         (``on_command`` / ``on_observation``) is always one pass, so with a drift basis ``fit``
-        and a streamed run differ by design.
+        and a streamed run differ by design. The history, ``fit_report_`` and the warnings are
+        the last pass's (docs/structure.md, "Drift that converges").
     units : ((float, float), (float, float)) or None
         Two readings at known states, ((o_a, w_a), (o_b, w_b)), measured once by
         hand: the models are then in those units (states, and states per second),
@@ -467,7 +469,11 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         try:
             for k in range(n_passes):
                 inner = None if progress is None else (lambda f, k=k: progress((k + f) / n_passes))
-                super().fit(events, inner, screening)
+                with warnings.catch_warnings():
+                    if k + 1 < n_passes:  # the earlier passes' warnings: said again by the last pass
+                        warnings.simplefilter("ignore", FitWarning)
+                        warnings.simplefilter("ignore", DivergenceWarning)
+                    super().fit(events, inner, screening)
                 if k + 1 < n_passes:
                     self._pass_start = np.array(self.filter_.x[:, 0], dtype=float)
         finally:
