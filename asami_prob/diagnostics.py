@@ -50,6 +50,8 @@ from .warnings_rules import (  # noqa: F401 (re-exported: the warnings live ther
     _replay,
     _clock_drift,
     _sensor_change,
+    _sensor_disagreement,
+    SENSOR_DISAGREEMENT,
     replayed_stretch,
     timing_fit,
     reading_step_change,
@@ -70,7 +72,9 @@ from .warnings_rules import (  # noqa: F401 (re-exported: the warnings live ther
 
 __all__ = [
     "Diagnosis",
+    "SensorsDiagnosis",
     "diagnose",
+    "diagnose_sensors",
     "default_horizon",
     "rate_slope_test",
     "segment_velocities",
@@ -458,6 +462,8 @@ def _ran_away(o_pred, w_pred, reading_range) -> np.ndarray:
 
 def diagnose(estimator, log, horizon: float | None = None, commands=None, readings=None, *,
              time_unit: str | None = "s", thresholds: Thresholds | None = None) -> Diagnosis:
+    if _several(estimator):
+        return diagnose_sensors(estimator, log, time_unit=time_unit, thresholds=thresholds)
     with np.errstate(all="ignore"):  # models that overflow give non-finite figures, and a warning says so
         return _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds)
 
@@ -508,6 +514,9 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
     Returns
     -------
     Diagnosis
+        For an estimator of several sensors (``sensor_models`` with more than one), the
+        :class:`SensorsDiagnosis` of :func:`diagnose_sensors` instead (its basic fields and the
+        ``sensor-disagreement`` warning; the one-sensor figures are not computed for it).
 
     Raises
     ------
@@ -671,6 +680,127 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
         filter_skill_ratio=filter_skill,
         median_skill_ratio=median_skill if math.isfinite(median_skill) else None,
     )
+
+
+def _several(estimator) -> bool:
+    """Whether ``estimator`` has several sensor models (``sensor_models`` with more than one)."""
+    try:
+        models = getattr(estimator, "sensor_models", None)
+    except (ValueError, AttributeError):
+        return False
+    return isinstance(models, dict) and len(models) > 1
+
+
+@dataclass(frozen=True)
+class SensorsDiagnosis:
+    """What :func:`diagnose_sensors` found for an estimator of several sensors (no ground truth used).
+
+    Attributes
+    ----------
+    estimator : str
+        The estimator's class name.
+    n_readings : int
+        Readings of every sensor (= rows of the estimator's history).
+    readings : dict of str to int
+        Each sensor's readings.
+    disagreement : dict of str to SensorDisagreement
+        Each sensor's disagreement with the others (:func:`asami_prob.disagreement.sensor_disagreement`).
+    disagreement_relative : float or None
+        The largest shift of a sensor's disagreement, over the learned state range (None: no
+        sensor read where another did).
+    disagreeing_sensor : str or None
+        The sensor :func:`~asami_prob.disagreement.sensor_disagreement` names.
+    warnings : tuple of (str, str)
+    time_unit : str
+    """
+
+    estimator: str
+    n_readings: int
+    readings: dict
+    disagreement: dict
+    disagreement_relative: float | None
+    disagreeing_sensor: str | None
+    warnings: tuple = field(default=())
+    time_unit: str = "s"
+
+    @property
+    def codes(self) -> tuple[str, ...]:
+        """The warning codes, in order."""
+        return tuple(code for code, _ in self.warnings)
+
+    def to_dict(self) -> dict:
+        """Every field as plain Python, JSON-ready (each sensor's disagreement a dict)."""
+        out = {name: _clean(getattr(self, name)) for name in ("estimator", "n_readings", "disagreement_relative",
+                                                               "disagreeing_sensor", "time_unit")}
+        out["readings"] = dict(self.readings)
+        out["disagreement"] = {name: {key: _clean(value) for key, value in d._asdict().items()}
+                               for name, d in self.disagreement.items()}
+        out["warnings"] = [[code, message] for code, message in self.warnings]
+        return out
+
+    def __str__(self) -> str:
+        u = self.time_unit
+        lines = [f"Diagnosis of {self.estimator} ({len(self.readings)} sensors) on {self.n_readings} readings "
+                 "(no ground truth used)"]
+        for name, d in self.disagreement.items():
+            lines.append(f"  {name}: {self.readings[name]} readings, {d.n_compared} compared with the others: "
+                         f"offset {d.median:.3g}, spread {d.spread:.3g}, largest shift {d.shift:.3g} "
+                         f"({100 * d.relative:.2g} % of the state range) at t = {d.at:.4g} {u}")
+        if self.warnings:
+            lines.append("  warnings:")
+            lines.extend(f"    [{code}] {message}" for code, message in self.warnings)
+        else:
+            lines.append("  no warnings")
+        return "\n".join(lines)
+
+
+def diagnose_sensors(estimator, log, *, time_unit: str | None = "s",
+                     thresholds: Thresholds | None = None) -> SensorsDiagnosis:
+    """Judge a fit of several sensors without ground truth: each sensor against the others.
+
+    :func:`diagnose` calls it for an estimator of several sensors (``KalmanASAMI(sensors={...})``).
+    The one-sensor figures of :class:`Diagnosis` (prediction skill, NIS, the rules that read one
+    sensor's readings) are not computed here; fit each sensor alone (a log of that sensor only)
+    and :func:`diagnose` that fit for them. Warnings: ``sensor-disagreement``.
+
+    Parameters
+    ----------
+    estimator : fitted estimator of several sensors
+        With ``sensor_models``, ``action_model`` and ``history`` (one row per reading).
+    log : Log or SensorEvents
+        The log it was fitted on (``log.state`` is never read).
+    time_unit : str or None
+    thresholds : Thresholds, optional
+
+    Returns
+    -------
+    SensorsDiagnosis
+
+    Examples
+    --------
+    >>> from asami_prob.estimators import KalmanASAMI
+    >>> from asami_prob.models import Polynomial
+    >>> from asami_prob.sims import TwoSensorAibo
+    >>> log = TwoSensorAibo().simulate(duration=60.0, seed=1)
+    >>> kf = KalmanASAMI(sensors={"camera": Polynomial(3), "ir": Polynomial(3)}, action=Polynomial(4)).fit(log)
+    >>> d = diagnose(kf, log)
+    >>> type(d).__name__, sorted(d.readings), d.codes
+    ('SensorsDiagnosis', ['camera', 'ir'], ())
+    """
+    from .disagreement import sensor_disagreement
+
+    events = log.sensor_events() if hasattr(log, "sensor_events") else log
+    th = thresholds if thresholds is not None else Thresholds()
+    unit = "time units" if time_unit is None else str(time_unit)
+    names = list(estimator.sensor_models)
+    sensor = np.asarray(estimator.history.sensor)
+    readings = {name: int(np.count_nonzero(sensor == k)) for k, name in enumerate(names)}
+    with np.errstate(all="ignore"):
+        found = sensor_disagreement(estimator, events)
+    warnings = _sensor_disagreement(dict(unit=unit, disagreement=found), th)
+    relative = found.relative if math.isfinite(found.relative) else None
+    return SensorsDiagnosis(type(estimator).__name__, int(sensor.size), readings, found.sensors, relative,
+                            found.worst, tuple(warnings), unit)
 
 
 def _filter_skill(estimator, events, horizon: float, start: float) -> float | None:

@@ -84,6 +84,15 @@ each message names the next step to try:
     sensor knocked, recalibrated or swapped). Not raised with a replay, whose
     two ends are such jumps.
 
+``sensor-disagreement``
+    Estimators of several sensors only (:func:`asami_prob.diagnostics.diagnose_sensors`): where two
+    sensors read at nearby times their learned models give two estimates of one state; the largest
+    change over the run of one sensor's difference with the others
+    (:func:`asami_prob.disagreement.sensor_disagreement`) exceeds :data:`SENSOR_DISAGREEMENT` (2.5 %)
+    of the learned state range. The sensor named is the one whose own readings moved against the
+    action model's dead reckoning at that time. Chosen on tuning seeds 101-110 of the two-sensor
+    Aibo (``benchmarks/sensor_disagreement.py``; docs/several_sensors.md has the numbers).
+
 No ``command-delay`` warning: a command logged k frames late moves the delay
 :func:`timing_fit` finds by k frames (on tuning seed 5000: the Aibo from 2.0 to
 1.0 reading intervals, the heater from 5.7 to 4.7, the cart from 4.7 to 4.3), but
@@ -181,6 +190,7 @@ WARNING_CODES = (
     "replay",
     "clock-drift",
     "sensor-change",
+    "sensor-disagreement",
 )
 
 #: Commands whose spread is at most this fraction of the command scale count as one level.
@@ -223,6 +233,9 @@ STEP_SIGMA = 11.0
 CLOCK_RATE = 0.005
 #: clock-drift: the misfit at the best clock rate over that at the commands' clock, at most.
 CLOCK_GAIN = 0.9
+#: sensor-disagreement: the largest shift of one sensor's disagreement with the others, as a fraction
+#: of the learned state range (:func:`asami_prob.disagreement.sensor_disagreement`), above which it warns.
+SENSOR_DISAGREEMENT = 0.025
 
 
 @dataclass(frozen=True)
@@ -255,6 +268,9 @@ class Thresholds:
         sensor-change: the jump, in robust sigmas, above which the readings' level shifted.
     clock_rate, clock_gain : float
         clock-drift: the least |rate| that counts, and the largest misfit ratio (best rate over none).
+    sensor_disagreement : float
+        sensor-disagreement (estimators of several sensors): the largest shift of a sensor's
+        disagreement with the others, as a fraction of the learned state range.
 
     Examples
     --------
@@ -276,6 +292,7 @@ class Thresholds:
     step_sigma: float = STEP_SIGMA
     clock_rate: float = CLOCK_RATE
     clock_gain: float = CLOCK_GAIN
+    sensor_disagreement: float = SENSOR_DISAGREEMENT
 
 
 # ---- figures the rules read -------------------------------------------------------------------
@@ -896,3 +913,30 @@ def _sensor_change(f, th: Thresholds):
         "or recalibrate and log again",
     )]
 
+
+
+def _sensor_disagreement(f, th: Thresholds):
+    found = f.get("disagreement")
+    if found is None or not found.relative > th.sensor_disagreement:
+        return []
+    names = list(found.sensors)
+    size = (f"where they read together, their learned states' difference changed by {100 * found.relative:.3g} % "
+            f"of the learned state range (threshold {100 * th.sensor_disagreement:.3g} %)")
+    if found.worst is not None:
+        others = ", ".join(repr(n) for n in names if n != found.worst)
+        return [(
+            "sensor-disagreement",
+            f"sensor {found.worst!r} disagrees with {others} from about t = {found.at:.4g} {f['unit']}: {size}, "
+            f"and {found.worst!r}'s own readings changed there against the action model: it was biased, frozen or "
+            f"got noisy. Next: check {found.worst!r} (mounting, calibration, cable), and fit without it (a log and "
+            f"KalmanASAMI(sensors={{...}}) naming only {others}) or the parts before and after that time apart",
+        )]
+    listed = " and ".join(repr(n) for n in names)
+    return [(
+        "sensor-disagreement",
+        f"sensors {listed} disagree from about t = {found.at:.4g} {f['unit']}: {size}. Which of them changed is "
+        "not told apart (a jump of level between two sensors is symmetric, and the action model's dead reckoning "
+        "is not precise enough to be the witness). Next: fit each sensor alone (a log of that sensor only) and "
+        "diagnose each (a jump shows as sensor-change there), check the sensors (mounting, calibration, cable), "
+        "or fit the parts before and after that time apart",
+    )]

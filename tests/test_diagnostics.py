@@ -459,6 +459,14 @@ def test_every_warning_names_a_next_step():
              + dg._state_dependent_rate(f, th) + dg._no_skill({**f, "n_nonfinite": 0}, th) + dg._non_finite_prediction(f, th)
              + dg._noise_mismatch({**f, "nis_mean": 9.0}, th) + dg._clock_drift({**f, **faults}, th)
              + dg._sensor_change({**f, **faults, "timing": dict(tau=0.0, rho=0.0, rho_gain=1.0, tau_gain=1.0)}, th) + dg._replay({**f, "replay": (40, 1.0, 3.0)}, th))
+    from asami_prob.disagreement import Disagreement
+
+    two = {"camera": None, "ir": None}
+    named = dg._sensor_disagreement({**f, "disagreement": Disagreement(two, 1.0, "ir", 0.1, 80.0, "ir")}, th)
+    pair = dg._sensor_disagreement({**f, "disagreement": Disagreement(two, 1.0, None, 0.1, 80.0, "ir")}, th)
+    assert "'ir' disagrees with 'camera'" in named[0][1] and "'camera' and 'ir' disagree" in pair[0][1]
+    assert dg._sensor_disagreement({**f, "disagreement": Disagreement(two, 1.0, "ir", 0.01, 80.0, "ir")}, th) == []
+    found += named + pair
     assert {code for code, _ in found} == set(dg.WARNING_CODES) - {"outside-learned-range"}
     assert dg._sensor_change({**f, **faults}, th) == []  # a drifting clock leaves steps at command changes
     for code, message in found:
