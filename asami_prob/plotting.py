@@ -306,6 +306,11 @@ def plot_diagnosis(estimator, log, fig=None, diagnosis=None):
     """
     from .diagnostics import diagnose
 
+    if len(getattr(estimator, "sensor_models", None) or ()) > 1:
+        raise TypeError(
+            f"plot_diagnosis draws a one-sensor estimator's plots; this {type(estimator).__name__} has the sensors "
+            f"{list(estimator.sensor_models)}: diagnose it with asami_prob.diagnose (a SensorsDiagnosis), or plot "
+            "each sensor's model from estimator.sensor_models")
     if fig is None:
         import matplotlib.pyplot as plt
 

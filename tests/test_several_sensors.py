@@ -338,3 +338,18 @@ def test_each_sensor_may_take_its_own_switch_ratio():
     for bad in (0.0, -1.0, float("nan"), True):
         with pytest.raises(ValueError, match="switch_ratio for 'ir'"):
             make({"ir": bad})
+
+
+def test_plot_diagnosis_refuses_several_sensors_with_what_to_do():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from asami_prob.estimators import KalmanASAMI
+    from asami_prob.models import Polynomial
+    from asami_prob.plotting import plot_diagnosis
+    from asami_prob.sims import TwoSensorAibo
+
+    log = TwoSensorAibo().simulate(20.0, seed=3)
+    kf = KalmanASAMI(sensors={"camera": Polynomial(3), "ir": Polynomial(2)}, action=Polynomial(4)).fit(log)
+    with pytest.raises(TypeError, match=r"sensors \['camera', 'ir'\]: diagnose it"):
+        plot_diagnosis(kf, log)
