@@ -169,8 +169,9 @@ def band_coverage(sensor_model, action_model, truth: GroundTruth, levels=LEVELS,
     ((3, 3), (0, 2))
     """
     true_s, true_a = truth_in_gauge(truth, sensor_model=sensor_model, action_model=action_model, **gauge)
-    zs = (np.asarray(sensor_model(truth.observations)) - true_s) / sensor_model.std(truth.observations)
-    za = (np.asarray(action_model(truth.commands)) - true_a) / action_model.std(truth.commands)
+    with np.errstate(divide="ignore", invalid="ignore"):  # a zero band: 0 / 0 where exact, +-inf where not
+        zs = (np.asarray(sensor_model(truth.observations)) - true_s) / sensor_model.std(truth.observations)
+        za = (np.asarray(action_model(truth.commands)) - true_a) / action_model.std(truth.commands)
     zs = np.where(np.isnan(zs), 0.0, zs)  # 0 / 0 at a pinned reference: exact there
     za = np.where(np.isnan(za), 0.0, za)
     covered = [(int(np.sum(np.abs(zs) <= z_value(p))), int(np.sum(np.abs(za) <= z_value(p)))) for p in levels]

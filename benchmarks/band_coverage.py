@@ -24,6 +24,9 @@ Run::
     python benchmarks/band_coverage.py --n 100                 # the record
     python benchmarks/band_coverage.py --n 20 --seeds tune --bands none   # tuning: coefficient bands only
     python benchmarks/band_coverage.py --n 20 --estimator classic
+    python benchmarks/band_coverage.py --n 20 --bands discrepancy   # also the same fits' coefficient bands
+
+Classic ASAMI with ``bands=None`` has no band (plain ``LinearModel``, no ``std``): nothing to cover.
 
 A fit that raises is counted as a crash and left out of the coverage (never hidden: the count is
 printed).
@@ -36,6 +39,7 @@ import json
 import math
 import sys
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -43,10 +47,13 @@ from asami_prob.coverage import LEVELS, band_coverage
 from asami_prob.estimators.discrepancy import BANDS
 from asami_prob.estimators import ClassicASAMI, KalmanASAMI
 from asami_prob.log import Log
-from asami_prob.models import Polynomial
+from asami_prob.models import GaussianLinearModel, Polynomial
+from asami_prob.models.sandwich import Sandwich
 from asami_prob.sims import Aibo, RandomMachine, Tank, Temperature, Throttle
 
 FRACTIONS = (0.25, 0.5, 1.0)
+#: classic ASAMI's --bands: the block sandwich (the option's default) or HC0 (every row its own group)
+CLASSIC_BANDS = {"sandwich": Sandwich(), "hc0": Sandwich(blocks=None)}
 SEEDS = {"tune": 5000, "report": 6000}
 DOMAINS = {
     "aibo": lambda seed: Aibo(),
@@ -62,10 +69,17 @@ def make_estimator(name: str, bands: str, drift: bool):
     s, a = Polynomial(3), Polynomial(4)
     options = {"drift": Polynomial(1)} if drift else {}
     if name == "classic":
-        return ClassicASAMI(s, a, bands="sandwich", **options)
+        return ClassicASAMI(s, a, bands=CLASSIC_BANDS["sandwich" if bands == "default" else bands], **options)
     if bands != "default":
         options["bands"] = BANDS[bands]
     return KalmanASAMI(s, a, **options)
+
+
+def coefficients_only(model):
+    """The same model with the coefficients' band alone (the means untouched): ``bands="coefficients"``."""
+    if isinstance(model, GaussianLinearModel) and (model.discrepancy or model.local_discrepancy is not None):
+        return replace(model, discrepancy=0.0, local_discrepancy=None)
+    return model
 
 
 def head(log: Log, fraction: float) -> Log:
@@ -76,7 +90,14 @@ def head(log: Log, fraction: float) -> Log:
     return Log(log.t[:n], log.command[:n], log.observation[:n], log.state[:n])
 
 
+def _cell(c) -> dict:
+    return {"sensor": list(c.sensor), "action": list(c.action), "n_sensor": c.n_sensor, "n_action": c.n_action}
+
+
 def run_trial(domain_name: str, seed: int, estimator: str, bands: str) -> dict:
+    """One trial's coverage at each fraction. With Kalman discrepancy bands, ``"coefficients"`` is
+    also the coverage of the same fit's coefficient bands alone (``coefficient_std``: the means are
+    bit-identical, so this is what ``bands="coefficients"`` reports, without a second fit)."""
     domain = DOMAINS[domain_name](seed)
     truth = domain.ground_truth()
     log = domain.simulate(domain.trial_duration, seed=[seed, 1])
@@ -90,20 +111,24 @@ def run_trial(domain_name: str, seed: int, estimator: str, bands: str) -> dict:
             else:
                 gauge = dict(gauge="affine")
             c = band_coverage(s, a, truth, **gauge)
+            cell = _cell(c)
+            s0, a0 = coefficients_only(s), coefficients_only(a)
+            if estimator == "kalman" and (s0 is not s or a0 is not a):
+                cell["coefficients"] = _cell(band_coverage(s0, a0, truth, **gauge))
         except Exception as error:  # a crash: counted, never hidden
             row["fractions"][fraction] = {"crashed": f"{type(error).__name__}: {error}"}
             continue
-        row["fractions"][fraction] = {
-            "sensor": list(c.sensor), "action": list(c.action), "n_sensor": c.n_sensor, "n_action": c.n_action,
-        }
+        row["fractions"][fraction] = cell
         if fraction == 1.0 and "innovation" in fitted.history.columns:
             nis = fitted.history.normalised_innovation_squared()
             row["nis"] = float(np.mean(nis[np.isfinite(nis)]))
     return row
 
 
-def summarise(rows: list[dict]) -> list[dict]:
-    """Per (domain, fraction): pooled coverage at each level of each model, and the NIS of the trials."""
+def summarise(rows: list[dict], part: str | None = None) -> list[dict]:
+    """Per (domain, fraction): pooled coverage at each level of each model, and the NIS of the trials.
+
+    ``part="coefficients"``: the coefficient bands of the same fits (where run_trial recorded them)."""
     out = []
     for domain in dict.fromkeys(r["domain"] for r in rows):
         mine = [r for r in rows if r["domain"] == domain]
@@ -111,6 +136,8 @@ def summarise(rows: list[dict]) -> list[dict]:
         for fraction in FRACTIONS:
             cells = [r["fractions"][fraction] for r in mine]
             ok = [c for c in cells if "crashed" not in c]
+            if part is not None:
+                ok = [c[part] if part in c else c for c in ok]
             entry = {"domain": domain, "fraction": fraction, "trials": len(ok), "crashed": len(cells) - len(ok)}
             for which in ("sensor", "action"):
                 n = sum(c[f"n_{which}"] for c in ok)
@@ -143,7 +170,9 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", choices=sorted(SEEDS), default="report")
     parser.add_argument("--domains", default=",".join(DOMAINS), help="comma-separated, of " + ", ".join(DOMAINS))
     parser.add_argument("--estimator", choices=("kalman", "classic"), default="kalman")
-    parser.add_argument("--bands", default="default", help="kalman: 'default' (the estimator's), or a BANDS key")
+    parser.add_argument("--bands", default="default",
+                        help="kalman: 'default' (the estimator's) or a key of discrepancy.BANDS (with a discrepancy, "
+                             "the coefficient bands of the same fits are printed too); classic: 'sandwich' or 'hc0'")
     parser.add_argument("--json", help="write every trial's figures here")
     args = parser.parse_args(argv)
     n = 3 if args.quick else args.n
@@ -157,9 +186,14 @@ def main(argv=None) -> int:
     print(f"{args.estimator} (bands={args.bands}), {n} trials a domain, {args.seeds} seeds {first}-{first + n - 1}, "
           f"{time.perf_counter() - start:.0f} s")
     print(format_table(summary))
+    out = {"args": vars(args), "summary": summary, "rows": rows}
+    if any("coefficients" in c for r in rows for c in r["fractions"].values()):
+        out["summary_coefficients"] = summarise(rows, "coefficients")
+        print("\nthe same fits, coefficient bands alone (bands='coefficients'; the means are bit-identical)")
+        print(format_table(out["summary_coefficients"]))
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"args": vars(args), "summary": summary, "rows": rows}, f, indent=1)
+            json.dump(out, f, indent=1)
     return 0
 
 

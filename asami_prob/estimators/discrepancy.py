@@ -7,7 +7,10 @@ their level (``benchmarks/band_coverage.py``). :class:`Discrepancy` adds the mis
 independent term of the predictive variance (Kennedy and O'Hagan's model discrepancy, here with a
 constant variance per model):
 
-    std(x)**2 = g(x)^T P g(x) + delta**2 + d(x)**2.
+    std(x)**2 = g(x)^T P g(x) + delta(x)**2 + d(x)**2,
+
+delta(x) a constant delta for the action model and, for the sensor model, delta shaped to vanish
+at the pinned references (the gauge, below).
 
 delta is estimated from the same log, without the truth, by an embedded richer fit (as an
 embedded Runge-Kutta pair estimates its step's error by the difference with a higher order): the
@@ -27,6 +30,27 @@ domain are nested); for RBF bases only delta is added. The richer fit's own nois
 (the estimate is conservative early in a run). The reported means are untouched (bit for bit): only
 ``std`` changes; ``coefficient_std`` gives the coefficients' part alone.
 
+The gauge
+---------
+A band is a statement about the reported model *in its gauge*: the Kalman estimator's sensor model
+is only defined up to an affine map of the state, and the pinned gauge fixes that map by
+*definition*, S(o_1) = 0 and S(o_2) = D at the two reference readings (``references_``,
+``span``). The model it reports is therefore exact there, whatever the truth, and its band must be
+zero there: what the band at o carries is the uncertainty of S(o) *relative to the references*
+(the truth in this gauge, :func:`asami_prob.coverage.truth_in_gauge`, is mapped through the same
+two readings). The coefficients' part already is (their covariance lives on the pinned
+subspace), and so is the local term (S_rich and S share the references, so d vanishes at them).
+The constant delta_S would not be, so the sensor's is a
+:class:`~asami_prob.models.gaussian.PinnedDiscrepancy`: delta_S times the standard deviation of a
+Brownian bridge in o tied to zero at o_1 and o_2 (past a reference, the free walk from it),
+normalised so that its variance averaged over the log's readings is still delta_S**2, the
+embedded fit's measurement. Chosen over subtracting the misfit's interpolation through the
+references (which the difference d already is) and over a polynomial factor vanishing at them
+(quadratic growth past the references, and a free scale): the bridge is the simplest
+continuous random function that is zero at two points and has no length scale to tune.
+The action model has no pinned value (its gauge is the same scale D): its delta_A is a constant.
+With ``gauge="prior"`` nothing is pinned and delta_S stays a constant.
+
 The options (``extra_degree``, ``local``) were chosen on the tuning seeds of
 ``benchmarks/band_coverage.py`` (5000-5029) and are to be reported on 6000 and up (issue 24).
 ``KalmanASAMI``'s default is ``bands="coefficients"``, the coefficients' posterior alone (what the
@@ -41,6 +65,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..models.bases import RBF, Polynomial
+from ..models.gaussian import PinnedDiscrepancy
 from ..models.regressions import LinearModel
 
 __all__ = ["Discrepancy", "BANDS", "resolve_bands"]
@@ -96,7 +121,8 @@ class Discrepancy:
     def estimate(self, estimator, events) -> tuple:
         """(delta_S, delta_A, covariance scale, d_S, d_A) of a Kalman estimator just fitted on ``events``.
 
-        In the filter's own units; d_S, d_A are LinearModels (or None). (0, 0, scale, None, None)
+        In the filter's own units; delta_S a :class:`~asami_prob.models.gaussian.PinnedDiscrepancy`
+        in the pinned gauge (zero at the references, see the module docstring); d_S, d_A are LinearModels (or None). (0, 0, scale, None, None)
         for bases without a richer version (degree selection).
         """
         layout = estimator._layout
@@ -121,7 +147,11 @@ class Discrepancy:
         d_s = pairs[0][0](observation) - pairs[0][1](observation)
         d_a = pairs[1][0](held) - pairs[1][1](held)
         local = [_difference(*pair) if self.local else None for pair in pairs]
-        return float(np.sqrt(np.mean(d_s * d_s))), float(np.sqrt(np.mean(d_a * d_a))), scale, local[0], local[1]
+        delta_s = float(np.sqrt(np.mean(d_s * d_s)))
+        if getattr(estimator, "gauge", "pinned") == "pinned":  # the term vanishes at the pinned references
+            mean_shape = float(np.mean(PinnedDiscrepancy.shape(observation, estimator.references_)))
+            delta_s = PinnedDiscrepancy(delta_s, estimator.references_, mean_shape) if mean_shape > 0 else 0.0
+        return delta_s, float(np.sqrt(np.mean(d_a * d_a))), scale, local[0], local[1]
 
 
 def _difference(rich, model):
