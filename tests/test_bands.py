@@ -238,3 +238,44 @@ def test_classic_sandwich_is_the_sensor_regressions_sandwich():
     np.testing.assert_allclose(np.r_[est.sensor_model.intercept, est.sensor_model.coefficients], b, rtol=1e-6, atol=1e-8)
     np.testing.assert_allclose(est.sensor_model.covariance, expected, rtol=1e-4, atol=1e-12 * np.abs(expected).max())
     assert est.action_model.covariance.shape == (5, 5) and np.all(np.isfinite(est.action_model.std([-1.0, 0.0, 1.0])))
+
+
+# ---- coverage over short fixed-seed trials ------------------------------------------------------
+#: The Aibo's 100 % coverage on report seeds 6000-6019 (docs/uncertainty.md, benchmarks/band_coverage.py):
+#: (sensor 50 %, sensor 95 %, action 50 %, action 95 %) of bands="discrepancy" and of the coefficients alone.
+AIBO_DISCREPANCY = (0.39, 0.72, 0.44, 0.95)
+AIBO_COEFFICIENTS = (0.07, 0.20, 0.08, 0.26)
+
+
+def test_aibo_coverage_stays_where_the_benchmark_measured_it():
+    """Eight Aibo trials (seeds 7000-7007, neither tuning nor report seeds), the full trial each.
+
+    Per trial the covered fraction f_i is in [0, 1] with mean p, so its variance is at most
+    p (1 - p) (all or nothing): the mean of n trials is within 3 sqrt(p (1 - p) / n) of p but for
+    0.3 % of the draws (Chebyshev would say 11 %; the trials are independent and the mean of eight
+    is close to normal). p is the benchmark's measurement on report seeds; the test fails if the
+    coverage leaves that band, not if it misses issue 24's targets (which it does for the sensor,
+    docs/uncertainty.md).
+    """
+    aibo = Aibo()
+    truth = aibo.ground_truth()
+    n = 8
+    fractions = {"discrepancy": [], "coefficients": []}
+    for seed in range(7000, 7000 + n):
+        fit = KalmanASAMI(Polynomial(3), Polynomial(4), bands="discrepancy").fit(
+            aibo.simulate(aibo.trial_duration, seed=[seed, 1]))
+        gauge = dict(gauge="pinned", references=fit.references_, span=fit.span, domain=aibo)
+        s, a = fit.sensor_model, fit.action_model
+        for name, (s_, a_) in (("discrepancy", (s, a)), ("coefficients", (
+                GaussianLinearModel(s.basis, s.intercept, s.coefficients, covariance=s.covariance),
+                GaussianLinearModel(a.basis, a.intercept, a.coefficients, covariance=a.covariance)))):
+            c = band_coverage(s_, a_, truth, **gauge)
+            fractions[name].append([c.fraction("sensor", 0.5), c.fraction("sensor", 0.95),
+                                    c.fraction("action", 0.5), c.fraction("action", 0.95)])
+    for name, expected in (("discrepancy", AIBO_DISCREPANCY), ("coefficients", AIBO_COEFFICIENTS)):
+        measured = np.mean(fractions[name], axis=0)
+        p = np.array(expected)
+        tolerance = 3.0 * np.sqrt(p * (1.0 - p) / n)
+        assert np.all(np.abs(measured - p) <= tolerance), (name, measured.round(3), p, tolerance.round(3))
+    # the discrepancy bands cover more than the coefficients' at every level, trial by trial
+    assert np.all(np.array(fractions["discrepancy"]) >= np.array(fractions["coefficients"]))
