@@ -85,6 +85,7 @@ nav:
       - Speed: guide/speed.md
       - Notebooks: guide/notebooks.md
       - Is my model any good? (validation): validation.md
+      - "How far the bands can be trusted (uncertainty)": uncertainty.md
       - What kind of machine is this? (structure): structure.md
       - Random machines: random_machines.md
       - "Random machines: the defaults' report": random_machines_report.md
