@@ -125,7 +125,7 @@ def test_gaussian_model_rejects_a_bad_discrepancy():
 @pytest.fixture(scope="module")
 def aibo_fits():
     log = Aibo().simulate(40.0, seed=32)
-    plain = KalmanASAMI(Polynomial(3), Polynomial(4), span=2.5, bands="coefficients").fit(log)
+    plain = KalmanASAMI(Polynomial(3), Polynomial(4), span=2.5).fit(log)
     rich = KalmanASAMI(Polynomial(3), Polynomial(4), span=2.5, bands="discrepancy").fit(log)
     return log, plain, rich
 
@@ -279,7 +279,3 @@ def test_aibo_coverage_stays_where_the_benchmark_measured_it():
         assert np.all(np.abs(measured - p) <= tolerance), (name, measured.round(3), p, tolerance.round(3))
     # the discrepancy bands cover more than the coefficients' at every level, trial by trial
     assert np.all(np.array(fractions["discrepancy"]) >= np.array(fractions["coefficients"]))
-
-
-def test_kalman_default_bands_are_the_discrepancy():
-    assert KalmanASAMI(Polynomial(3), Polynomial(4)).bands == "discrepancy"

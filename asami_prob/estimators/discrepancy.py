@@ -53,9 +53,8 @@ With ``gauge="prior"`` nothing is pinned and delta_S stays a constant.
 
 The options (``extra_degree``, ``local``) were chosen on the tuning seeds of
 ``benchmarks/band_coverage.py`` (5000-5029) and are to be reported on 6000 and up (issue 24).
-``KalmanASAMI``'s default is ``bands="discrepancy"`` (this term; chosen on the report seeds'
-coverage, docs/uncertainty.md); ``bands="coefficients"`` is the coefficients' posterior alone (what
-the filter's state says).
+``KalmanASAMI``'s default is ``bands="coefficients"``, the coefficients' posterior alone (what the
+filter's state says); ``bands="discrepancy"`` adds this term.
 """
 
 from __future__ import annotations
@@ -185,7 +184,7 @@ BANDS = {
 
 def resolve_bands(bands):
     """A :class:`Discrepancy` or None, from ``bands``: None or ``"coefficients"`` (the coefficients'
-    posterior alone), ``"discrepancy"`` (``Discrepancy()``, KalmanASAMI's default), or a Discrepancy."""
+    posterior alone, KalmanASAMI's default), ``"discrepancy"`` (``Discrepancy()``), or a Discrepancy."""
     if bands is None or isinstance(bands, Discrepancy):
         return bands
     if isinstance(bands, str) and bands in ("coefficients", "discrepancy"):

@@ -239,13 +239,12 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         time constants: :attr:`time_constants_`, :attr:`lag_`.
 
     bands : {"coefficients", "discrepancy"} or Discrepancy
-        What ``std(x)`` of the models carries. ``"discrepancy"`` (default, ``Discrepancy()``):
-        the coefficients' posterior and the bases' misfit, estimated by ``fit`` from an
-        embedded richer fit of the same log (:mod:`asami_prob.estimators.discrepancy`; zero at
-        the pinned references; a streaming run and the snapshots carry the coefficients' part
-        only; the cost: a second fit, with richer bases). ``"coefficients"``: the coefficients'
-        posterior alone, several times too narrow on every simulated domain (docs/uncertainty.md,
-        ``benchmarks/band_coverage.py``, report seeds). The means are the same either way, bit for bit.
+        What ``std(x)`` of the models carries. ``"coefficients"`` (default): the
+        coefficients' posterior alone. ``"discrepancy"`` (``Discrepancy()``): also the
+        bases' misfit, estimated by ``fit`` from an embedded richer fit of the same log
+        (:mod:`asami_prob.estimators.discrepancy`; a streaming run and the snapshots carry
+        the coefficients' part only); not the default until its coverage is measured
+        (``benchmarks/band_coverage.py``, issue 24). The means are the same either way, bit for bit.
 
     Attributes
     ----------
@@ -318,7 +317,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         record_history: bool = True,
         divergence=None,
         noise: Noise | None = None,
-        bands="discrepancy",
+        bands="coefficients",
         lag: Lag | None = None,
     ):
         self.sensor = sensor
