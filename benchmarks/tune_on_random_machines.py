@@ -27,6 +27,7 @@ from functools import partial
 import numpy as np
 
 from asami_prob.estimators import ClassicASAMI, KalmanASAMI
+from asami_prob.estimators.options import Lag
 from asami_prob.evaluation import evaluate, oracle_fit
 from asami_prob.models import Polynomial
 from asami_prob.sims import RandomMachine
@@ -80,6 +81,30 @@ GRIDS = {
         "references 0/100 %": lambda log: KalmanASAMI(S, A, references=_references(log, 0.0, 1.0)),
         "10/90 % + switch_ratio=0.5": lambda log: KalmanASAMI(S, A, references=_references(log, 0.1, 0.9),
                                                                switch_ratio=0.5),
+        "switch_ratio=0.5": _kalman(switch_ratio=0.5),
+        "5/95 % + switch_ratio=0.5": lambda log: KalmanASAMI(S, A, references=_references(log, 0.05, 0.95),
+                                                              switch_ratio=0.5),
+        "10/90 % + switch_ratio=0.25": lambda log: KalmanASAMI(S, A, references=_references(log, 0.1, 0.9),
+                                                                switch_ratio=0.25),
+        "switch_ratio=0.25": _kalman(switch_ratio=0.25),
+        "10/90 % + switch_ratio=0.1": lambda log: KalmanASAMI(S, A, references=_references(log, 0.1, 0.9),
+                                                               switch_ratio=0.1),
+    },
+    "kalman-switch": {
+        "default": _kalman(),
+        "switch_ratio=1.5": _kalman(switch_ratio=1.5),
+        "switch_ratio=2": _kalman(switch_ratio=2.0),
+        "switch_ratio=3": _kalman(switch_ratio=3.0),
+        "switch_ratio=5": _kalman(switch_ratio=5.0),
+        "references 10/90 %": lambda log: KalmanASAMI(S, A, references=_references(log, 0.1, 0.9)),
+        "10/90 % + switch_ratio=2": lambda log: KalmanASAMI(S, A, references=_references(log, 0.1, 0.9),
+                                                             switch_ratio=2.0),
+    },
+    "kalman-lags": {
+        "default": _kalman(),
+        "lag: actuation learned": _kalman(lag=Lag(actuation="learn")),
+        "lag: sensing learned": _kalman(lag=Lag(sensing="learn")),
+        "lag: both learned": _kalman(lag=Lag(actuation="learn", sensing="learn")),
     },
 }
 
