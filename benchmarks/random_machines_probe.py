@@ -24,8 +24,8 @@ causes:
   over the whole robust range (1 for a linear sensor);
 * **the noise**: the filter's reading-noise estimate over the true constant noise (in raw
   units; a proportional part, quantisation and a slow sensor's holds add to the truth's), and
-  the same fit given the log's true reading noise, std(obs - mean_reading(W)) (machines without
-  a sensing lag or a slow sensor: ``true sigma_o``).
+  the same fit given the machine's true reading noise (:func:`true_reading_noise`; machines
+  without a sensing lag or a slow sensor: ``noise``).
 
 Run::
 
@@ -102,13 +102,34 @@ def _references(log, f1: float, f2: float) -> tuple[float, float]:
     return low + f1 * (high - low), low + f2 * (high - low)
 
 
-def curvature(machine, log) -> float:
+def reading_curve(machine, n: int = 401) -> tuple[np.ndarray, np.ndarray]:
+    """(states, mean readings) on ``n`` states across the machine's drawn state range."""
+    states = np.linspace(machine.spec.w_low, machine.spec.w_high, n)
+    return states, machine.mean_reading(states)
+
+
+def true_reading_noise(machine, log) -> float:
+    """The RMS of the machine's own reading noise over the log's readings, the ADC's rounding included.
+
+    sigma(W) = noise_const + noise_prop |raw(W) - raw0| (:func:`asami_prob.sims.plant.machine_read`), with
+    lsb**2 / 12 added for the rounding; readings where the raw response is not finite are left out.
+    """
+    from asami_prob.sims import plant
+
+    p = machine._plain_parameters()
+    seen = np.isfinite(log.observation)
+    with np.errstate(all="ignore"):
+        raw = np.asarray(machine.raw_response(log.state[seen]), dtype=float)
+    raw = raw[np.isfinite(raw)]
+    sigma = p[plant.M_NOISE_CONST] + p[plant.M_NOISE_PROP] * np.abs(raw - p[plant.M_RAW0])
+    return float(np.sqrt(np.mean(sigma**2) + p[plant.M_LSB] ** 2 / 12.0))
+
+
+def curvature(machine, log, curve) -> float:
     """The true W-per-reading secant between the 25 % and 75 % references over the one across the robust range."""
     low, high = _references(log, 0.0, 1.0)
     o1, o2 = _references(log, 0.25, 0.75)
-    states = np.linspace(machine.spec.w_low - 0.5 * (machine.spec.w_high - machine.spec.w_low),
-                         machine.spec.w_high + 0.5 * (machine.spec.w_high - machine.spec.w_low), 801)
-    readings = machine.mean_reading(states)
+    states, readings = curve
     order = np.argsort(readings)
     w = lambda o: float(np.interp(o, readings[order], states[order]))  # noqa: E731
     return ((w(o2) - w(o1)) / (o2 - o1)) / ((w(high) - w(low)) / (high - low))
@@ -149,8 +170,10 @@ def probe(seed: int, variants: bool = True) -> dict:
     row["S_in"], row["grid_in"] = in_range_ratio(kf, r["oracle"], log, truth)
     row["W_err"] = state_error(kf, log)
     row["switch"] = None if kf.switch_time_ is None else float(kf.switch_time_) / log.duration
-    row["noise_ratio"] = float(kf.noise_.reading_std()) / s.noise_const if s.noise_const > 0 else math.nan
-    row["curv"] = curvature(machine, log)
+    row["sigma_hat"] = float(kf.noise_.reading_std())
+    row["noise_ratio"] = row["sigma_hat"] / s.noise_const if s.noise_const > 0 else math.nan
+    curve = reading_curve(machine)
+    row["curv"] = curvature(machine, log, curve)
     if not variants:
         return row
     refs = _references(log, 0.1, 0.9)
@@ -160,8 +183,7 @@ def probe(seed: int, variants: bool = True) -> dict:
         lag = Lag(actuation=lags["actuation"] or None, sensing=lags["sensing"] or None)
         row["lag"] = _variant(seed, lambda: KalmanASAMI(S, A, lag=lag), log, truth)
     if lags["sensing"] == 0 and s.sensor_period == 0:
-        seen = np.isfinite(log.observation)
-        sigma = float(np.std(log.observation[seen] - machine.mean_reading(log.state[seen])))
+        sigma = true_reading_noise(machine, log)
         row["true_sigma"] = sigma
         row["noise"] = _variant(seed, lambda: KalmanASAMI(S, A, reading_noise=sigma), log, truth)
     if s.drift != "none" and lags["actuation"] == 0 and lags["sensing"] == 0:
@@ -205,6 +227,45 @@ def report(rows) -> list[str]:
                    f"{_med(sub('drift1', 'S')):>9.3g}{_med(sub('drift1', 'A')):>9.3g}"
                    f"{_med(sub('noise', 'S')):>9.3g}{_med(sub('noise', 'A')):>9.3g}"
                    f"{_med(sub('refs', 'S')):>8.3g}{_med(sub('refs', 'A')):>8.3g}")
+    for key, bands in (("minutes", (("< 10 min", 0, 10), ("10-30 min", 10, 30), (">= 30 min", 30, math.inf))),
+                       ("hz", (("< 3 Hz", 0, 3), ("3-10 Hz", 3, 10), (">= 10 Hz", 10, math.inf)))):
+        out.append("")
+        out.append(f"{'by ' + key:<16}{'n':>4}{'succ':>6}{'S med':>8}{'S p90':>8}{'A med':>8}"
+                   f"{'sigma_o est / true (med, n)':>30}")
+        for name, low, high in bands:
+            members = [m for m in rows if low <= m[key] < high]
+            noise = [m["sigma_hat"] / m["true_sigma"] for m in members if "true_sigma" in m and "sigma_hat" in m]
+            out.append(f"{name:<16}{len(members):>4}{sum(m['ok'] for m in members):>6}"
+                       f"{_med(m['S'] for m in members):>8.3g}{_p90(m['S'] for m in members):>8.3g}"
+                       f"{_med(m['A'] for m in members):>8.3g}{_med(noise):>24.3g} ({len(noise)})")
+    out.append("")
+    out.append("by the oracle's own sensor error (% of the state range): the yardstick's size")
+    out.append(f"{'oracle error':<16}{'n':>4}{'succ':>6}{'S med':>8}{'S p90':>8}{'S err % med':>13}{'W err % med':>13}")
+    bands = (("< 0.1 %", 0.0, 0.1), ("0.1-1 %", 0.1, 1.0), (">= 1 %", 1.0, math.inf))
+    for name, low, high in bands:
+        members = [m for m in rows if low <= m["oracle_pct"] < high]
+        if members:
+            out.append(f"{name:<16}{len(members):>4}{sum(m['ok'] for m in members):>6}"
+                       f"{_med(m['S'] for m in members):>8.3g}{_p90(m['S'] for m in members):>8.3g}"
+                       f"{_med(m['S_pct'] for m in members):>13.3g}{_med(m['W_err'] for m in members):>13.3g}")
+    out.append("")
+    out.append("paired: each variant against the default on the machines it ran on")
+    out.append(f"{'variant':<10}{'on':<34}{'n':>4}{'succ':>10}{'S med':>14}{'S p90':>14}{'A med':>12}{'A p90':>12}"
+               f"{'crash':>6}")
+    on = {"state": "every machine", "lag": "lag, no drift (true lags known)",
+          "drift1": "drift, no lag (drift=Polynomial(1))", "noise": "no sensing lag, no slow sensor",
+          "refs": "every machine (10/90 %, switch 0.25)"}
+    for key, where in on.items():
+        members = [m for m in rows if key in m]
+        if not members:
+            continue
+        d_s, v_s = [m["S"] for m in members], [m[key]["S"] for m in members]
+        d_a, v_a = [m["A"] for m in members], [m[key]["A"] for m in members]
+        out.append(f"{key:<10}{where:<34}{len(members):>4}"
+                   f"{sum(m['ok'] for m in members):>4}->{sum(m[key]['ok'] for m in members):<4}"
+                   f"{_med(d_s):>6.3g}->{_med(v_s):<6.3g}{_p90(d_s):>6.3g}->{_p90(v_s):<6.3g}"
+                   f"{_med(d_a):>5.3g}->{_med(v_a):<5.3g}{_p90(d_a):>5.3g}->{_p90(v_a):<5.3g}"
+                   f"{sum('error' in m[key] for m in members):>6}")
     out.append("")
     out.append("machines, worst default sensor ratio first (S, A: default; S in: inside the log's state range; "
                "W err: % of range; state/lag/drift1/noise/refs: S/A of the variant):")
