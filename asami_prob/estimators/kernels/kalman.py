@@ -68,6 +68,11 @@ X, P, S_BASIS, A_BASIS, OFFSET, NULL, INTEGRAND, G, V, H, ROW, ROW2, S, LAG_G, L
 HEADER = 52 + ARRAY_SLOTS * 16
 #: The step of log tau in the central difference of the lag's Jacobian column (relative error ~1e-10).
 LOG_TAU_STEP = 1e-5
+#: The range a learned tau is held to (:func:`_bound_log_taus`), from the log so far: at least this fraction
+#: of the mean reading interval (a lag decays by e^-10 = 4.5e-5 between readings: invisible to the next one,
+#: and so in the transition no lag) and at most this multiple of the time elapsed (the rate moves by
+#: 1 - e^-0.1 = 10 % of its step over the whole log: a free rate, the fit a double integrator).
+TAU_SHORTEST, TAU_LONGEST = 0.1, 10.0
 #: The columns a step writes into a history row.
 HISTORY_WIDTH = 9
 #: The settings :func:`new_state` takes, by name (the slots above).
@@ -337,6 +342,31 @@ def _predict_lag(st, a, dt):
 
 
 @step(inline=True)
+def _bound_log_taus(st, x, rel):
+    """A learned log tau projected onto [log(TAU_SHORTEST mean interval), log(TAU_LONGEST rel)] (the mean only).
+
+    The extended update of log tau is linearised at its mean; where the readings hardly tell tau (a
+    near-singular P: quantised readings, a self-tuned noise near 0) one update can move it by thousands
+    (tuning machines 5014, 5020, 5032: log tau to -4154 or +6108, then exp overflows). The estimate
+    projection of a constrained Kalman filter (Simon and Chia 2002): the mean is clipped to the range in
+    which tau is identifiable from this log at all, P is left as it is (still symmetric PSD; the clip
+    moves the mean, not the spread). ``rel``: the time since the first event; a bound not yet known
+    (fewer than two readings, rel = 0) is not applied.
+    """
+    low = -math.inf
+    if st[N_READINGS] >= 2.0 and st[LAST_T] > st[FIRST_T]:
+        low = math.log(TAU_SHORTEST * (st[LAST_T] - st[FIRST_T]) / (st[N_READINGS] - 1.0))
+    high = math.log(TAU_LONGEST * rel) if rel > 0.0 else math.inf
+    for slot in (LAG_TA, LAG_TS):
+        j = int(st[slot])
+        if j >= 0 and high > low:
+            if x[j] > high:
+                x[j] = high
+            elif x[j] < low:
+                x[j] = low
+
+
+@step(inline=True)
 def _kalman_update(st, x, p, h, z, r, u):
     """One scalar measurement z = h . x + noise(r) (Joseph form), O(dim^2)."""
     dim = x.size
@@ -558,6 +588,8 @@ def measure(st, a, history, hrow, rel, obs):
         rejected = True  # robust: a gated reading is not used at all
     else:
         rejected = _pseudo(st, a)
+    if st[LAG_TA] >= 0.0 or st[LAG_TS] >= 0.0:
+        _bound_log_taus(st, x, rel)  # a learned tau in the range this log can tell
     innovation, variance = st[INNOVATION], st[INNOVATION_VARIANCE]
     st[REJECTION_RUN] = st[REJECTION_RUN] + 1.0 if rejected else 0.0
     if hrow >= 0:
