@@ -1,7 +1,8 @@
 """First-order lags as states of the Kalman filter (issue 22): the option, the exact transition, the
 engines, each structure recovering its simulated truth, and the structures of ``choose_structure``.
 
-Seeds: 301-304 here (the benchmark reports on 100-104; the prior's default was chosen on 1-3).
+Seeds: 301-304 here (the benchmark reports on 100-104; the prior's default was chosen on 1-3); the
+crash regression on tuning machine 5020 (tuning seeds 5000-5999, where the crash was found).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from asami_prob.estimators import ClassicASAMI, KalmanASAMI
 from asami_prob.estimators.kernels import kalman as steps
 from asami_prob.estimators.options import Lag
 from asami_prob.models import AutoPolynomial, Polynomial
-from asami_prob.sims import Temperature, Throttle
+from asami_prob.sims import RandomMachine, Temperature, Throttle
 from asami_prob.structure import Structure, choose_structure, parse_structure, structure_of
 
 SEEDS = (301, 302, 303, 304)
@@ -137,6 +138,62 @@ def test_a_learned_lag_recovers_the_simulated_time_constant(name, domain, kind, 
 def test_a_fixed_lag_is_reported_with_no_spread():
     est = _kalman(lag=Lag(actuation=0.25)).fit(Throttle().simulate(10.0, 9))
     assert est.time_constants_ == {"actuation": (0.25, 0.0)}
+
+
+# ---- the range of a learned tau (the crashes on random machines) -------------------------------
+def test_a_learned_log_tau_is_projected_onto_the_range_the_log_can_tell():
+    """_bound_log_taus: [log(0.1 mean reading interval), log(10 elapsed)]; inside it, and before it is known, no change."""
+    x = np.zeros(3)
+    st = steps.new_state(x, np.eye(3), np.zeros(4), np.array([0.0, 1.0, -1.0, 1.0]), np.zeros(2), np.zeros((2, 1)),
+                         1.0, 1.0, False, False, lag_slots=(0, 1, None, 2, None),
+                         **{name: None for name in steps.SETTINGS})
+    bound = getattr(steps._bound_log_taus, "py_func", steps._bound_log_taus)
+    x[2] = -50.0
+    bound(st, x, 0.0)  # no readings yet, no time elapsed: no bound known
+    assert x[2] == -50.0
+    st[steps.N_READINGS], st[steps.FIRST_T], st[steps.LAST_T] = 11.0, 0.0, 5.0  # mean interval 0.5 s
+    bound(st, x, 5.0)
+    assert x[2] == math.log(0.05)
+    x[2] = 50.0
+    bound(st, x, 5.0)
+    assert x[2] == math.log(50.0)
+    x[2] = 1.0
+    bound(st, x, 5.0)
+    assert x[2] == 1.0
+
+
+def _crashing_log():
+    """Tuning machine 5020's first 20 s: quantised readings (the self-tuned noise collapses, P loses
+    PSD); without the range every learned lag overflowed (exp of log tau) before 7 s."""
+    machine = RandomMachine(5020)
+    return machine.simulate(20.0, seed=[5020, 1])
+
+
+@pytest.mark.parametrize("lag", [Lag(actuation="learn"), Lag(sensing="learn"), Lag(actuation="learn", sensing="learn")],
+                         ids=repr)
+def test_a_learned_lag_does_not_overflow_on_the_machine_it_crashed_on(lag):
+    log = _crashing_log()
+    est = _kalman(lag=lag).fit(log)
+    t = log.t[np.isfinite(log.observation)]
+    low, high = 0.1 * (t[-1] - t[0]) / (t.size - 1), 10.0 * (log.t[-1] - log.t[0])
+    assert np.all(np.isfinite(est.filter_.x)) and np.all(np.isfinite(est.filter_.P))
+    for tau, _ in est.time_constants_.values():
+        assert low * (1 - 1e-12) <= tau <= high * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("lag", [
+    Lag(actuation="learn"),
+    Lag(actuation="learn", sensing="learn"),
+    pytest.param(Lag(sensing="learn"), marks=pytest.mark.xfail(
+        raises=ValueError, strict=True, reason="P loses PSD here (the collapsed reading noise); the readable "
+        "engine's math.sqrt of the negative predicted variance in _reading raises, the compiled one gets NaN")),
+], ids=repr)
+def test_the_two_engines_are_one_computation_on_the_machine_it_crashed_on(lag):
+    log = _crashing_log()
+    readable, compiled = _kalman(lag=lag, engine="python").fit(log), _kalman(lag=lag, engine="compiled").fit(log)
+    assert readable.filter_.x.tobytes() == compiled.filter_.x.tobytes()
+    assert readable.filter_.P.tobytes() == compiled.filter_.P.tobytes()
+    assert readable.history.buffer.tobytes() == compiled.history.buffer.tobytes()
 
 
 # ---- structures --------------------------------------------------------------------------------
