@@ -249,6 +249,8 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         prior in :class:`~asami_prob.estimators.options.Lag`); the prediction is the exact
         transition over each interval (:func:`~asami_prob.estimators.kernels.kalman._lag_coefficients`),
         extended in log tau. Priors: r(0) ~ N(0, prior_std**2), L(0) = W(0) + N(0, (prior_std / 10)**2).
+        A learned tau is held, after each update, between 0.1 of the mean reading interval and 10 times
+        the time elapsed (:func:`~asami_prob.estimators.kernels.kalman._bound_log_taus`).
         On the steps only: not with ``drift`` or degree selection (a ValueError). The learned
         time constants: :attr:`time_constants_`, :attr:`lag_`.
 

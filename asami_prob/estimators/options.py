@@ -188,6 +188,10 @@ class Lag(_Option):
     ``fit``; 1 s streaming): a lag shorter than the sampling is invisible, and on tuning seeds 1-3
     (the throttle's 0.25 s lags at 20 Hz, the temperature block's 8 s at 1 Hz) a prior median of
     1 s or 0.1 s whatever the log got stuck on a wrong local solution on some of them.
+    A learned tau is held between 0.1 of the mean reading interval and 10 times the time elapsed
+    (the range in which the log can tell it at all; without it one extended update on tuning machines
+    5014, 5020, 5032 moved log tau by thousands and exp overflowed): a tau at either end of that range
+    says the log did not determine it.
 
     Parameters
     ----------
