@@ -66,13 +66,14 @@ class Traced(KalmanASAMI):
         return super(KalmanASAMI, self)._replay(events, progress)
 
     def _record(self, t, c, o):
-        self.trace_ = list(self.trace_)
+        if not isinstance(self.trace_, list):
+            self.trace_ = []
         x, p, st, layout = self.filter_.x[:, 0], np.asarray(self.filter_.P), self._st, self._layout
         taus = " ".join(f"{name}={x[k]:.4g}+-{math.sqrt(max(p[k, k], 0)):.3g}"
                         for name, k in (("log ta", layout.ita), ("log ts", layout.its)) if k is not None)
-        cond = np.linalg.eigvalsh(p)[0] if np.all(np.isfinite(p)) else math.nan
+        min_eig = np.linalg.eigvalsh(p)[0] if np.all(np.isfinite(p)) else math.nan
         self.trace_.append(f"  t={t:.6g} c={c:.4g} o={o:.4g} {taus} W={x[0]:.4g} y={st[steps.INNOVATION]:.3g} "
-                           f"S={st[steps.INNOVATION_VARIANCE]:.3g} q_W={st[steps.Q]:.3g} min eig(P)={cond:.3g}")
+                           f"S={st[steps.INNOVATION_VARIANCE]:.3g} q_W={st[steps.Q]:.3g} min eig(P)={min_eig:.3g}")
 
     def _start_steps(self, engine, x, p):
         super()._start_steps(engine, x, p)
