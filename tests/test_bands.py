@@ -12,8 +12,10 @@ import pytest
 
 from asami_prob.coverage import BandCoverage, band_coverage, truth_in_gauge, z_value
 from asami_prob.estimators import ClassicASAMI, KalmanASAMI
-from asami_prob.estimators.base import clone
+from asami_prob.estimators.base import as_events, clone
 from asami_prob.estimators.discrepancy import Discrepancy, resolve_bands
+from asami_prob.estimators.units import sensor_in_units
+from asami_prob.io import load_models, save_models
 from asami_prob.models import GaussianLinearModel, Polynomial
 from asami_prob.models.gaussian import PinnedDiscrepancy
 from asami_prob.models.sandwich import Sandwich, sandwich_covariance
@@ -125,7 +127,7 @@ def test_gaussian_model_rejects_a_bad_discrepancy():
 @pytest.fixture(scope="module")
 def aibo_fits():
     log = Aibo().simulate(40.0, seed=32)
-    plain = KalmanASAMI(Polynomial(3), Polynomial(4), span=2.5).fit(log)
+    plain = KalmanASAMI(Polynomial(3), Polynomial(4), span=2.5, bands="coefficients").fit(log)
     rich = KalmanASAMI(Polynomial(3), Polynomial(4), span=2.5, bands="discrepancy").fit(log)
     return log, plain, rich
 
@@ -176,6 +178,56 @@ def test_bands_option_survives_clone_and_pickle(aibo_fits):
     o = np.linspace(*rich.sensor_model.basis.domain, 11)
     assert back.bands == "discrepancy"
     assert np.array_equal(back.sensor_model.std(o), rich.sensor_model.std(o))
+
+
+def test_the_means_never_compute_the_discrepancy(aibo_fits, tmp_path):
+    """fit stores what the estimate needs; means, units, pickling and saving leave it uncomputed."""
+    log, _, rich = aibo_fits
+    o = np.linspace(*rich.sensor_model.basis.domain, 11)
+    fresh = KalmanASAMI(Polynomial(3), Polynomial(4), span=2.5, bands="discrepancy").fit(log)
+    s, a = fresh.sensor_model, fresh.action_model
+    s(o), a(o), s.intercept, s.coefficients, s.coefficient_std(o), a.coefficient_std(o)
+    units = ((30.0, 100.0), (50.0, 900.0))
+    in_units = KalmanASAMI(Polynomial(3), Polynomial(4), span=2.5, bands="discrepancy", units=units).fit(log)
+    in_units.sensor_model(o), in_units.action_model(o)
+    save_models(tmp_path / "m.json", fresh, log=log)
+    back, model_back = pickle.loads(pickle.dumps(fresh)), pickle.loads(pickle.dumps(s))
+    assert not fresh._bands_estimate.computed and not in_units._bands_estimate.computed
+    assert s.pending_discrepancy is not None and in_units.sensor_model.pending_discrepancy is not None
+    assert np.array_equal(load_models(tmp_path / "m.json").sensor_model(o), s(o))
+    # the first band computes it, once for both models, and the numbers are those of the eager estimate
+    assert np.array_equal(s.std(o), rich.sensor_model.std(o))
+    assert fresh._bands_estimate.computed and a.pending_discrepancy is not None  # a's view resolves from the shared result
+    assert np.array_equal(a.std(o), rich.action_model.std(o)) and a.pending_discrepancy is None
+    assert np.array_equal(back.sensor_model.std(o), s.std(o)) and np.array_equal(model_back.std(o), s.std(o))
+    assert fresh.bands_estimate_[0] == rich.bands_estimate_[0] == s.discrepancy
+    eager = Discrepancy().estimate(rich, as_events(log))
+    assert eager[:3] == rich.bands_estimate_[:3]
+    # in user units the term is the own-units one scaled by the map's b, as an eager map of the computed model
+    b = float(np.diff(in_units.sensor_model(np.array([30.0, 50.0])))[0] / np.diff(s(np.array([30.0, 50.0])))[0])
+    np.testing.assert_allclose(float(in_units.sensor_model.discrepancy), abs(b) * float(s.discrepancy), rtol=1e-12)
+    assert np.array_equal(in_units.sensor_model.std(o), sensor_in_units(s, *in_units._unit_map()).std(o))
+
+
+@pytest.mark.filterwarnings("ignore:fit. the action model is not determined")  # 20 s of the Aibo: a short log
+def test_a_model_taken_before_streaming_on_keeps_its_band(aibo_fits):
+    """Snapshot semantics: the estimate is that of the fit, whenever it is computed."""
+    log, _, _ = aibo_fits
+    n = len(log.t) // 2
+    events = as_events(log)
+    head = type(events)(*(column[:n] for column in events))
+    reference = KalmanASAMI(Polynomial(3), Polynomial(4), span=2.5, bands="discrepancy").fit(head)
+    o = np.linspace(*reference.sensor_model.basis.domain, 11)
+    want_s, want_a = reference.sensor_model.std(o), reference.action_model.std(o)
+    k = KalmanASAMI(Polynomial(3), Polynomial(4), span=2.5, bands="discrepancy").fit(head)
+    s, a = k.sensor_model, k.action_model  # taken now, band not computed yet
+    for t, command, observation in zip(events.t[n:], events.command[n:], events.observation[n:]):
+        if np.isfinite(command):
+            k.on_command(float(t), float(command))
+        if np.isfinite(observation):
+            k.on_observation(float(t), float(observation))
+    assert not np.array_equal(k.sensor_model(o), s(o))  # the estimator has moved on
+    assert np.array_equal(s.std(o), want_s) and np.array_equal(a.std(o), want_a)
 
 
 def test_bad_bands_raise_clear_errors():

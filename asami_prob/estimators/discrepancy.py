@@ -51,6 +51,20 @@ continuous random function that is zero at two points and has no length scale to
 The action model has no pinned value (its gauge is the same scale D): its delta_A is a constant.
 With ``gauge="prior"`` nothing is pinned and delta_S stays a constant.
 
+When it is computed
+-------------------
+Not by ``fit``: ``fit`` stores what the estimate needs (:meth:`Discrepancy.prepare`, a
+:class:`PendingEstimate`: the events it replayed, the richer fit's params, the fit's means) and
+the models carry a :class:`~asami_prob.models.gaussian.LazyDiscrepancy` view of it. The embedded
+richer fit runs on the first band asked for (``std`` or ``discrepancy`` of either model, or
+``KalmanASAMI.bands_estimate_``), once for both models, and is kept; the means (``model(x)``,
+``coefficients``, ``coefficient_std``, the units' map, ``save_models``, which writes no
+discrepancy) never run it, so a fit whose bands nobody reads costs what ``bands="coefficients"``
+costs (``benchmarks/bands_cost.py``). The estimate is that of the fit (a snapshot): a model taken
+before the estimator streams on (``on_command``/``on_observation``) or is refitted gives, when
+its band is first asked for, the numbers ``fit`` would have given at once, bit for bit. Until
+then the estimator and its models hold the fit's events (pickles included).
+
 The options (``extra_degree``, ``local``) were chosen on the tuning seeds of
 ``benchmarks/band_coverage.py`` (5000-5029) and are to be reported on 6000 and up (issue 24).
 ``KalmanASAMI``'s default is ``bands="coefficients"``, the coefficients' posterior alone (what the
@@ -59,6 +73,7 @@ filter's state says); ``bands="discrepancy"`` adds this term.
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import dataclass
 
@@ -66,10 +81,10 @@ import numpy as np
 
 from ..log import held_commands
 from ..models.bases import RBF, Polynomial
-from ..models.gaussian import PinnedDiscrepancy
+from ..models.gaussian import LazyDiscrepancy, PinnedDiscrepancy
 from ..models.regressions import LinearModel
 
-__all__ = ["Discrepancy", "BANDS", "resolve_bands"]
+__all__ = ["Discrepancy", "PendingEstimate", "NO_ESTIMATE", "BANDS", "resolve_bands"]
 
 
 @dataclass(frozen=True)
@@ -124,36 +139,131 @@ class Discrepancy:
 
         In the filter's own units; delta_S a :class:`~asami_prob.models.gaussian.PinnedDiscrepancy`
         in the pinned gauge (zero at the references, see the module docstring); d_S, d_A are LinearModels (or None). (0, 0, scale, None, None)
-        for bases without a richer version (degree selection).
+        for bases without a richer version (degree selection). Computed now: ``prepare(...).value``.
+        """
+        return self.prepare(estimator, events).value
+
+    def prepare(self, estimator, events) -> "PendingEstimate":
+        """What :meth:`estimate` needs of a Kalman estimator just fitted on ``events``, kept for later.
+
+        The embedded richer fit runs only when the result is first read
+        (:attr:`PendingEstimate.value`); the covariance scale (cheap) is computed now. The estimator
+        may stream on or be refitted meanwhile: the estimate is that of this fit.
         """
         layout = estimator._layout
-        sensor, action = self.richer(layout.sensor), self.richer(layout.action)
         scale = 1.0
         history = estimator.history
         if self.nis_scale and "innovation" in history.columns and len(history.t):
             nis = history.normalised_innovation_squared()
             scale = max(1.0, float(np.mean(nis[np.isfinite(nis)])))
-        if sensor is None or action is None:
-            return 0.0, 0.0, scale, None, None
-        rich = type(estimator)(**{**estimator.get_params(deep=False), "sensor": sensor, "action": action,
-                                  "references": estimator.references_, "bands": None, "record_history": False,
-                                  "units": None, "divergence": None})
+        sensor, action = self.richer(layout.sensor), self.richer(layout.action)
+        if sensor is None or action is None:  # nothing to fit later
+            return PendingEstimate.known((0.0, 0.0, scale, None, None))
+        means = estimator._frozen_means()  # a callable: the means of now, built when needed
+        params = {**_params(estimator), "sensor": sensor, "action": action,
+                  "references": estimator.references_, "bands": None, "record_history": False,
+                  "units": None, "divergence": None}
+        return PendingEstimate(self, type(estimator), params, events, means, scale,
+                               getattr(estimator, "gauge", "pinned") == "pinned")
+
+    def _compute(self, pending) -> tuple:
+        """The estimate of a :class:`PendingEstimate` (the embedded richer fit)."""
+        estimator_type, params, events = pending._estimator_type, pending._params, pending._events
+        rich = estimator_type(**params)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the richer fit's own warnings (undetermined coefficients) are not the user's
             rich.fit(events)
         observation = events.observation[np.isfinite(events.observation)]
         held = held_commands(events.command)[np.isfinite(events.observation)]  # the command at each reading
         held = held[np.isfinite(held)]  # readings before any command: none
-        pairs = ((rich._sensor_model_raw(), estimator._sensor_model_raw()),
-                 (rich._action_model_raw(), estimator._action_model_raw()))
+        sensor, action = pending._means()
+        pairs = ((rich._sensor_model_raw(), sensor), (rich._action_model_raw(), action))
         d_s = pairs[0][0](observation) - pairs[0][1](observation)
         d_a = pairs[1][0](held) - pairs[1][1](held)
         local = [_difference(*pair) if self.local else None for pair in pairs]
         delta_s = float(np.sqrt(np.mean(d_s * d_s)))
-        if getattr(estimator, "gauge", "pinned") == "pinned":  # the term vanishes at the pinned references
-            mean_shape = float(np.mean(PinnedDiscrepancy.shape(observation, estimator.references_)))
-            delta_s = PinnedDiscrepancy(delta_s, estimator.references_, mean_shape) if mean_shape > 0 else 0.0
-        return delta_s, float(np.sqrt(np.mean(d_a * d_a))), scale, local[0], local[1]
+        references = params["references"]
+        if pending._pinned:  # the term vanishes at the pinned references
+            mean_shape = float(np.mean(PinnedDiscrepancy.shape(observation, references)))
+            delta_s = PinnedDiscrepancy(delta_s, references, mean_shape) if mean_shape > 0 else 0.0
+        return delta_s, float(np.sqrt(np.mean(d_a * d_a))), pending.scale, local[0], local[1]
+
+
+class PendingEstimate:
+    """A :class:`Discrepancy` estimate of one fit, computed on the first read of :attr:`value`, then kept.
+
+    ``KalmanASAMI.fit`` stores one (:meth:`Discrepancy.prepare`: the events it replayed, the
+    richer fit's params, the fit's means) instead of running the embedded richer fit; its models'
+    discrepancies are :class:`~asami_prob.models.gaussian.LazyDiscrepancy` views of it
+    (:meth:`side`), so the means cost nothing extra and the first band asked of either model
+    (``std``, ``discrepancy``, or ``KalmanASAMI.bands_estimate_``) runs the fit once for both. It
+    is the estimate *of that fit*: a model taken before the estimator streams on or is refitted
+    keeps it (a snapshot), and computing it later gives the numbers ``fit`` would have given
+    then, bit for bit. Once computed it drops the events. It pickles (unresolved: with the events).
+
+    Attributes
+    ----------
+    scale : float
+        The coefficients' covariance scale (``nis_scale``; 1.0 otherwise), known at once.
+    """
+
+    def __init__(self, bands, estimator_type, params, events, means, scale, pinned):
+        self._bands, self._estimator_type, self._params = bands, estimator_type, params
+        self._events, self._means, self._pinned = events, means, pinned
+        self.scale = float(scale)
+        self._value = None
+
+    @classmethod
+    def known(cls, value) -> "PendingEstimate":
+        """One whose value is already known (no richer fit to run)."""
+        pending = cls(None, None, None, None, None, value[2], False)
+        pending._value = tuple(value)
+        return pending
+
+    @property
+    def computed(self) -> bool:
+        """Whether the estimate has been computed (or was known)."""
+        return self._value is not None
+
+    @property
+    def value(self) -> tuple:
+        """(delta_S, delta_A, covariance scale, d_S, d_A), computed on first read (see :meth:`Discrepancy.estimate`)."""
+        if self._value is None:
+            self._value = self._bands._compute(self)
+            self._events = self._params = self._means = None  # not needed any more
+        return self._value
+
+    def side(self, which: str) -> tuple:
+        """(discrepancy, local_discrepancy) of the ``"sensor"`` or the ``"action"`` model."""
+        delta_s, delta_a, _, d_s, d_a = self.value
+        return (delta_s, d_s) if which == "sensor" else (delta_a, d_a)
+
+    def lazy(self, which: str):
+        """A :class:`~asami_prob.models.gaussian.LazyDiscrepancy` of one side (or the numbers, once computed)."""
+        if self.computed:
+            return self.side(which)
+        return LazyDiscrepancy(functools.partial(self.side, which)), None
+
+
+#: The estimate of a fit without the discrepancy (``bands="coefficients"``, a streaming run): no term, scale 1.
+NO_ESTIMATE = PendingEstimate.known((0.0, 0.0, 1.0, None, None))
+
+
+@functools.lru_cache(maxsize=None)
+def _param_names(estimator_type) -> tuple:
+    return tuple(estimator_type._param_names())  # inspect.signature: slow, the same for every fit
+
+
+def _params(estimator) -> dict:
+    """``estimator.get_params(deep=False)``, without inspecting the signature again at every fit."""
+    return {name: getattr(estimator, name) for name in _param_names(type(estimator))}
+
+
+def mean_models(layout, x) -> tuple:
+    """(S, A) as LinearModels from a Kalman filter's reported mean ``x`` on its ``layout`` (the means of its models)."""
+    s = layout.sensor_coefficients(x[layout.iu])
+    a = x[layout.ia]
+    return LinearModel(layout.sensor, s[0], s[1:]), LinearModel(layout.action, a[0], a[1:])
 
 
 def _difference(rich, model):

@@ -76,7 +76,7 @@ from ..models.selection import SelectsDegree
 from ..models.spec import as_basis
 from .base import ExtendedHistory, Snapshot, StreamingEstimator, as_events, resolve_bases
 from ..screening import FitWarning
-from .discrepancy import resolve_bands
+from .discrepancy import NO_ESTIMATE, mean_models, resolve_bands
 from .divergence import DivergenceWarning, InnovationWatch, check_divergence
 from .gauge import default_references, pin_sensor, robust_reading_range, secant_slope
 from .layout import StateLayout
@@ -255,10 +255,12 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
     bands : {"coefficients", "discrepancy"} or Discrepancy
         What ``std(x)`` of the models carries. ``"coefficients"`` (default): the
         coefficients' posterior alone. ``"discrepancy"`` (``Discrepancy()``): also the
-        bases' misfit, estimated by ``fit`` from an embedded richer fit of the same log
+        bases' misfit, estimated from an embedded richer fit of the log ``fit`` replayed
         (:mod:`asami_prob.estimators.discrepancy`; a streaming run and the snapshots carry
-        the coefficients' part only); not the default until its coverage is measured
-        (``benchmarks/band_coverage.py``, issue 24). The means are the same either way, bit for bit.
+        the coefficients' part only), run on the first band asked for (``std``, a model's
+        ``discrepancy``, :attr:`bands_estimate_`), not by ``fit``: the means cost nothing extra.
+        Not the default until its coverage is measured (``benchmarks/band_coverage.py``,
+        issue 24). The means are the same either way, bit for bit.
 
     Attributes
     ----------
@@ -481,13 +483,13 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
             self._fit_interval = None
             self._pass_start = None
         bands = resolve_bands(self.bands)
-        if bands is not None:  # the bases' misfit, from an embedded richer fit of the same events
-            self._bands_estimate = bands.estimate(self, events)
+        if bands is not None:  # the bases' misfit, from an embedded richer fit of the same events, run when first asked for
+            self._bands_estimate = bands.prepare(self, events)
         return self
 
     def _validate(self) -> None:
         resolve_bands(self.bands)
-        self._bands_estimate = (0.0, 0.0, 1.0, None, None)  # (delta_S, delta_A, covariance scale, d_S, d_A): by fit
+        self._bands_estimate = NO_ESTIMATE  # a PendingEstimate of (delta_S, delta_A, covariance scale, d_S, d_A): by fit
         check_units(self.units)
         as_constraints(getattr(self, "sensor_constraints", None))  # a TypeError for anything else
         as_constraints(getattr(self, "action_constraints", None))
@@ -730,7 +732,8 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         kf, layout = self.filter_, self._layout
         s = layout.sensor_coefficients(self._reported_mean()[layout.iu])
         cov = layout.null @ kf.P[layout.iu, layout.iu] @ layout.null.T
-        delta, _, scale, local, _ = self._bands_estimate
+        delta, local = self._bands_estimate.lazy("sensor")  # computed on the model's first band, not here
+        scale = self._bands_estimate.scale
         if scale != 1.0:
             cov = scale * cov
         return GaussianLinearModel(layout.sensor, s[0], s[1:], covariance=cov, discrepancy=delta, local_discrepancy=local)
@@ -740,11 +743,29 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         self._require_started()
         kf, layout = self.filter_, self._layout
         a = self._reported_mean()[layout.ia]
-        _, delta, scale, _, local = self._bands_estimate
+        delta, local = self._bands_estimate.lazy("action")  # computed on the model's first band, not here
+        scale = self._bands_estimate.scale
         cov = kf.P[layout.ia, layout.ia]
         if scale != 1.0:
             cov = scale * cov
         return GaussianLinearModel(layout.action, a[0], a[1:], covariance=cov, discrepancy=delta, local_discrepancy=local)
+
+    def _frozen_means(self):
+        """A callable returning (S, A) as LinearModels of the posterior means of now (copied now, built when called):
+        what a lazy discrepancy estimate compares its richer fit with."""
+        self._require_started()
+        return functools.partial(mean_models, self._layout, np.array(self._reported_mean(), dtype=float))
+
+    @property
+    def bands_estimate_(self) -> tuple:
+        """The discrepancy estimate of the last ``fit``: (delta_S, delta_A, covariance scale, d_S, d_A).
+
+        Computed on its first read (or the first ``std`` of either model), once: ``fit`` only stores
+        what it needs (:class:`~asami_prob.estimators.discrepancy.PendingEstimate`). (0, 0, 1, None,
+        None) with ``bands="coefficients"`` and for a streaming run.
+        """
+        self._require_started()
+        return self._bands_estimate.value
 
     def _drift_model_raw(self):
         """Posterior drift model D(W) = psi(W) . d, with ``std(W)``; the ``drift`` option.
@@ -864,3 +885,4 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
                 rows = rows.stack(linear_constraints(action_c, layout.action).embed(layout.dim, layout.ia.start))
         self._constraint_rows = (layout, rows)
         return rows
+

@@ -21,7 +21,7 @@ import math
 import numpy as np
 
 from ..models.bases import RBF, Polynomial
-from ..models.gaussian import GaussianLinearModel
+from ..models.gaussian import GaussianLinearModel, scale_discrepancy
 from ..models.regressions import LinearModel
 
 __all__ = ["check_units", "unit_map", "sensor_in_units", "action_in_units", "drift_in_units"]
@@ -72,11 +72,13 @@ def unit_map(sensor_model, units) -> tuple[float, float]:
 def _scaled(model: LinearModel, intercept: float, coefficients, factor: float, basis=None) -> LinearModel:
     basis = model.basis if basis is None else basis
     if isinstance(model, GaussianLinearModel):
-        local = model.local_discrepancy
-        if local is not None:
-            local = LinearModel(local.basis, factor * local.intercept, factor * np.asarray(local.coefficients))
+        lazy = model.pending_discrepancy  # not computed yet: scaled when it is (the means never compute it)
+        if lazy is not None:
+            discrepancy, local = lazy.scaled(factor), None
+        else:
+            discrepancy, local = scale_discrepancy(model.discrepancy, model.local_discrepancy, factor)
         return GaussianLinearModel(basis, intercept, coefficients, covariance=factor * factor * model.covariance,
-                                   discrepancy=abs(factor) * model.discrepancy, local_discrepancy=local)
+                                   discrepancy=discrepancy, local_discrepancy=local)
     return LinearModel(basis, intercept, coefficients)
 
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from .regressions import LinearModel
 
-__all__ = ["GaussianLinearModel", "PinnedDiscrepancy"]
+__all__ = ["GaussianLinearModel", "PinnedDiscrepancy", "LazyDiscrepancy", "scale_discrepancy"]
 
 
 class PinnedDiscrepancy(float):
@@ -90,6 +90,62 @@ class PinnedDiscrepancy(float):
         return f"PinnedDiscrepancy({float(self)!r}, references={self.references!r}, mean_shape={self.mean_shape!r})"
 
 
+def scale_discrepancy(discrepancy, local_discrepancy, factor: float):
+    """(discrepancy, local_discrepancy) of a model multiplied by ``factor``: the level by |factor|
+    (a :class:`PinnedDiscrepancy` keeps its shape), the local model by factor."""
+    if local_discrepancy is not None:
+        local_discrepancy = LinearModel(local_discrepancy.basis, factor * local_discrepancy.intercept,
+                                        factor * np.asarray(local_discrepancy.coefficients))
+    return abs(factor) * discrepancy, local_discrepancy
+
+
+class LazyDiscrepancy:
+    """A model's discrepancy that is computed only when it is first needed.
+
+    Pass it as ``GaussianLinearModel(..., discrepancy=LazyDiscrepancy(source))``: the model's means
+    (``model(x)``, ``intercept``, ``coefficients``, ``coefficient_std``) never call ``source``;
+    the first read of ``discrepancy`` or ``local_discrepancy`` (``std(x)`` reads them) calls it once
+    and the model keeps the result. ``source()`` returns (discrepancy, local_discrepancy) in the
+    source's units; ``factor`` multiplies them (:func:`scale_discrepancy`, the units' map). The
+    source does its own caching (the Kalman estimator's is shared by its two models, and computed
+    once for both: :class:`asami_prob.estimators.discrepancy.PendingEstimate`). It pickles with its
+    source (a pickled unresolved model carries what the estimate needs, not its result).
+
+    Examples
+    --------
+    >>> from asami_prob.models import Polynomial
+    >>> calls = []
+    >>> lazy = LazyDiscrepancy(lambda: calls.append(1) or (0.5, None))
+    >>> m = GaussianLinearModel(Polynomial(1, domain=(-1.0, 1.0)), 0.0, np.array([2.0]),
+    ...                         covariance=np.zeros((2, 2)), discrepancy=lazy.scaled(2.0))
+    >>> m(np.array([1.0])), len(calls), m.std(np.array([0.0])), m.discrepancy, len(calls)
+    (array([2.]), 0, array([1.]), 1.0, 1)
+    """
+
+    def __init__(self, source, factor: float = 1.0):
+        if not callable(source):
+            raise TypeError(f"source must be callable, got {source!r}")
+        self.source = source
+        self.factor = float(factor)
+
+    def scaled(self, factor: float) -> "LazyDiscrepancy":
+        """The same discrepancy multiplied by ``factor`` (still not computed)."""
+        return LazyDiscrepancy(self.source, self.factor * float(factor))
+
+    def resolve(self) -> tuple:
+        """(discrepancy, local_discrepancy): ``source()`` times ``factor``."""
+        discrepancy, local = self.source()
+        if self.factor == 1.0:
+            return discrepancy, local
+        return scale_discrepancy(discrepancy, local, self.factor)
+
+    def __repr__(self):
+        return f"LazyDiscrepancy({self.source!r}, factor={self.factor!r})"
+
+
+_LAZY_FIELDS = ("discrepancy", "local_discrepancy")
+
+
 @dataclass(frozen=True)
 class GaussianLinearModel(LinearModel):
     """A linear model with a Gaussian posterior on [intercept, coefficients].
@@ -106,6 +162,8 @@ class GaussianLinearModel(LinearModel):
     ``std(x) = sqrt(g(x)^T P g(x) + discrepancy**2 + local_discrepancy(x)**2)``
     with g(x) = [1, phi(x)]; ``coefficient_std(x)`` is the coefficients' part
     alone (:mod:`asami_prob.estimators.discrepancy` estimates both from a run).
+    ``discrepancy`` may be a :class:`LazyDiscrepancy` (``local_discrepancy`` then None): both are
+    then computed on their first read (``std`` reads them), once, and never by the means.
 
     Examples
     --------
@@ -129,12 +187,38 @@ class GaussianLinearModel(LinearModel):
         cov = 0.5 * (cov + cov.T)
         cov.flags.writeable = False
         object.__setattr__(self, "covariance", cov)
+        if isinstance(self.__dict__["discrepancy"], LazyDiscrepancy):
+            if self.__dict__["local_discrepancy"] is not None:
+                raise ValueError("a LazyDiscrepancy gives the local discrepancy too: pass local_discrepancy=None")
+            self.__dict__["_lazy"] = self.__dict__.pop("discrepancy")
+            del self.__dict__["local_discrepancy"]  # read through __getattr__, which resolves them
+            return
+        self._check_discrepancy()
+
+    def _check_discrepancy(self):
         if isinstance(self.discrepancy, bool) or not isinstance(self.discrepancy, (int, float, np.integer, np.floating)):
             raise TypeError(f"discrepancy must be a number or a PinnedDiscrepancy, got {self.discrepancy!r}")
         discrepancy = self.discrepancy if isinstance(self.discrepancy, PinnedDiscrepancy) else float(self.discrepancy)
         if not (math.isfinite(discrepancy) and discrepancy >= 0.0):
             raise ValueError(f"discrepancy must be a nonnegative finite standard deviation, got {self.discrepancy!r}")
         object.__setattr__(self, "discrepancy", discrepancy)
+
+    def __getattr__(self, name):
+        # only reached for attributes not in the instance: the lazy discrepancy's two fields before it is resolved
+        if name in _LAZY_FIELDS:
+            lazy = self.__dict__.get("_lazy")
+            if lazy is not None:
+                discrepancy, local = lazy.resolve()
+                self.__dict__["discrepancy"], self.__dict__["local_discrepancy"] = discrepancy, local
+                self._check_discrepancy()
+                del self.__dict__["_lazy"]
+                return self.__dict__[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    @property
+    def pending_discrepancy(self) -> LazyDiscrepancy | None:
+        """The :class:`LazyDiscrepancy` not yet computed, or None (a number, or computed already); never computes it."""
+        return self.__dict__.get("_lazy")
 
     def coefficient_std(self, x):
         """Standard deviation of the model at ``x`` from the coefficients' posterior alone (same shape)."""
@@ -155,3 +239,7 @@ class GaussianLinearModel(LinearModel):
         if self.local_discrepancy is not None:
             std = np.hypot(std, np.asarray(self.local_discrepancy(np.asarray(x, dtype=float)), dtype=float))
         return std
+
+
+# The two fields are read from the instance (or, while lazy, through __getattr__): no class-level default to shadow them.
+del GaussianLinearModel.discrepancy, GaussianLinearModel.local_discrepancy
