@@ -75,7 +75,19 @@ MODEL, a fitted linear-in-parameters model
     ``covariance`` : null, or an array of 1 + p arrays of 1 + p numbers:
     the (symmetric) posterior covariance of [intercept, coefficients]
     (KalmanASAMI's models). The posterior standard deviation at x is
-    sqrt(g' C g), g = [1, phi_1(x), ..., phi_p(x)].
+    sqrt(g' C g), g = [1, phi_1(x), ..., phi_p(x)] (the coefficients' part,
+    ``coefficient_std``), plus the ``discrepancy`` term where there is one.
+    ``discrepancy`` : absent, or (a model with a covariance and a
+    discrepancy term, ``KalmanASAMI(bands="discrepancy")``'s) an object
+    ``{"level": delta, "references": null or [o_1, o_2], "mean_shape": null
+    or b, "local": null or {"basis": BASIS, "intercept": ..., "coefficients":
+    [...]}}``: the standard deviation at x is then sqrt(g' C g +
+    delta(x)**2 + d(x)**2), delta(x) = delta without references, else
+    delta sqrt(b(x) / mean_shape) with b the Brownian bridge's shape tied to
+    zero at o_1 and o_2 (:class:`~asami_prob.models.gaussian.PinnedDiscrepancy`),
+    and d the local model (zero when null). Added within version 1 (older
+    readers ignore it and read the coefficients' part alone). Saving
+    computes the term if it was not yet (the embedded richer fit).
     ``power_coefficients`` : null, or (polynomial basis) an array of
     degree + 1 numbers c_0 .. c_d, lowest power first, with
     f(x) = sum_k c_k x**k in the raw input
@@ -153,7 +165,7 @@ import numpy as np
 
 from .estimators.options import _Option
 from .models.bases import RBF, Polynomial
-from .models.gaussian import GaussianLinearModel
+from .models.gaussian import GaussianLinearModel, PinnedDiscrepancy
 from .models.regressions import LinearModel
 from .models.selection import AutoPolynomial
 
@@ -432,6 +444,27 @@ def _model(model, where: str) -> dict:
         out["covariance"] = [_numbers(row, f"{where}.covariance[{i}]") for i, row in enumerate(np.asarray(covariance))]
     if out["basis"]["type"] == "polynomial":
         out["power_coefficients"] = _numbers(model.to_polynomial(), f"{where}.power_coefficients")
+    terms = _discrepancy(model, f"{where}.discrepancy")
+    if terms is not None:
+        out["discrepancy"] = terms
+    return out
+
+
+def _discrepancy(model, where: str):
+    """The ``discrepancy`` member of a Gaussian model with a discrepancy term (computed now if lazy), else None."""
+    if not isinstance(model, GaussianLinearModel):
+        return None
+    level, local = model.discrepancy, model.local_discrepancy
+    if level == 0.0 and local is None:
+        return None
+    out = {"level": _number(level, f"{where}.level"), "references": None, "mean_shape": None, "local": None}
+    if isinstance(level, PinnedDiscrepancy):
+        out["references"] = _numbers(level.references, f"{where}.references")
+        out["mean_shape"] = _number(level.mean_shape, f"{where}.mean_shape")
+    if local is not None:
+        out["local"] = {"basis": _basis(local.basis, f"{where}.local.basis", in_model=True),
+                        "intercept": _number(local.intercept, f"{where}.local.intercept"),
+                        "coefficients": _numbers(local.coefficients, f"{where}.local.coefficients")}
     return out
 
 
@@ -745,9 +778,36 @@ class _Reader:
             if not isinstance(basis, Polynomial):
                 self.fail(f"{name} must be null for {why}, which has no polynomial form", name)
             self.numbers(power, name, basis.degree + 1, f"a polynomial of degree {basis.degree}")
+        terms = spec.get("discrepancy")
         if covariance is None:
+            if terms is not None:
+                self.fail(f"{where}.discrepancy needs a covariance (null here)", f"{where}.discrepancy")
             return LinearModel(basis, intercept, coefficients)
-        return GaussianLinearModel(basis, intercept, coefficients, covariance=covariance)
+        discrepancy, local = (0.0, None) if terms is None else self.discrepancy(terms, f"{where}.discrepancy")
+        return GaussianLinearModel(basis, intercept, coefficients, covariance=covariance, discrepancy=discrepancy,
+                                   local_discrepancy=local)
+
+    def discrepancy(self, value, where: str) -> tuple:
+        """(discrepancy, local_discrepancy) of a model's ``discrepancy`` member."""
+        spec = self.object(value, where)
+        level = self.number(*self.member(spec, "level", where))
+        references, name = self.member(spec, "references", where)
+        try:
+            if references is not None:
+                references = self.numbers(references, name, 2, "a pinned gauge's two references")
+                level = PinnedDiscrepancy(level, references, self.number(*self.member(spec, "mean_shape", where)))
+            elif not (math.isfinite(level) and level >= 0.0):
+                raise ValueError(f"level must be a nonnegative finite standard deviation, got {level!r}")
+        except ValueError as exc:
+            self.fail(f"{where}: {exc}", where)
+        local, name = self.member(spec, "local", where)
+        if local is not None:
+            local = self.object(local, name)
+            basis = self.basis(*self.member(local, "basis", name))
+            coefficients = self.numbers(*self.member(local, "coefficients", name), length=basis.n_features,
+                                        why=f"its basis ({_describe(basis)})")
+            local = LinearModel(basis, self.number(*self.member(local, "intercept", name)), coefficients)
+        return level, local
 
 
 def _describe(basis) -> str:

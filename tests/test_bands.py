@@ -181,7 +181,7 @@ def test_bands_option_survives_clone_and_pickle(aibo_fits):
 
 
 def test_the_means_never_compute_the_discrepancy(aibo_fits, tmp_path):
-    """fit stores what the estimate needs; means, units, pickling and saving leave it uncomputed."""
+    """fit stores what the estimate needs; means, units and pickling leave it uncomputed; saving computes it."""
     log, _, rich = aibo_fits
     o = np.linspace(*rich.sensor_model.basis.domain, 11)
     fresh = KalmanASAMI(Polynomial(3), Polynomial(4), span=2.5, bands="discrepancy").fit(log)
@@ -190,16 +190,22 @@ def test_the_means_never_compute_the_discrepancy(aibo_fits, tmp_path):
     units = ((30.0, 100.0), (50.0, 900.0))
     in_units = KalmanASAMI(Polynomial(3), Polynomial(4), span=2.5, bands="discrepancy", units=units).fit(log)
     in_units.sensor_model(o), in_units.action_model(o)
-    save_models(tmp_path / "m.json", fresh, log=log)
     back, model_back = pickle.loads(pickle.dumps(fresh)), pickle.loads(pickle.dumps(s))
     assert not fresh._bands_estimate.computed and not in_units._bands_estimate.computed
     assert s.pending_discrepancy is not None and in_units.sensor_model.pending_discrepancy is not None
-    assert np.array_equal(load_models(tmp_path / "m.json").sensor_model(o), s(o))
     # the first band computes it, once for both models, and the numbers are those of the eager estimate
     assert np.array_equal(s.std(o), rich.sensor_model.std(o))
     assert fresh._bands_estimate.computed and a.pending_discrepancy is not None  # a's view resolves from the shared result
     assert np.array_equal(a.std(o), rich.action_model.std(o)) and a.pending_discrepancy is None
     assert np.array_equal(back.sensor_model.std(o), s.std(o)) and np.array_equal(model_back.std(o), s.std(o))
+    # the file carries the term: the loaded models' bands are the fitted ones, zero at the references included
+    for estimator in (back, in_units):
+        save_models(tmp_path / "m.json", estimator, log=log)
+        learned = load_models(tmp_path / "m.json")
+        assert estimator._bands_estimate.computed
+        for loaded, fitted in ((learned.sensor_model, estimator.sensor_model), (learned.action_model, estimator.action_model)):
+            assert np.array_equal(loaded(o), fitted(o)) and np.array_equal(loaded.std(o), fitted.std(o))
+        assert isinstance(learned.sensor_model.discrepancy, PinnedDiscrepancy)
     assert fresh.bands_estimate_[0] == rich.bands_estimate_[0] == s.discrepancy
     eager = Discrepancy().estimate(rich, as_events(log))
     assert eager[:3] == rich.bands_estimate_[:3]
@@ -331,3 +337,22 @@ def test_aibo_coverage_stays_where_the_benchmark_measured_it():
         assert np.all(np.abs(measured - p) <= tolerance), (name, measured.round(3), p, tolerance.round(3))
     # the discrepancy bands cover more than the coefficients' at every level, trial by trial
     assert np.all(np.array(fractions["discrepancy"]) >= np.array(fractions["coefficients"]))
+
+
+def test_a_bad_discrepancy_in_a_models_file_is_named(aibo_fits, tmp_path):
+    import json
+
+    from asami_prob.io import ModelFileError
+
+    log, _, rich = aibo_fits
+    save_models(tmp_path / "m.json", rich, log=log)
+    document = json.loads((tmp_path / "m.json").read_text())
+    assert document["models"]["sensor"]["discrepancy"]["references"] == list(rich.references_)
+    for change, pattern in ((lambda d: d.update(level=-1.0), r"models\.sensor\.discrepancy: level must be"),
+                            (lambda d: d.update(mean_shape=0.0), r"models\.sensor\.discrepancy: mean_shape must be"),
+                            (lambda d: d.pop("level"), r"missing field 'models\.sensor\.discrepancy\.level'")):
+        damaged = json.loads(json.dumps(document))
+        change(damaged["models"]["sensor"]["discrepancy"])
+        (tmp_path / "bad.json").write_text(json.dumps(damaged))
+        with pytest.raises(ModelFileError, match=pattern):
+            load_models(tmp_path / "bad.json")
