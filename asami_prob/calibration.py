@@ -176,7 +176,8 @@ def miscalibrated(history=None, prediction=None, which: str = "k") -> list[tuple
                 f"the filter's innovations do not match their predicted spread: mean NIS {summary.mean:.2f} over the "
                 f"whole run (calibrated: {low:g}-{high:g}), its 95 % band covering {100 * summary.coverage_95:.0f} % of "
                 f"them; the bands of the models and of the state are {'too narrow' if summary.mean > 1 else 'too wide'}"
-                f". Next: fit with bands=Discrepancy() for the models' bands; see docs/uncertainty.md")))
+                f". Next: keep KalmanASAMI's default bands='discrepancy' (not 'coefficients') for the models' bands; the "
+                f"state's band is the filter's own: see docs/uncertainty.md")))
     if prediction is not None:
         fraction, n = reading_coverage(prediction, which)
         c_low, c_high = COVERAGE_LIMITS

@@ -216,7 +216,9 @@ def test_the_file_is_plain_json(tmp_path, log):
     assert document["format"] == FORMAT and document["version"] == 1
     assert list(document["models"]) == ["sensor", "action", "drift"]
     members = ["basis", "intercept", "coefficients", "covariance", "power_coefficients"]
-    assert list(document["models"]["sensor"]) == members
+    for name in ("sensor", "action"):  # KalmanASAMI's default bands="discrepancy" adds its term, last
+        assert list(document["models"][name]) == members + ["discrepancy"]
+    assert list(document["models"]["drift"]) == members
     assert [p.name for p in tmp_path.iterdir()] == ["m.json"]  # no temporary file left
 
 
@@ -475,7 +477,11 @@ def test_wrong_shapes_are_named(tmp_path, document, log):
 )
 def test_non_finite_numbers_are_refused_by_name(tmp_path, log, old, new, pattern):
     text = _saved_text(fitted(log, "kalman", "polynomial"))
-    head, found, tail = text.rpartition(old)  # the last occurrence: "span" is a setting as well
+    if old.startswith('"intercept"'):  # the action model's own (its discrepancy term has intercepts too)
+        at = text.index(old, text.index('"action": {', text.index('"models": {')))
+        head, found, tail = text[:at], old, text[at + len(old):]
+    else:
+        head, found, tail = text.rpartition(old)  # the last occurrence: "span" is a setting as well
     assert found
     expect_error(tmp_path, head + new + tail, pattern)
 

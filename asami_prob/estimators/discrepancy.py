@@ -67,8 +67,8 @@ then the estimator and its models hold the fit's events (pickles included).
 
 The options (``extra_degree``, ``local``) were chosen on the tuning seeds of
 ``benchmarks/band_coverage.py`` (5000-5029) and are to be reported on 6000 and up (issue 24).
-``KalmanASAMI``'s default is ``bands="coefficients"``, the coefficients' posterior alone (what the
-filter's state says); ``bands="discrepancy"`` adds this term.
+``KalmanASAMI``'s default is ``bands="discrepancy"`` (this term, computed on the first band asked
+for); ``bands="coefficients"`` gives the coefficients' posterior alone (what the filter's state says).
 """
 
 from __future__ import annotations
@@ -288,7 +288,7 @@ BANDS = {
 
 def resolve_bands(bands):
     """A :class:`Discrepancy` or None, from ``bands``: None or ``"coefficients"`` (the coefficients'
-    posterior alone, KalmanASAMI's default), ``"discrepancy"`` (``Discrepancy()``), or a Discrepancy."""
+    posterior alone), ``"discrepancy"`` (``Discrepancy()``, KalmanASAMI's default), or a Discrepancy."""
     if bands is None or isinstance(bands, Discrepancy):
         return bands
     if isinstance(bands, str) and bands in ("coefficients", "discrepancy"):

@@ -255,14 +255,14 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         time constants: :attr:`time_constants_`, :attr:`lag_`.
 
     bands : {"coefficients", "discrepancy"} or Discrepancy
-        What ``std(x)`` of the models carries. ``"coefficients"`` (default): the
-        coefficients' posterior alone. ``"discrepancy"`` (``Discrepancy()``): also the
-        bases' misfit, estimated from an embedded richer fit of the log ``fit`` replayed
+        What ``std(x)`` of the models carries. ``"discrepancy"`` (default,
+        ``Discrepancy()``): the coefficients' posterior and the bases' misfit, estimated from an embedded richer fit of the log ``fit`` replayed
         (:mod:`asami_prob.estimators.discrepancy`; a streaming run and the snapshots carry
         the coefficients' part only), run on the first band asked for (``std``, a model's
         ``discrepancy``, :attr:`bands_estimate_`), not by ``fit``: the means cost nothing extra.
-        Not the default until its coverage is measured (``benchmarks/band_coverage.py``,
-        issue 24). The means are the same either way, bit for bit.
+        Its coverage: docs/uncertainty.md (``benchmarks/band_coverage.py``). ``"coefficients"``:
+        the coefficients' posterior alone (far too narrow on every domain measured). The means
+        are the same either way, bit for bit.
 
     Attributes
     ----------
@@ -335,7 +335,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         record_history: bool = True,
         divergence=None,
         noise: Noise | None = None,
-        bands="coefficients",
+        bands="discrepancy",
         lag: Lag | None = None,
         passes: int | None = None,
     ):
