@@ -25,6 +25,7 @@ from .log import held_commands
 from .prediction import GRID, _events, invert_sensor_on_grid, predict  # noqa: F401 (invert_sensor_on_grid: public here too)
 from .warnings_rules import (  # noqa: F401 (re-exported: the warnings live there)
     WARNING_CODES,
+    warning_lines,
     COMMAND_SPREAD,
     DOMAIN_TOLERANCE,
     NIS_FACTOR,
@@ -288,11 +289,7 @@ class Diagnosis:
         )
         if self.rate_slope is not None:
             lines.append(f"  residual rate vs state: slope {g(self.rate_slope)} 1/{u}, t = {g(self.rate_slope_t, '.2f')}")
-        if self.warnings:
-            lines.append("  warnings:")
-            lines.extend(f"    [{code}] {message}" for code, message in self.warnings)
-        else:
-            lines.append("  no warnings")
+        lines.extend(warning_lines(self.warnings))
         return "\n".join(lines)
 
 
@@ -746,11 +743,7 @@ class SensorsDiagnosis:
             lines.append(f"  {name}: {self.readings[name]} readings, {d.n_compared} compared with the others: "
                          f"offset {d.median:.3g}, spread {d.spread:.3g}, largest shift {d.shift:.3g} "
                          f"({100 * d.relative:.2g} % of the state range) at t = {d.at:.4g} {u}")
-        if self.warnings:
-            lines.append("  warnings:")
-            lines.extend(f"    [{code}] {message}" for code, message in self.warnings)
-        else:
-            lines.append("  no warnings")
+        lines.extend(warning_lines(self.warnings))
         return "\n".join(lines)
 
 

@@ -27,6 +27,7 @@ import numpy as np
 
 from .baselines import BASELINES, fit_baselines
 from .diagnostics import default_horizon
+from .warnings_rules import warning_lines
 from .prediction import _events
 from .prediction import Prediction, predict
 
@@ -182,11 +183,7 @@ class Validation:
             lines.append(f"  beaten in at least one prediction by: {', '.join(beaten)}")
         else:
             lines.append("  the models beat every baseline in both predictions")
-        if self.warnings:
-            lines.append("  warnings:")
-            lines.extend(f"    [{code}] {message}" for code, message in self.warnings)
-        else:
-            lines.append("  no warnings")
+        lines.extend(warning_lines(self.warnings))
         return "\n".join(lines)
 
 

@@ -176,7 +176,20 @@ import numpy as np
 from .log import held_commands
 from .prediction import _events
 
-__all__ = ["WARNING_CODES", "Thresholds", "command_levels", "rate_slope_test", "history_states"]
+__all__ = ["WARNING_CODES", "Thresholds", "command_levels", "rate_slope_test", "history_states", "warning_lines"]
+
+
+def warning_lines(warnings) -> list[str]:
+    """A report's warnings block, as its lines: ``  warnings:`` then ``    [code] message`` each, or ``  no warnings``.
+
+    >>> warning_lines([("no-skill", "Next: refit")])
+    ['  warnings:', '    [no-skill] Next: refit']
+    >>> warning_lines(())
+    ['  no warnings']
+    """
+    if not warnings:
+        return ["  no warnings"]
+    return ["  warnings:"] + [f"    [{code}] {message}" for code, message in warnings]
 
 #: The warning codes, in the order they are checked.
 WARNING_CODES = (
