@@ -30,7 +30,7 @@ import math
 
 from .jit import mat, step, vec
 from .kalman import (A_BASIS, G, H, HIGH, INTEGRAND, LAG_C, LAG_G, LAG_V, LOW, NEXT_SNAPSHOT, NULL, OFFSET, OK, DUE, P, R, R_RATIO, ROW,
-                     ROW2, S, S_BASIS, SECANT, T0, TRIPLE_LENGTH, V, X, Views, _command, _predict, measure,
+                     ROW2, S, S_BASIS, SECANT, T0, TRIPLE_LENGTH, V, X, Views, _command, _predict, _quadratic, measure,
                      reading_std, views)
 from .linear import ERR_VALUE, features, series
 
@@ -80,13 +80,7 @@ def free_secant(st, a):
         for j in range(row.size):
             acc += (row[j] - row2[j]) * null[j, k]
         h[1 + k] = acc / (high - low)
-    variance = 0.0
-    for i in range(h.size):
-        acc = 0.0
-        for j in range(h.size):
-            acc += p[i, j] * h[j]
-        variance += h[i] * acc
-    return slope, math.sqrt(max(variance, 0.0))
+    return slope, math.sqrt(max(_quadratic(p, h), 0.0))
 
 
 @step
