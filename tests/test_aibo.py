@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from asami_prob.evaluation import PAPER_CALIBRATION, calibration_figures
-from asami_prob.sims import Aibo, BackAndForth, Domain, get_domain
+from asami_prob.sims import Aibo, BackAndForth, Domain, Ramp, get_domain
 from asami_prob.sims.aibo import FOCAL_LENGTH_PX
 
 
@@ -95,6 +95,16 @@ def test_policy_uses_readings_only():
     assert policy.turn(+1, math.nan) == +1
     with pytest.raises(ValueError):
         BackAndForth(low_reading=5.0, high_reading=5.0)
+
+
+def test_threshold_policies_check_their_settings_alike():
+    for policy in (BackAndForth, Ramp):
+        with pytest.raises(ValueError, match="need low_reading < high_reading"):
+            policy(low_reading=5.0, high_reading=5.0)
+    with pytest.raises(ValueError, match="^max_command and hold must be positive$"):
+        BackAndForth(low_reading=1.0, high_reading=2.0, hold=0.0)
+    with pytest.raises(ValueError, match="^max_command, hold and step must be positive$"):
+        Ramp(low_reading=1.0, high_reading=2.0, step=-0.1)
 
 
 # ---- the shape of the action curve near 0: dead zone (default) or creep -----------------

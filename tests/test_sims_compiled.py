@@ -237,12 +237,15 @@ def test_reads_match():
 
 # ---- one source, no circle ------------------------------------------------------------------
 def test_the_kernel_runs_the_readable_physics_own_code():
-    from asami_prob.sims import physics, plant
+    from asami_prob.sims import physics, plant, policy
 
     for name in physics.FUNCTIONS:
         assert compiled._PHYSICS[name].py_func.__code__ is getattr(physics, name).__code__, name
     for name in compiled.PLANT_FUNCTIONS:
         assert compiled._PLANT[name].py_func.__code__ is getattr(plant, name).__code__, name
+    for name in policy.FUNCTIONS:
+        assert compiled._POLICIES[name].py_func.__code__ is getattr(policy, name).__code__, name
+    assert "noise_step" in compiled.PLANT_FUNCTIONS  # the rate noise of both loops
 
 
 def test_base_and_compiled_do_not_import_each_other():

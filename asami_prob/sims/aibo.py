@@ -46,10 +46,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.special import ndtr
 
-from ..log import Log
 from . import physics
 from .base import GroundTruth, measured_truth
-from .engine import simulate_domain
+from .engine import Exploration, SimulatedDomain
 from .policy import BackAndForth, Policy
 
 __all__ = ["Aibo", "SLOW_COMMANDS"]
@@ -75,7 +74,7 @@ def _default_policy() -> BackAndForth:
 
 
 @dataclass(frozen=True)
-class Aibo:
+class Aibo(SimulatedDomain, kernel="aibo"):
     """The simulated Aibo domain; see the module docstring.
 
     Parameters
@@ -195,6 +194,7 @@ class Aibo:
     velocity_unit = "mm/s"
     #: The paper's trial: two and a half minutes (Section 5.3).
     trial_duration = 150.0
+    _default_policy = staticmethod(_default_policy)  # for policy=None
 
     def __post_init__(self):
         if self.slow_commands not in SLOW_COMMANDS:
@@ -246,36 +246,12 @@ class Aibo:
         return float(physics.aibo_read(distance, rng, self.beacon_top, self.beacon_bottom, self.focal_length,
                                        self.row_offset, noise))
 
-    def simulate(self, duration: float, seed, *, engine: str = "auto") -> Log:
-        """Simulate ``duration`` seconds of exploration.
-
-        Parameters
-        ----------
-        duration : float
-            Seconds, positive.
-        seed : int, SeedSequence or Generator
-            The same seed gives a bit-identical log.
-        engine : {"auto", "compiled", "python"}
-            ``"python"``: the readable loop, :func:`~asami_prob.sims.base.explore` with this
-            object's methods. ``"compiled"``: the compiled loop of
-            :mod:`~asami_prob.sims.compiled`, the same log bit for bit, for an ``Aibo`` itself
-            (not a subclass) with a ``BackAndForth`` or ``Constant`` policy (an error
-            otherwise). ``"auto"`` (the default): the compiled loop where it applies.
-
-        Returns
-        -------
-        Log
-            One event per camera frame (observation), plus one per command
-            change that falls between frames (command only). ``state`` is the
-            true distance at each event.
-        """
+    def _exploration(self) -> Exploration:
+        """What ``simulate`` explores with: readings while walking, the camera's frames, the speed noise."""
         parameters = self._velocity_parameters()
-        return simulate_domain(
-            self, Aibo, "aibo", duration, seed, engine, lambda d, rng: self.read(d, rng, self.walking_noise),
-            self.policy, self.initial_distance, self.frame_interval, self.frame_jitter, self.velocity_noise,
-            self.velocity_noise_time,
-            velocity=(lambda c: physics.aibo_velocity(c, *parameters)) if type(self) is Aibo else None,
-        )
+        return Exploration(lambda d, rng: self.read(d, rng, self.walking_noise), self.initial_distance,
+                           self.frame_interval, self.frame_jitter, self.velocity_noise, self.velocity_noise_time,
+                           velocity=lambda c: physics.aibo_velocity(c, *parameters))
 
     def _step(self, distance: float, speed: float, target: float, wobble: float, dt: float) -> tuple[float, float]:
         """Exact first-order lag of the speed towards the target over ``dt``, the noise held (:func:`.physics.aibo_step`)."""

@@ -9,7 +9,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from ..log import Log
-from .plant import sense_step
+from .plant import noise_step, sense_step
 from .policy import next_command
 from .seeding import as_generator
 
@@ -139,7 +139,7 @@ def explore(
     ``sample_jitter`` of it) and at command changes (every ``policy.hold`` s, or when the
     policy turns round at a reading). Between events the domain's ``step`` advances the
     state exactly; an Ornstein-Uhlenbeck noise on the rate (``noise_std``, correlation time
-    ``noise_time``) is held over each interval.
+    ``noise_time``, :func:`~asami_prob.sims.plant.noise_step`) is held over each interval.
 
     Parameters
     ----------
@@ -203,8 +203,7 @@ def explore(
             state, lagged = step(state, lagged, target, wobble, dt)
             if sensor_lag > 0:
                 sensed = sense_step(sensed, before, state, dt, sensor_lag)
-            rho = math.exp(-dt / noise_time) if noise_time > 0 else 0.0
-            wobble = wobble * rho + noise_std * math.sqrt(1.0 - rho * rho) * rng.standard_normal()
+            wobble = noise_step(wobble, dt, noise_std, noise_time, rng.standard_normal())
         t = t_next
         reading = math.nan
         if t == next_draw:

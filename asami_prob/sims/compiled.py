@@ -6,8 +6,9 @@ loop, :func:`explore_kernel`, runs compiled. The physics it calls is not a copy:
 code of :mod:`.physics` (the Aibo, the heater block, the cart) and :mod:`.plant` (the generic
 machine of the tank and the random machines), which the readable domains call, compiled here by
 :func:`jit_functions` (one source). The policies' ``draw`` and ``turn`` (:class:`BackAndForth`,
-:class:`Constant`, :class:`RandomLevels`, :class:`Ramp`) are small compiled functions of their
-own, drawing from the same ``numpy.random.Generator`` in the same order. numba's Generator
+:class:`Constant`, :class:`RandomLevels`, :class:`Ramp`) are :mod:`.policy`'s rules, compiled
+the same way (:data:`.policy.FUNCTIONS`), drawing from the same ``numpy.random.Generator`` in
+the same order. numba's Generator
 support calls numpy's own bit generator and distribution code, so the draws are numpy's and the
 caller's Generator advances exactly as it would in the Python loop; ``math`` functions are the
 C library's, as in Python.
@@ -32,7 +33,8 @@ The kernel is compiled on first use and cached on disk (numba's ``cache=True``, 
 Public names: :data:`ENGINES`, :data:`DOMAIN_KERNELS`, :func:`use_compiled`, :func:`run`, :func:`explore_kernel`,
 :func:`jit_functions`, the domain and policy codes, the parameter packers :func:`aibo_parameters`,
 :func:`temperature_parameters`, :func:`throttle_parameters`, :func:`policy_parameters`, and the compiled
-physics under :mod:`.physics`'s names (``aibo_step``, ``newton_step``, ``drag_step``, ...).
+physics and policy rules under :mod:`.physics`'s and :mod:`.policy`'s names (``aibo_step``, ``newton_step``,
+``drag_step``, ``threshold_turn``, ...).
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ import numpy as np
 from ..compiling import cached_njit
 from ..log import Log
 from . import physics, plant
+from . import policy as policies
 from .physics import ADC_FULL_SCALE, ADC_MAX, TIMER_MAX_TICKS, ZERO_CELSIUS_K  # noqa: F401 (public here too)
 from .policy import BackAndForth, Constant, Ramp, RandomLevels
 from .seeding import as_generator
@@ -106,7 +109,7 @@ MAX_CAPACITY = 50_000_000
 # ---- the physics: physics.py's and plant.py's own functions, compiled -----------------------
 #: The functions of :mod:`.plant` the kernel calls (callees first).
 PLANT_FUNCTIONS = ("clip01", "shape", "machine_velocity", "machine_drift", "_rate", "machine_step", "response",
-                   "machine_mean_raw", "quantise", "machine_read", "sense_step")
+                   "machine_mean_raw", "quantise", "machine_read", "sense_step", "noise_step")
 
 
 def jit_functions(module, names) -> dict:
@@ -130,7 +133,7 @@ def jit_plant(names=PLANT_FUNCTIONS) -> dict:
 
 _PLANT = jit_plant()
 machine_velocity, machine_step, machine_read = _PLANT["machine_velocity"], _PLANT["machine_step"], _PLANT["machine_read"]
-sense_step = _PLANT["sense_step"]
+sense_step, noise_step = _PLANT["sense_step"], _PLANT["noise_step"]
 _PHYSICS = jit_functions(physics, physics.FUNCTIONS)
 aibo_velocity, aibo_step, aibo_read = _PHYSICS["aibo_velocity"], _PHYSICS["aibo_step"], _PHYSICS["aibo_read"]
 temperature_velocity, temperature_read = _PHYSICS["temperature_velocity"], _PHYSICS["temperature_read"]
@@ -138,6 +141,9 @@ newton_step, temperature_step, thermistor_exponent = (_PHYSICS["newton_step"], _
                                                       _PHYSICS["thermistor_exponent"])
 pedal, throttle_velocity, throttle_step = _PHYSICS["pedal"], _PHYSICS["throttle_velocity"], _PHYSICS["throttle_step"]
 drag_step, throttle_read = _PHYSICS["drag_step"], _PHYSICS["throttle_read"]
+_POLICIES = jit_functions(policies, policies.FUNCTIONS)
+directed_draw, level_draw = _POLICIES["directed_draw"], _POLICIES["level_draw"]
+ramp_command, threshold_turn = _POLICIES["ramp_command"], _POLICIES["threshold_turn"]
 
 
 # ---- choosing the engine --------------------------------------------------------------
@@ -419,8 +425,7 @@ def explore_kernel(kind, p, policy_kind, q, duration, low, high, sample_interval
             state, lagged = _step(kind, p, state, lagged, target, wobble, dt)
             if sensor_lag > 0:
                 sensed = sense_step(sensed, before, state, dt, sensor_lag)
-            rho = math.exp(-dt / noise_time) if noise_time > 0 else 0.0
-            wobble = wobble * rho + noise_std * math.sqrt(1.0 - rho * rho) * rng.standard_normal()
+            wobble = noise_step(wobble, dt, noise_std, noise_time, rng.standard_normal())
         t = t_next
         reading = math.nan
         drew = False
@@ -521,28 +526,21 @@ def _draw(policy_kind, q, direction, rng, previous):
     if policy_kind == CONSTANT:
         return q[P_COMMAND]
     if policy_kind == RANDOM_LEVELS:
-        return q[P_LOW_COMMAND] + (q[P_HIGH_COMMAND] - q[P_LOW_COMMAND]) * rng.uniform()
+        return level_draw(q[P_LOW_COMMAND], q[P_HIGH_COMMAND], rng)
     if policy_kind == RAMP:
-        if previous * direction > 0.0:
-            return direction * min(abs(previous) + q[P_STEP], q[P_MAX_COMMAND])
-        return direction * min(q[P_STEP], q[P_MAX_COMMAND])
-    return direction * q[P_MAX_COMMAND] * rng.uniform()
+        return ramp_command(previous, direction, q[P_STEP], q[P_MAX_COMMAND])
+    return directed_draw(direction, q[P_MAX_COMMAND], rng)
 
 
 @cached_njit
 def _turn(policy_kind, q, direction, reading):
     """The policy's ``turn``: :meth:`BackAndForth.turn` (and :meth:`Ramp.turn`), or no turn."""
-    if policy_kind == CONSTANT or policy_kind == RANDOM_LEVELS or math.isnan(reading):
+    if policy_kind == CONSTANT or policy_kind == RANDOM_LEVELS:
         return direction
-    raise_dir = 1 if q[P_RAISE] > 0 else -1
-    if direction == raise_dir and reading >= q[P_HIGH]:
-        return -raise_dir
-    if direction == -raise_dir and reading <= q[P_LOW]:
-        return raise_dir
-    return direction
+    return threshold_turn(direction, reading, q[P_LOW], q[P_HIGH], 1 if q[P_RAISE] > 0 else -1)
 
 
-#: Each domain's kernel code and parameter packer, by the name :func:`.engine.simulate_domain` is given.
+#: Each domain's kernel code and parameter packer, by the ``kernel`` its class names (:class:`.engine.SimulatedDomain`).
 DOMAIN_KERNELS = {
     "aibo": (AIBO, aibo_parameters),
     "temperature": (TEMPERATURE, temperature_parameters),

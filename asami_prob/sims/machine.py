@@ -1,25 +1,26 @@
 """What a domain built on :mod:`.plant`'s generic machine shares: its true models and its simulation.
 
-A domain class mixes in :class:`MachineDomain` and gives ``machine_parameters()`` (the plant's
-parameter array), ``sensor_lag``, the exploration settings (``exploration_policy``,
-``initial_state``, ``sample_interval``, ``sample_jitter``, ``rate_noise``, ``rate_noise_time``)
-and its ``ground_truth``. The readable loop calls :mod:`.plant`'s functions, the compiled one
-their compiled versions: one source.
+A domain class mixes in :class:`MachineDomain`, names its kernel (``kernel="machine"``, as
+:class:`~asami_prob.sims.engine.SimulatedDomain` says), and gives ``machine_parameters()`` (the
+plant's parameter array), ``sensor_lag``, the exploration settings (``policy`` with
+``_default_policy()``, or ``exploration_policy``; ``initial_state``, ``sample_interval``,
+``sample_jitter``, ``rate_noise``, ``rate_noise_time``) and its ``ground_truth``. The readable
+loop calls :mod:`.plant`'s functions, the compiled one their compiled versions: one source.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..log import Log
 from . import plant
 from .aibo import _expected_round
-from .engine import simulate_domain
+from .engine import Exploration, SimulatedDomain
+from .physics import elementwise
 
 __all__ = ["MachineDomain"]
 
 
-class MachineDomain:
+class MachineDomain(SimulatedDomain):
     """The true models and ``simulate`` of a domain made of :mod:`.plant`'s machine (a mixin).
 
     Examples
@@ -42,21 +43,15 @@ class MachineDomain:
     # ---- the true models -------------------------------------------------
     def state_velocity(self, command):
         """A(c): the rate the actuator drives the state towards at a held command, elementwise."""
-        p = self._plain_parameters()
-        c = np.asarray(command, dtype=float)
-        return np.array([plant.machine_velocity(float(x), p) for x in c.ravel()]).reshape(c.shape)
+        return elementwise(plant.machine_velocity, command, self._plain_parameters())
 
     def drift(self, state):
         """D(W), the state-dependent part of the rate, elementwise (0 without a drift)."""
-        p = self._plain_parameters()
-        w = np.asarray(state, dtype=float)
-        return np.array([plant.machine_drift(float(x), p) for x in w.ravel()]).reshape(w.shape)
+        return elementwise(plant.machine_drift, state, self._plain_parameters())
 
     def raw_response(self, state):
         """The noise-free, unrounded raw reading at ``state`` (the sensor settled), elementwise."""
-        p = self._plain_parameters()
-        w = np.asarray(state, dtype=float)
-        return np.array([plant.machine_mean_raw(float(x), p) for x in w.ravel()]).reshape(w.shape)
+        return elementwise(plant.machine_mean_raw, state, self._plain_parameters())
 
     def mean_reading(self, state):
         """Expected reading at ``state``: E[lsb round((raw + sigma e) / lsb)], exactly (the ADC's clip left out)."""
@@ -76,23 +71,13 @@ class MachineDomain:
         """The motion over ``dt``: :func:`.plant.machine_step`."""
         return plant.machine_step(state, lagged, target, wobble, dt, self._plain_parameters())
 
-    def _simulate(self, cls, duration: float, seed, engine: str) -> Log:
-        """The log in the machine's own time unit (seconds unless the domain says otherwise)."""
+    def _exploration(self) -> Exploration:
+        """The plant's functions on one parameter list; a subclass's readable loop calls its own ``read``."""
         p = self._plain_parameters()
-        own = type(self) is cls  # a subclass's readable loop calls its own methods (it may override them)
-
-        def velocity(command):
-            return plant.machine_velocity(command, p)
-
-        def step(state, lagged, target, wobble, dt):
-            return plant.machine_step(state, lagged, target, wobble, dt, p)
-
-        def read(state, rng):
-            return plant.machine_read(state, rng, p)
-
-        return simulate_domain(
-            self, cls, "machine", duration, seed, engine, read if own else self.read,
-            self.exploration_policy, self.initial_state, self.sample_interval, self.sample_jitter,
-            self.rate_noise, self.rate_noise_time, self.sensor_lag, velocity if own else None, step if own else None,
+        own = type(self) is self._kernel_class
+        return Exploration(
+            (lambda state, rng: plant.machine_read(state, rng, p)) if own else self.read, self.initial_state,
+            self.sample_interval, self.sample_jitter, self.rate_noise, self.rate_noise_time, self.sensor_lag,
+            velocity=lambda command: plant.machine_velocity(command, p),
+            step=lambda state, lagged, target, wobble, dt: plant.machine_step(state, lagged, target, wobble, dt, p),
         )
-

@@ -9,8 +9,8 @@ A *machine* is the plant the :class:`~asami_prob.sims.Tank` and every
 with an action curve A of one generic shape (a dead band or a creep segment, a power law, a
 hard and a soft saturation, each side of the command its own), a drift D (none, linear, or a
 square-root outflow as a tank's), a monotone sensor response f of one of five families and an
-ADC's rounding and clipping. The sensing lag (``tau_s``) is the event loop's
-(:func:`sense_step`), shared by every domain.
+ADC's rounding and clipping. The sensing lag (``tau_s``) and the rate noise (``wobble``) are
+the event loop's (:func:`sense_step`, :func:`noise_step`), shared by every domain.
 
 Every function here is plain Python over floats and one float64 parameter array ``p`` (slots
 named by the constants below), using :mod:`math` only (never numpy's transcendental functions,
@@ -40,6 +40,7 @@ __all__ = [
     "machine_mean_raw",
     "machine_read",
     "sense_step",
+    "noise_step",
     "quantise",
 ]
 
@@ -246,3 +247,13 @@ def sense_step(sensed, start, end, dt, tau):
         return sensed
     r = (end - start) / dt
     return end - r * tau + (sensed - start + r * tau) * math.exp(-dt / tau)
+
+
+def noise_step(wobble, dt, noise_std, noise_time, e):
+    """The rate noise after ``dt``: an Ornstein-Uhlenbeck process of ``noise_std`` and correlation time ``noise_time``.
+
+    Exact for the process: wobble rho + noise_std sqrt(1 - rho^2) e, rho = exp(-dt / noise_time),
+    ``e`` a standard normal draw; ``noise_time = 0`` is white noise (rho = 0).
+    """
+    rho = math.exp(-dt / noise_time) if noise_time > 0 else 0.0
+    return wobble * rho + noise_std * math.sqrt(1.0 - rho * rho) * e

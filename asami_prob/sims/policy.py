@@ -1,4 +1,9 @@
-"""Exploration policies: how a robot chooses commands from raw readings alone (Section 5.1)."""
+"""Exploration policies: how a robot chooses commands from raw readings alone (Section 5.1).
+
+The policies' rules (a draw, a ramp's next command, a turn at a threshold) are plain functions
+here, written once: the policies' methods call them, and :mod:`.compiled` compiles the very same
+functions for its kernel (:data:`FUNCTIONS`).
+"""
 
 from __future__ import annotations
 
@@ -8,7 +13,53 @@ from typing import Protocol
 
 import numpy as np
 
-__all__ = ["BackAndForth", "Constant", "Policy", "RandomLevels", "Ramp", "next_command"]
+__all__ = ["BackAndForth", "Constant", "Policy", "RandomLevels", "Ramp", "next_command", "directed_draw", "level_draw",
+           "ramp_command", "threshold_turn", "FUNCTIONS"]
+
+
+# ---- the rules, one source for both loops ---------------------------------------------------
+def directed_draw(direction, max_command, rng):
+    """A command uniform in [0, max_command] in the direction (+1 or -1): one uniform draw."""
+    return direction * max_command * rng.uniform()
+
+
+def level_draw(low_command, high_command, rng):
+    """A level uniform in [low_command, high_command]: one uniform draw."""
+    return low_command + (high_command - low_command) * rng.uniform()
+
+
+def ramp_command(previous, direction, step, max_command):
+    """The command after ``previous`` going ``direction``: one step further, or the first step after a turn."""
+    if previous * direction > 0.0:
+        return direction * min(abs(previous) + step, max_command)
+    return direction * min(step, max_command)
+
+
+def threshold_turn(direction, reading, low_reading, high_reading, raise_dir):
+    """The direction after ``reading`` while going ``direction``: turned at a threshold crossed.
+
+    ``raise_dir`` is the direction that raises the reading (+1 or -1); a NaN reading (no
+    reading) turns nothing.
+    """
+    if math.isnan(reading):
+        return direction
+    if direction == raise_dir and reading >= high_reading:
+        return -raise_dir
+    if direction == -raise_dir and reading <= low_reading:
+        return raise_dir
+    return direction
+
+
+#: The functions :mod:`.compiled` compiles.
+FUNCTIONS = ("directed_draw", "level_draw", "ramp_command", "threshold_turn")
+
+
+def _check_thresholds(policy, positive: tuple[str, ...]) -> None:
+    """``low_reading < high_reading`` and the named settings positive (:class:`BackAndForth`, :class:`Ramp`)."""
+    if not policy.low_reading < policy.high_reading:
+        raise ValueError("need low_reading < high_reading")
+    if not all(getattr(policy, name) > 0 for name in positive):
+        raise ValueError(f"{', '.join(positive[:-1])} and {positive[-1]} must be positive")
 
 
 class Policy(Protocol):
@@ -95,25 +146,16 @@ class BackAndForth:
     positive_raises_reading: bool = True
 
     def __post_init__(self):
-        if not self.low_reading < self.high_reading:
-            raise ValueError("need low_reading < high_reading")
-        if not (self.max_command > 0 and self.hold > 0):
-            raise ValueError("max_command and hold must be positive")
+        _check_thresholds(self, ("max_command", "hold"))
 
     def draw(self, direction: int, rng: np.random.Generator) -> float:
-        """A random command in the given direction (+1 or -1)."""
-        return direction * self.max_command * rng.uniform()
+        """A random command in the given direction (+1 or -1): :func:`directed_draw`."""
+        return directed_draw(direction, self.max_command, rng)
 
     def turn(self, direction: int, reading: float) -> int:
-        """The direction to go after seeing ``reading`` while going ``direction``."""
-        if math.isnan(reading):
-            return direction
-        raise_dir = 1 if self.positive_raises_reading else -1
-        if direction == raise_dir and reading >= self.high_reading:
-            return -raise_dir
-        if direction == -raise_dir and reading <= self.low_reading:
-            return raise_dir
-        return direction
+        """The direction to go after seeing ``reading`` while going ``direction``: :func:`threshold_turn`."""
+        return threshold_turn(direction, reading, self.low_reading, self.high_reading,
+                              1 if self.positive_raises_reading else -1)
 
 
 @dataclass(frozen=True)
@@ -143,8 +185,8 @@ class RandomLevels:
             raise ValueError(f"hold must be positive, got {self.hold!r}")
 
     def draw(self, direction: int, rng: np.random.Generator) -> float:
-        """A level uniform in [low_command, high_command] (one uniform draw)."""
-        return self.low_command + (self.high_command - self.low_command) * rng.uniform()
+        """A level uniform in [low_command, high_command] (one uniform draw): :func:`level_draw`."""
+        return level_draw(self.low_command, self.high_command, rng)
 
     def turn(self, direction: int, reading: float) -> int:
         return direction
@@ -173,20 +215,15 @@ class Ramp:
     positive_raises_reading: bool = True
 
     def __post_init__(self):
-        if not self.low_reading < self.high_reading:
-            raise ValueError("need low_reading < high_reading")
-        if not (self.max_command > 0 and self.hold > 0 and self.step > 0):
-            raise ValueError("max_command, hold and step must be positive")
+        _check_thresholds(self, ("max_command", "hold", "step"))
 
     def draw(self, direction: int, rng: np.random.Generator) -> float:
         """The ramp's first command in ``direction``."""
         return self.next_command(math.nan, direction, rng)
 
     def next_command(self, previous: float, direction: int, rng) -> float:
-        """The command after ``previous`` going ``direction``: one step further, or the first step after a turn."""
-        if previous * direction > 0.0:
-            return direction * min(abs(previous) + self.step, self.max_command)
-        return direction * min(self.step, self.max_command)
+        """The command after ``previous`` going ``direction``: :func:`ramp_command`."""
+        return ramp_command(previous, direction, self.step, self.max_command)
 
     turn = BackAndForth.turn  # the same thresholds, the same rule
 

@@ -282,7 +282,7 @@ def _response_parameters(response, f1, f2, f3) -> list:
     return p
 
 
-class RandomMachine(MachineDomain):
+class RandomMachine(MachineDomain, kernel="machine"):
     """A random 1-D machine drawn from a seed; see the module docstring.
 
     Parameters
@@ -442,7 +442,7 @@ class RandomMachine(MachineDomain):
         ``repeat_command`` every row carries the command in force. Both are deterministic: the
         draws are the plant's alone.
         """
-        log = self._simulate(RandomMachine, duration, seed, engine)
+        log = super().simulate(duration, seed, engine=engine)
         s = self.spec
         observation, command = log.observation, log.command
         if s.sensor_period > 0:

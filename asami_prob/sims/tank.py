@@ -49,7 +49,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..log import Log
 from . import plant
 from .base import GroundTruth, measured_truth
 from .machine import MachineDomain
@@ -64,12 +63,8 @@ ADC_FULL_SCALE = 1024.0
 ADC_MAX = 1023.0
 
 
-def _default_policy() -> RandomLevels:
-    return RandomLevels(low_command=30.0, high_command=100.0, hold=180.0)
-
-
 @dataclass(frozen=True)
-class Tank(MachineDomain):
+class Tank(MachineDomain, kernel="machine"):
     """The simulated water tank; see the module docstring.
 
     Parameters
@@ -162,10 +157,9 @@ class Tank(MachineDomain):
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be finite and at least 0, got {value!r}")
 
-    @property
-    def exploration_policy(self) -> Policy:
-        """The policy in use: ``policy``, or random levels 30-100 % held 3 minutes."""
-        return self.policy if self.policy is not None else _default_policy()
+    def _default_policy(self) -> RandomLevels:
+        """The policy for ``policy=None``: random levels 30-100 % held 3 minutes."""
+        return RandomLevels(low_command=30.0, high_command=100.0, hold=180.0)
 
     @property
     def initial_state(self) -> tuple[float, float]:
@@ -204,26 +198,3 @@ class Tank(MachineDomain):
         commands = np.linspace(0.0, 100.0, 41)
         states = np.linspace(150.0, 900.0, 16)
         return measured_truth(self, commands, states)
-
-    def simulate(self, duration: float, seed, *, engine: str = "auto") -> Log:
-        """Simulate ``duration`` seconds of random pump levels.
-
-        Parameters
-        ----------
-        duration : float
-            Seconds, positive.
-        seed : int, SeedSequence or Generator
-            The same seed gives a bit-identical log.
-        engine : {"auto", "compiled", "python"}
-            ``"python"``: the readable loop, :func:`~asami_prob.sims.base.explore` with
-            :mod:`~asami_prob.sims.plant`'s functions. ``"compiled"``: the same functions compiled,
-            the same log bit for bit, for a ``Tank`` itself (not a subclass) with a compiled
-            policy. ``"auto"`` (the default): the compiled loop where it applies.
-
-        Returns
-        -------
-        Log
-            One event per reading, plus one per command change between readings; ``state`` the
-            true level, mm.
-        """
-        return self._simulate(Tank, duration, seed, engine)

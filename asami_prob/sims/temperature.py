@@ -55,11 +55,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..log import Log
 from . import physics
 from .aibo import _expected_round
 from .base import GroundTruth, measured_truth
-from .engine import simulate_domain
+from .engine import Exploration, SimulatedDomain
 from .physics import ADC_FULL_SCALE, ADC_MAX, ZERO_CELSIUS_K  # noqa: F401 (the hardware, named here too)
 from .policy import BackAndForth, Policy
 
@@ -137,22 +136,8 @@ def tec_parameters(i_max: float, v_max: float, dt_max: float, t_hot: float) -> t
 TEC_ALPHA, TEC_RESISTANCE, TEC_CONDUCTANCE = tec_parameters(TEC_I_MAX_A, TEC_V_MAX_V, TEC_DT_MAX_K, TEC_T_HOT_K)
 
 
-def _default_policy(state_dependent: bool) -> BackAndForth:
-    # Thresholds chosen on tuning seeds 1000-1023 (never the tests' seeds) so
-    # that a 1800 s trial covers the 10-40 °C measurement points with a
-    # margin: the 8 s lag carries the block past each threshold. Command
-    # only: 1442 counts (10.0 °C) and 2592 (39.8 °C); over 1800 s the range
-    # visited was 9.1-41.2 °C (medians; worst seeds 9.65 and 40.30 °C). With
-    # Newton cooling towards 22 °C the block overshoots less at both ends,
-    # hence 1432 (9.8 °C) and 2602 (40.1 °C): 9.3-40.8 °C (medians; worst
-    # seeds 9.58 and 40.38 °C).
-    if state_dependent:
-        return BackAndForth(low_reading=1432.0, high_reading=2602.0, max_command=100.0, hold=30.0)
-    return BackAndForth(low_reading=1442.0, high_reading=2592.0, max_command=100.0, hold=30.0)
-
-
 @dataclass(frozen=True)
-class Temperature:
+class Temperature(SimulatedDomain, kernel="temperature"):
     """The simulated heater block; see the module docstring.
 
     Parameters
@@ -255,10 +240,19 @@ class Temperature:
     #: A trial: 1800 readings and 6-8 traverses of 10-40 °C (the Aibo's 150 s: 3000 readings, 6-8 traverses).
     trial_duration = 1800.0
 
-    @property
-    def exploration_policy(self) -> Policy:
-        """The policy in use: ``policy``, or the default for this setting."""
-        return self.policy if self.policy is not None else _default_policy(self.state_dependent)
+    def _default_policy(self) -> BackAndForth:
+        """The policy for ``policy=None``: back and forth between thresholds tuned for the setting."""
+        # Thresholds chosen on tuning seeds 1000-1023 (never the tests' seeds) so
+        # that a 1800 s trial covers the 10-40 °C measurement points with a
+        # margin: the 8 s lag carries the block past each threshold. Command
+        # only: 1442 counts (10.0 °C) and 2592 (39.8 °C); over 1800 s the range
+        # visited was 9.1-41.2 °C (medians; worst seeds 9.65 and 40.30 °C). With
+        # Newton cooling towards 22 °C the block overshoots less at both ends,
+        # hence 1432 (9.8 °C) and 2602 (40.1 °C): 9.3-40.8 °C (medians; worst
+        # seeds 9.58 and 40.38 °C).
+        if self.state_dependent:
+            return BackAndForth(low_reading=1432.0, high_reading=2602.0, max_command=100.0, hold=30.0)
+        return BackAndForth(low_reading=1442.0, high_reading=2592.0, max_command=100.0, hold=30.0)
 
     @property
     def thermal_conductance(self) -> float:
@@ -329,36 +323,12 @@ class Temperature:
         exp_x = float(np.exp(physics.thermistor_exponent(temperature, self.ntc_beta)))
         return float(physics.temperature_read(exp_x, rng, self.ntc_r25, self.divider, self.adc_noise))
 
-    def simulate(self, duration: float, seed, *, engine: str = "auto") -> Log:
-        """Simulate ``duration`` seconds of exploration.
-
-        Parameters
-        ----------
-        duration : float
-            Seconds, positive.
-        seed : int, SeedSequence or Generator
-            The same seed gives a bit-identical log.
-        engine : {"auto", "compiled", "python"}
-            ``"python"``: the readable loop, :func:`~asami_prob.sims.base.explore` with this
-            object's methods. ``"compiled"``: the compiled loop of
-            :mod:`~asami_prob.sims.compiled`, the same log bit for bit, for a ``Temperature`` itself
-            (not a subclass) with a ``BackAndForth`` or ``Constant`` policy (an error
-            otherwise). ``"auto"`` (the default): the compiled loop where it applies.
-
-        Returns
-        -------
-        Log
-            One event per reading (observation), plus one per command change
-            that falls between readings (command only). ``state`` is the true
-            temperature at each event, °C.
-        """
+    def _exploration(self) -> Exploration:
+        """What ``simulate`` explores with: the ADC's readings, the heating rate's noise, the sensor's lag."""
         parameters = self._velocity_parameters()
-        return simulate_domain(
-            self, Temperature, "temperature", duration, seed, engine, self.read, self.exploration_policy,
-            self.initial_temperature, self.sample_interval, self.sample_jitter, self.rate_noise, self.rate_noise_time,
-            self.sensor_lag,
-            velocity=(lambda c: physics.temperature_velocity(c, *parameters)) if type(self) is Temperature else None,
-        )
+        return Exploration(self.read, self.initial_temperature, self.sample_interval, self.sample_jitter,
+                           self.rate_noise, self.rate_noise_time, self.sensor_lag,
+                           velocity=lambda c: physics.temperature_velocity(c, *parameters))
 
     @property
     def cooling_time(self) -> float:

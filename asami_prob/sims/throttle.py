@@ -68,11 +68,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..log import Log
 from . import physics
 from .aibo import _expected_round
 from .base import GroundTruth, measured_truth
-from .engine import simulate_domain
+from .engine import Exploration, SimulatedDomain
 from .policy import BackAndForth, Policy
 
 __all__ = ["Throttle", "motor_acceleration"]
@@ -107,21 +106,8 @@ def motor_acceleration(peak_torque: float, gear_ratio: float, wheel_radius: floa
     return peak_torque * gear_ratio / (wheel_radius * mass)
 
 
-def _default_policy(state_dependent: bool) -> BackAndForth:
-    # Thresholds chosen on tuning seeds 1000-1023 (never the tests' seeds) so
-    # that a 150 s trial covers the 4-12 m/s measurement points with a margin
-    # (the lag carries the cart past each threshold). Command only: 500
-    # ticks (12.2 m/s) and 1480 ticks (4.13 m/s); over 150 s the range visited
-    # was 3.72-12.38 m/s (medians; worst seeds 3.85 and 12.23 m/s). With drag
-    # the cart overshoots less at the top, hence 490 ticks (12.5 m/s):
-    # 3.61-12.45 m/s (medians; worst seeds 3.91 and 12.32 m/s).
-    high = 1480.0
-    low = 490.0 if state_dependent else 500.0
-    return BackAndForth(low_reading=low, high_reading=high, max_command=1.0, hold=1.5, positive_raises_reading=False)
-
-
 @dataclass(frozen=True)
-class Throttle:
+class Throttle(SimulatedDomain, kernel="throttle"):
     """The simulated cart; see the module docstring.
 
     Parameters
@@ -234,10 +220,19 @@ class Throttle:
     #: 12-15 traverses of 4-12 m/s (10-12 with drag) where the Aibo makes 6-8.
     trial_duration = 150.0
 
-    @property
-    def exploration_policy(self) -> Policy:
-        """The policy in use: ``policy``, or the default for this setting."""
-        return self.policy if self.policy is not None else _default_policy(self.state_dependent)
+    def _default_policy(self) -> BackAndForth:
+        """The policy for ``policy=None``: back and forth between periods tuned for the setting."""
+        # Thresholds chosen on tuning seeds 1000-1023 (never the tests' seeds) so
+        # that a 150 s trial covers the 4-12 m/s measurement points with a margin
+        # (the lag carries the cart past each threshold). Command only: 500
+        # ticks (12.2 m/s) and 1480 ticks (4.13 m/s); over 150 s the range visited
+        # was 3.72-12.38 m/s (medians; worst seeds 3.85 and 12.23 m/s). With drag
+        # the cart overshoots less at the top, hence 490 ticks (12.5 m/s):
+        # 3.61-12.45 m/s (medians; worst seeds 3.91 and 12.32 m/s).
+        high = 1480.0
+        low = 490.0 if self.state_dependent else 500.0
+        return BackAndForth(low_reading=low, high_reading=high, max_command=1.0, hold=1.5,
+                            positive_raises_reading=False)
 
     @property
     def tooth_pitch(self) -> float:
@@ -322,34 +317,10 @@ class Throttle:
         return float(physics.throttle_read(speed, rng, self.tooth_pitch, self.timer_frequency, self.overflow_speed,
                                            self.period_noise))
 
-    def simulate(self, duration: float, seed, *, engine: str = "auto") -> Log:
-        """Simulate ``duration`` seconds of exploration.
-
-        Parameters
-        ----------
-        duration : float
-            Seconds, positive.
-        seed : int, SeedSequence or Generator
-            The same seed gives a bit-identical log.
-        engine : {"auto", "compiled", "python"}
-            ``"python"``: the readable loop, :func:`~asami_prob.sims.base.explore` with this
-            object's methods. ``"compiled"``: the compiled loop of
-            :mod:`~asami_prob.sims.compiled`, the same log bit for bit, for a ``Throttle`` itself
-            (not a subclass) with a ``BackAndForth`` or ``Constant`` policy (an error
-            otherwise). ``"auto"`` (the default): the compiled loop where it applies.
-
-        Returns
-        -------
-        Log
-            One event per reading (observation), plus one per command change
-            that falls between readings (command only). ``state`` is the true
-            speed at each event, m/s.
-        """
-        return simulate_domain(
-            self, Throttle, "throttle", duration, seed, engine, self.read, self.exploration_policy,
-            self.initial_speed, self.sample_interval, self.sample_jitter, self.accel_noise, self.accel_noise_time,
-            self.sensor_lag, velocity=self._acceleration_one if type(self) is Throttle else None,
-        )
+    def _exploration(self) -> Exploration:
+        """What ``simulate`` explores with: the encoder's periods, the acceleration's noise, the sensor's lag."""
+        return Exploration(self.read, self.initial_speed, self.sample_interval, self.sample_jitter, self.accel_noise,
+                           self.accel_noise_time, self.sensor_lag, velocity=self._acceleration_one)
 
     def _step(self, speed: float, accel: float, target: float, wobble: float, dt: float) -> tuple[float, float]:
         """Speed and lagged acceleration after ``dt`` s with the noise held at ``wobble`` (:func:`.physics.throttle_step`)."""
