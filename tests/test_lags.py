@@ -184,10 +184,8 @@ def test_a_learned_lag_does_not_overflow_on_the_machine_it_crashed_on(lag):
 @pytest.mark.parametrize("lag", [
     Lag(actuation="learn"),
     Lag(actuation="learn", sensing="learn"),
-    pytest.param(Lag(sensing="learn"), marks=pytest.mark.xfail(
-        raises=ValueError, strict=True, reason="P loses PSD here (the collapsed reading noise); the readable "
-        "engine's math.sqrt of the negative predicted variance in _reading raises, the compiled one gets NaN (so "
-        "does the lag-free fit of this log)")),
+    Lag(sensing="learn"),  # failed before the triple residual was exact on equal readings (P lost PSD)
+    Lag(),
 ], ids=repr)
 def test_the_two_engines_are_one_computation_on_the_machine_it_crashed_on(lag):
     log = _crashing_log()

@@ -199,3 +199,23 @@ def test_the_robust_gate_takes_every_other_reading_of_a_burst(engine):
     est = KalmanASAMI(Polynomial(3), Polynomial(4), robust=True, engine=engine).fit(dirty)
     pattern = est.history.rejected[2000:2004]
     assert pattern[0] and not pattern[1] and pattern[2]
+
+
+@pytest.mark.filterwarnings("ignore:fit. the action model is not determined")  # four events: not the point here
+def test_equal_readings_leave_exactly_no_reading_noise():
+    """Three equal readings (a quantised sensor standing still) carry no noise: the triple residual is 0 exactly,
+    not rounding error. Written o1 - (alpha o0 + beta o2), these times gave 1.1e-13 (a sigma_o of about 1e-13,
+    which made r collapse and P lose positive-definiteness on random machine 5020); both implementations."""
+    from asami_prob.estimators.kernels import kalman as steps
+    from asami_prob.estimators.measurements import ReadingNoise
+
+    o, times = 919.2821474398438, (0.8249044607402489, 1.947144520259808, 4.241212935873539)
+    alpha, beta = (times[2] - times[1]) / (times[2] - times[0]), (times[1] - times[0]) / (times[2] - times[0])
+    assert o - (alpha * o + beta * o) != 0.0  # the old form's rounding, on these very numbers
+    noise = ReadingNoise(minimum=1)
+    for t in times:
+        noise.add(t, o)
+    assert noise.count == 1 and noise.std() == 0.0
+    log = Log(t=[0.0, *times], command=[1.0, np.nan, np.nan, np.nan], observation=[np.nan, o, o, o])
+    est = KalmanASAMI(Polynomial(1, domain=(900.0, 940.0)), Polynomial(1, domain=(0.0, 2.0)), references=(910.0, 930.0)).fit(log)
+    assert est._st[steps.NOISE_COUNT] == 1.0 and est._st[steps.NOISE_SUM] == 0.0

@@ -124,7 +124,7 @@ class ReadingNoise:
             (t0, o0), (t1, o1), (t2, o2) = self._last
             if t2 > t0:
                 alpha, beta = (t2 - t1) / (t2 - t0), (t1 - t0) / (t2 - t0)
-                e = o1 - (alpha * o0 + beta * o2)
+                e = (o1 - o0) - beta * (o2 - o0)  # = o1 - (alpha o0 + beta o2); exactly 0 on equal readings
                 term = e * e / (1.0 + alpha * alpha + beta * beta)
                 if self.clip is not None and self.count >= self.minimum:
                     term = min(term, self.clip**2 * self._sum / self.count)
@@ -260,7 +260,7 @@ class ReadingMeasurement:
         h[0, layout.iu] = -(row @ layout.null) / slope  # d o_hat / du
         predicted_var = float(h[0] @ kf.P @ h[0])
         if self.switch_time is None:
-            if math.sqrt(predicted_var) >= self.switch_ratio * sigma:
+            if not predicted_var >= 0.0 or math.sqrt(predicted_var) >= self.switch_ratio * sigma:  # P not PSD: wait
                 return False  # the linearisation point is not yet better known than a reading tells
             self.switch_time = t
         innovation = observation - o_hat

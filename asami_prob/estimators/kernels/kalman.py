@@ -437,7 +437,7 @@ def _observe_noise(st, t, o):
         t0, o0, t1, o1, t2, o2 = st[TRIPLE], st[TRIPLE + 1], st[TRIPLE + 2], st[TRIPLE + 3], st[TRIPLE + 4], st[TRIPLE + 5]
         if t2 > t0:
             alpha, beta = (t2 - t1) / (t2 - t0), (t1 - t0) / (t2 - t0)
-            e = o1 - (alpha * o0 + beta * o2)  # free of a state moving at constant speed
+            e = (o1 - o0) - beta * (o2 - o0)  # = o1 - (alpha o0 + beta o2), free of a constant speed; 0 on equal readings
             term = e * e / (1.0 + alpha * alpha + beta * beta)
             if not math.isnan(st[CLIP]) and st[NOISE_COUNT] >= st[MINIMUM_TRIPLES]:
                 term = min(term, st[CLIP] * st[CLIP] * st[NOISE_SUM] / st[NOISE_COUNT])
@@ -511,7 +511,7 @@ def _reading(st, a, t, obs, enforce):
         h[1 + k] = -acc / slope  # d o_hat / du = -[1, psi(o_hat)] N / S'(o_hat)
     predicted_var = _quadratic(p, h)  # h P h^T
     if math.isnan(st[SWITCH_TIME]):
-        if math.sqrt(predicted_var) >= st[SWITCH_RATIO] * sigma:
+        if not predicted_var >= 0.0 or math.sqrt(predicted_var) >= st[SWITCH_RATIO] * sigma:  # P not PSD: wait
             return 0  # the linearisation point is not yet better known than a reading tells
         st[SWITCH_TIME] = t
     innovation = obs - o_hat
