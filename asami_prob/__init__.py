@@ -21,10 +21,9 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING
 
-__version__ = "0.1.0"
-
 #: Each top-level name and the module it comes from (imported on first use).
 _EXPORTS = {
+    "__version__": ".version",
     # the log
     "Log": ".log",
     "Events": ".log",
@@ -95,7 +94,7 @@ _SUBMODULES = frozenset(
     }
 )
 
-__all__ = [*_EXPORTS, "__version__"]
+__all__ = [*_EXPORTS]
 
 
 def __getattr__(name: str):
@@ -114,6 +113,7 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names come from __getattr__
+    from .version import __version__
     from .diagnostics import Diagnosis, diagnose
     from .estimators import BatchASAMI, ClassicASAMI, History, KalmanASAMI, ParticleASAMI, ScalarFusedASAMI, clone
     from .evaluation import Evaluation, evaluate

@@ -168,6 +168,7 @@ from .models.bases import RBF, Polynomial
 from .models.gaussian import GaussianLinearModel, PinnedDiscrepancy
 from .models.regressions import LinearModel
 from .models.selection import AutoPolynomial
+from .version import __version__
 
 __all__ = [
     "save_models",
@@ -329,8 +330,6 @@ def _dumps(value, depth: int = 0) -> str:
 
 
 def _document(estimator, log, extra) -> dict:
-    import asami_prob
-
     models = {}
     try:
         models["sensor"] = estimator.sensor_model
@@ -368,7 +367,7 @@ def _document(estimator, log, extra) -> dict:
     return {
         "format": FORMAT,
         "version": FORMAT_VERSION,
-        "library_version": asami_prob.__version__,
+        "library_version": __version__,
         "estimator": {
             "class": type(estimator).__name__,
             "params": {name: _value(v, f"estimator.params.{name}") for name, v in params.items()},
@@ -683,12 +682,10 @@ class _Reader:
         if isinstance(version, bool) or not isinstance(version, int):
             self.fail(f"version must be an integer, got {version!r} (this library reads version {readable})", "version")
         if version not in READABLE_VERSIONS:
-            import asami_prob
-
             newer = " (written by a newer asami_prob: upgrade to read it)" if version > max(READABLE_VERSIONS) else ""
             self.fail(
                 f"format version {version} is not supported{newer}: asami_prob "
-                f"{asami_prob.__version__} reads version {readable}",
+                f"{__version__} reads version {readable}",
                 "version",
             )
         found = _first_nonfinite(doc, "")

@@ -80,7 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="asami-prob",
         description="ASAMI: a machine learns its sensor and actuator models from each other.",
     )
-    from .. import __version__
+    from ..version import __version__
 
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)

@@ -87,7 +87,7 @@ from .kalman_extended import MAX_DRIFT_SUBSTEPS, KalmanObjectPath  # noqa: F401
 from .kalman_views import FilterView, NoiseView
 from .kernels.linear import pack_basis, supports_basis
 from .checks import number
-from .options import LEARN, Lag, Noise, starting_action_model
+from .options import LEARN, Lag, Noise, action_prior
 from .units import check_units
 from . import noise as _noise
 from .noise import NoiseSettings
@@ -97,25 +97,6 @@ from .noise import NoiseSettings
 SIDE_GAMMA = 0.999
 
 __all__ = ["KalmanASAMI", "GaussianLinearModel", "pin_sensor", "default_references", "action_prior"]
-
-
-def action_prior(a0, action: Basis, prior_std: float) -> tuple[np.ndarray, float]:
-    """Prior mean and standard deviation of the action coefficients a.
-
-    Without ``a0``: zero mean, ``prior_std``. With it: the least-squares fit of
-    A0 on 4 (1 + p) + 1 evenly spaced commands over the action domain, and a
-    standard deviation of at least 10 times A0's largest value there, so the
-    prior stays broad.
-    """
-    n_a = action.n_features + 1
-    if a0 is None:
-        return np.zeros(n_a), prior_std
-    a0 = starting_action_model(a0)
-    grid = np.linspace(*action.domain, 4 * n_a + 1)
-    target = np.array([a0(c) for c in grid])
-    design = np.column_stack([np.ones(grid.size), action.features(grid)])
-    mean = np.linalg.lstsq(design, target, rcond=None)[0]
-    return mean, max(prior_std, 10.0 * float(np.max(np.abs(target))))
 
 
 class KalmanASAMI(KalmanObjectPath, StreamingEstimator):

@@ -29,9 +29,10 @@ from typing import Callable
 
 import numpy as np
 
+from ..models.bases import Basis
 from .checks import number
 
-__all__ = ["Forgetting", "Noise", "Lag", "LEARN", "PAPER_GAMMA", "starting_action_model"]
+__all__ = ["Forgetting", "Noise", "Lag", "LEARN", "PAPER_GAMMA", "starting_action_model", "action_prior"]
 
 #: The paper's per-observation forgetting factor (Table 1).
 PAPER_GAMMA = 0.999
@@ -273,3 +274,22 @@ def starting_action_model(a0) -> Callable[[float], float]:
         return _A0[a0]
     except (KeyError, TypeError):
         raise ValueError(f"a0 must be one of {sorted(_A0)} or a callable, got {a0!r}") from None
+
+
+def action_prior(a0, action: Basis, prior_std: float) -> tuple[np.ndarray, float]:
+    """Prior mean and standard deviation of the action coefficients a.
+
+    Without ``a0``: zero mean, ``prior_std``. With it: the least-squares fit of
+    A0 on 4 (1 + p) + 1 evenly spaced commands over the action domain, and a
+    standard deviation of at least 10 times A0's largest value there, so the
+    prior stays broad.
+    """
+    n_a = action.n_features + 1
+    if a0 is None:
+        return np.zeros(n_a), prior_std
+    a0 = starting_action_model(a0)
+    grid = np.linspace(*action.domain, 4 * n_a + 1)
+    target = np.array([a0(c) for c in grid])
+    design = np.column_stack([np.ones(grid.size), action.features(grid)])
+    mean = np.linalg.lstsq(design, target, rcond=None)[0]
+    return mean, max(prior_std, 10.0 * float(np.max(np.abs(target))))

@@ -41,6 +41,7 @@ from .kernels import several as _steps
 from .kernels.jit import plain, view
 from .kernels.linear import pack_basis
 from .noise import FALLBACK_R, NoiseSettings
+from .options import action_prior
 from . import noise as _noise
 
 __all__ = ["SeveralSensorKalman", "SeveralHistory"]
@@ -171,8 +172,6 @@ class SeveralSensorKalman(StreamingEstimator):
 
     def reset(self, observation_domains=None, command_domain=None) -> None:
         """Start a new run from the prior; ``observation_domains``: each sensor's (name to (low, high))."""
-        from .kalman import action_prior
-
         names = self._names()
         engine = choose_engine(self.engine, None)  # "compiled" for "auto": the steps cover every configuration
         if self.measurement not in ("reading", "state"):
