@@ -44,6 +44,25 @@ def test_action_error_matches_a_direct_computation():
     assert err == pytest.approx(brute.min(), rel=1e-6)
 
 
+def test_on_a_drift_domain_the_action_model_s_level_is_not_charged():
+    """Where the rate is dW/dt = A(c) + D(W), a constant moved from D to A changes no rate, so no
+    log can fix A's level: the action error is min over k and m of RMSE(v - k A(c) - m). The true
+    A plus a constant is then exact; where the rate is A(c) alone the same model is off by it."""
+    from dataclasses import replace
+
+    from asami_prob.sims.base import GroundTruth
+
+    commands = np.linspace(-1.0, 1.0, 21)
+    velocities = 2.0 * commands + 0.5 * commands**3
+    truth = GroundTruth(commands=commands, velocities=velocities, states=[0.0, 1.0], observations=[0.0, 1.0],
+                        drift_states=[0.0, 1.0], drift_rates=[0.3, -0.2])
+    shifted = lambda c: 2.0 * np.asarray(c) + 0.5 * np.asarray(c) ** 3 + 0.7  # noqa: E731
+    error, k = action_error(shifted, truth)
+    assert error == pytest.approx(0.0, abs=1e-12) and k == pytest.approx(1.0)
+    no_drift = replace(truth, drift_states=None, drift_rates=None)
+    assert action_error(shifted, no_drift)[0] > 0.5  # the level is the truth's there: 0.63 (k = 0.80 takes a little of the 0.7)
+
+
 def test_divergence_is_detected():
     # opposite signs: the action model says the state moves the other way
     e = evaluate(true_sensor, lambda c: -true_action(c), TRUTH)
