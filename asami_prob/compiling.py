@@ -48,8 +48,9 @@ def cached_njit(fn=None, **options):
 def cache_is_warm(source_file) -> bool:
     """Whether numba's disk cache holds compiled code of ``source_file`` (its index files, ``*.nbi``).
 
-    Looked for where numba puts them: the ``__pycache__`` beside the source, and under
-    ``NUMBA_CACHE_DIR`` when set. A heuristic for saying so before a first compile: numba's
+    Looked for where numba puts them: under ``NUMBA_CACHE_DIR`` when set (numba then uses that
+    folder alone, so a warm ``__pycache__`` beside the source does not count), else in the
+    ``__pycache__`` beside the source. A heuristic for saying so before a first compile: numba's
     user-wide fallback cache (an unwritable install) is not looked in, so there it answers False.
 
     Parameters
@@ -61,7 +62,6 @@ def cache_is_warm(source_file) -> bool:
     from pathlib import Path
 
     path = Path(source_file)
-    places = [path.parent / "__pycache__"]
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        places.append(Path(os.environ["NUMBA_CACHE_DIR"]))
+    # numba's first locator, when NUMBA_CACHE_DIR is set, is that folder (numba.core.caching)
+    places = [Path(os.environ["NUMBA_CACHE_DIR"])] if os.environ.get("NUMBA_CACHE_DIR") else [path.parent / "__pycache__"]
     return any(next(place.rglob(f"{path.stem}.*.nbi"), None) is not None for place in places if place.is_dir())

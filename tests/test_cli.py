@@ -143,13 +143,19 @@ def test_warmup_compiles_every_kernel_and_says_so(capsys):
 
 @pytest.mark.parametrize("warm", [False, True])
 def test_a_first_compile_is_announced_in_one_line(tmp_path, capsys, monkeypatch, warm):
-    """Before the kernels' first compile a command says so on stderr; with a warm cache it says nothing."""
+    """Before the kernels' first compile a command (simulate, fit) says so on stderr; with a warm cache it says nothing."""
     import asami_prob.compiling
 
     monkeypatch.setattr(asami_prob.compiling, "cache_is_warm", lambda source: warm)
-    assert main(["simulate", "aibo", "--duration", "1", "--seed", "0", "--out", str(tmp_path / "x.csv")]) == 0
+    assert main(["simulate", "aibo", "--duration", "30", "--seed", "0", "--out", str(tmp_path / "x.csv")]) == 0
     err = capsys.readouterr().err
-    assert ("compiling the numerical kernels on first use" in err) is (not warm)
+    assert ("asami-prob simulate: compiling the numerical kernels on first use" in err) is (not warm)
+    assert main(["fit", str(tmp_path / "x.csv")]) == 0
+    captured = capsys.readouterr()
+    assert ("asami-prob fit: compiling the numerical kernels on first use" in captured.err) is (not warm)
+    assert "Diagnosis of KalmanASAMI" in captured.out
+    if not warm:
+        assert len([line for line in captured.err.splitlines() if "compiling" in line]) == 1  # one line
 
 
 def test_cache_is_warm_reads_numba_index_files(tmp_path, monkeypatch):
@@ -161,6 +167,14 @@ def test_cache_is_warm_reads_numba_index_files(tmp_path, monkeypatch):
     assert not cache_is_warm(source)
     (tmp_path / "__pycache__").mkdir()
     (tmp_path / "__pycache__" / "kernel.step-12.py311.nbi").write_bytes(b"")
+    assert cache_is_warm(source)
+    # with NUMBA_CACHE_DIR set numba reads that folder alone: an empty one is a cold cache
+    elsewhere = tmp_path / "numba-cache"
+    elsewhere.mkdir()
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(elsewhere))
+    assert not cache_is_warm(source)
+    (elsewhere / "some_subpath").mkdir()
+    (elsewhere / "some_subpath" / "kernel.step-12.py311.nbi").write_bytes(b"")
     assert cache_is_warm(source)
 
 

@@ -79,3 +79,21 @@ def test_full_run_and_notebooks_without_fast_mode_are_written_in_place(tmp_path,
     out = execute.execute(tmp_path / "plain.ipynb", out=tmp_path / "elsewhere")
     assert out == tmp_path / "elsewhere" / "plain.ipynb" and out.exists()
     plt.close("all")
+
+
+def test_committed_figures_are_stored_at_110_dpi_or_more():
+    """Every figure a committed notebook holds is a PNG written at >= 110 dpi (issue 26: 80 dpi was unreadable)."""
+    import base64
+    import struct
+
+    assert _executor().DPI >= 110
+    for path in NOTEBOOKS:
+        images = [output["data"]["image/png"] for cell in json.loads(path.read_text())["cells"]
+                  for output in cell.get("outputs", []) if "image/png" in output.get("data", {})]
+        assert images, f"{path.name} holds no figure"
+        for image in images:
+            png = base64.b64decode("".join(image) if isinstance(image, list) else image)
+            at = png.find(b"pHYs")  # pixels per metre, x then y, then unit 1 (metre)
+            assert at > 0, f"{path.name}: a figure without its resolution"
+            per_metre, _, unit = struct.unpack(">IIB", png[at + 4:at + 13])
+            assert unit == 1 and per_metre * 0.0254 >= 110, (path.name, per_metre * 0.0254)
