@@ -210,7 +210,9 @@ def _store_count(path) -> int:
 def test_interrupt_saves_and_the_rerun_resumes(tmp_path):
     """Ctrl-C: "N trials saved in ...; rerun the same command to resume", status 130; the rerun says what it skips."""
     config = tmp_path / "sweep.toml"
-    config.write_text(CONFIG.replace("seeds = 2", "seeds = 400"))
+    # 4000 trials: about 25 s uninterrupted on this machine; with 400 (2.4 s) a loaded machine's poll
+    # could oversleep past the end of the sweep, and the SIGINT then came at the exit (status 0)
+    config.write_text(CONFIG.replace("seeds = 2", "seeds = 4000"))
     store = tmp_path / "results.sqlite"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     command = [sys.executable, "-m", "asami_prob.cli", "sweep", str(config), "--store", str(store)]
@@ -225,7 +227,7 @@ def test_interrupt_saves_and_the_rerun_resumes(tmp_path):
     finally:
         if process.poll() is None:
             process.kill()
-    assert process.returncode == 130, err
+    assert process.returncode == 130, (err, out[-300:])
     assert "Traceback" not in err and "KeyboardInterrupt" not in err
     saved = _store_count(store)
     assert saved >= 1
@@ -237,3 +239,37 @@ def test_interrupt_saves_and_the_rerun_resumes(tmp_path):
     rerun = subprocess.run(command, capture_output=True, text=True, env=env, timeout=300)
     assert rerun.returncode == 0, rerun.stderr
     assert f"resumed: {saved} done, 1 to run" in rerun.stderr
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--plot", "{p}/out.xyz"], "--plot {p}/out.xyz: unknown image format 'xyz'"),
+    (["--plot", "{p}/missing/out.png"], "--plot {p}/missing/out.png: the folder {p}/missing does not exist"),
+    (["--out", "{p}/missing/models.json"], "--out {p}/missing/models.json: the folder {p}/missing does not exist"),
+    (["--out", "{p}/a_file/models.json"], "--out {p}/a_file/models.json: {p}/a_file is not a folder"),
+    (["--out", "{p}/folder"], "--out {p}/folder: is a folder"),
+])
+def test_fit_outputs_are_checked_before_the_fit_naming_the_path_given(place, capsys, monkeypatch, flags, message):
+    """Issue 26: `--plot out.xyz` failed after the whole fit, a bad `--out` folder was reported as a temporary
+    file's path. Now the flag and the path as given are named, and the fit never starts."""
+    import asami_prob.cli as cli
+
+    def no_fit(args):
+        raise AssertionError("the fit ran before its outputs were checked")
+
+    monkeypatch.setattr(cli, "_fit", no_fit)  # build_parser binds run=_fit when main calls it
+    flags = [f.replace("{p}", str(place)) for f in flags]
+    assert main(["fit", str(place / "good.csv"), *flags]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("asami-prob fit: error: " + message.replace("{p}", str(place)))
+
+
+@pytest.mark.xfail(strict=True, reason="cli.py (being split by another helper): _check_outputs does not check "
+                   "fit's --validation-plot; the fix is one line there (issue 26 report)")
+def test_fit_validation_plot_is_checked_before_the_fit(place, capsys, monkeypatch):
+    import asami_prob.cli as cli
+
+    monkeypatch.setattr(cli, "_fit", lambda args: 0)
+    code = main(["fit", str(place / "good.csv"), "--holdout", "0.3", "--validation-plot", str(place / "v.xyz")])
+    assert code == 2 and "unknown image format 'xyz'" in capsys.readouterr().err

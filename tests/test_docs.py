@@ -81,3 +81,19 @@ def test_every_script_and_file_the_docs_name_exists():
     assert len(named) > 30
     missing = sorted(name for name in named if not (ROOT / name).exists())
     assert not missing, missing
+
+
+def test_the_sweep_file_page_documents_every_key_and_its_example_loads(tmp_path):
+    """docs/sweep_file.md is the sweep file's schema (issue 26): each top-level key the loader takes is in its
+    table, and its example file loads as written."""
+    from asami_prob.experiments.sweep import load_config
+    from asami_prob.experiments.sweep_config import _TOP_LEVEL
+
+    text = (DOCS / "sweep_file.md").read_text(encoding="utf-8")
+    table = text.split("## Top-level keys", 1)[1].split("\n## ", 1)[0]
+    for key in _TOP_LEVEL:
+        assert f"| `{key}` |" in table or f"| `[[{key}]]` |" in table, key
+    example = re.findall(r"^```toml\n(.*?)^```", text, flags=re.S | re.M)[0]
+    (tmp_path / "example.toml").write_text(example, encoding="utf-8")
+    sweep = load_config(tmp_path / "example.toml")
+    assert len(sweep.configurations) == example.count("[[configuration]]")

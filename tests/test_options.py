@@ -174,3 +174,18 @@ def test_nested_set_params():
 def test_a_log_in_the_domains_of_string_bases_runs_on_the_compiled_steps(log):
     est = ClassicASAMI("poly:3", "rbf:5").fit(Log(t=log.t, command=log.command, observation=log.observation))
     assert est._kernel and np.isfinite(est.history.state).all()
+
+
+@pytest.mark.parametrize("make", [
+    lambda: ClassicASAMI("poly:3", Polynomial(4), forgetting=Forgetting(half_life=30.0), a0="sign"),
+    lambda: KalmanASAMI(Polynomial(3), "poly:4", noise=Noise.fixed(0.2, 0.01), robust=True),
+])
+def test_scikit_learns_own_clone_and_set_params(make):
+    """The written-out clone above, checked against scikit-learn's where it is installed (not a dependency;
+    passed with scikit-learn 1.9.1 when written)."""
+    base = pytest.importorskip("sklearn.base")
+    est = make()
+    twin = base.clone(est)
+    assert twin is not est and repr(twin) == repr(est)
+    nested = {k: v for k, v in est.get_params(deep=True).items() if "__" in k}
+    assert nested and twin.set_params(**nested) is twin and repr(twin) == repr(est)

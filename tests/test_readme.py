@@ -38,4 +38,28 @@ def test_readme_links_point_at_files():
 
 def test_readme_stays_short():
     """About 250 lines: what it is, the two commands, a tour; the rest lives in docs/ (issue 26)."""
-    assert len(README.read_text(encoding="utf-8").splitlines()) <= 275
+    assert len(README.read_text(encoding="utf-8").splitlines()) <= 250
+
+
+def test_readme_and_the_notebooks_page_list_every_notebook():
+    """Issue 26 found the README listing 2 of 5 notebooks: each one is named in both places, and the count too."""
+    names = sorted(p.name for p in (ROOT / "notebooks").glob("*.ipynb"))
+    words = {5: "Five", 6: "Six", 7: "Seven", 8: "Eight", 9: "Nine"}
+    for path in (README, ROOT / "docs" / "guide" / "notebooks.md"):
+        text = path.read_text(encoding="utf-8")
+        assert [n for n in names if f"`{n}`" not in text] == [], path.name
+        assert f"{words[len(names)]} notebooks" in text, (path.name, len(names))
+
+
+def test_license_citation_and_python_version_agree():
+    """Issue 26: a LICENSE file, a CITATION.cff, a stated Python version; the four places say the same."""
+    import tomllib
+
+    yaml = __import__("pytest").importorskip("yaml")
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    citation = yaml.safe_load((ROOT / "CITATION.cff").read_text(encoding="utf-8"))
+    assert (ROOT / "LICENSE").read_text(encoding="utf-8").startswith("BSD 3-Clause License")
+    assert project["license"]["text"] == citation["license"] == "BSD-3-Clause"
+    assert citation["version"] == project["version"]
+    assert project["requires-python"] == ">=3.11"
+    assert "Python 3.11 or later" in README.read_text(encoding="utf-8")
