@@ -1,5 +1,7 @@
 import json
 
+from pathlib import Path
+
 import pytest
 
 from asami_prob import read_log
@@ -176,6 +178,25 @@ def test_cache_is_warm_reads_numba_index_files(tmp_path, monkeypatch):
     (elsewhere / "some_subpath").mkdir()
     (elsewhere / "some_subpath" / "kernel.step-12.py311.nbi").write_bytes(b"")
     assert cache_is_warm(source)
+
+
+@pytest.mark.parametrize("words, warm_stems, notice", [
+    (["table1"], {"classic", "compiled"}, False),          # the Kalman kernels are not table1's
+    (["simulate", "aibo", "--seed", "0", "--out", "x.csv"], {"compiled"}, False),
+    (["fit", "log.csv", "--estimator", "classic"], {"classic"}, False),
+    (["fit", "log.csv"], {"classic", "compiled"}, True),    # kalman's are cold
+    (["compare"], {"classic", "compiled"}, True),
+    (["table1"], set(), True),
+])
+def test_the_compile_notice_looks_at_the_kernels_the_command_runs(words, warm_stems, notice, capsys, monkeypatch):
+    """After a table1 (classic kernels and the simulators cached) a later table1 or simulate compiles nothing
+    and says nothing; a Kalman fit still compiles and says so."""
+    import asami_prob.compiling
+    from asami_prob.cli.app import _compile_notice, build_parser
+
+    monkeypatch.setattr(asami_prob.compiling, "cache_is_warm", lambda source: Path(source).stem in warm_stems)
+    _compile_notice(build_parser().parse_args(words))
+    assert ("compiling the numerical kernels on first use" in capsys.readouterr().err) is notice
 
 
 def test_protocols_map_through_a_progress_bar():

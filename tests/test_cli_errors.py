@@ -251,12 +251,12 @@ def test_interrupt_saves_and_the_rerun_resumes(tmp_path):
 def test_fit_outputs_are_checked_before_the_fit_naming_the_path_given(place, capsys, monkeypatch, flags, message):
     """Issue 26: `--plot out.xyz` failed after the whole fit, a bad `--out` folder was reported as a temporary
     file's path. Now the flag and the path as given are named, and the fit never starts."""
-    import asami_prob.cli as cli
+    import asami_prob.cli.app as app
 
     def no_fit(args):
         raise AssertionError("the fit ran before its outputs were checked")
 
-    monkeypatch.setattr(cli, "_fit", no_fit)  # build_parser binds run=_fit when main calls it
+    monkeypatch.setattr(app, "_fit", no_fit)  # build_parser binds run=_fit when main calls it
     flags = [f.replace("{p}", str(place)) for f in flags]
     assert main(["fit", str(place / "good.csv"), *flags]) == 2
     captured = capsys.readouterr()
@@ -265,11 +265,9 @@ def test_fit_outputs_are_checked_before_the_fit_naming_the_path_given(place, cap
     assert len(lines) == 1 and lines[0].startswith("asami-prob fit: error: " + message.replace("{p}", str(place)))
 
 
-@pytest.mark.xfail(strict=True, reason="cli.py (being split by another helper): _check_outputs does not check "
-                   "fit's --validation-plot; the fix is one line there (issue 26 report)")
 def test_fit_validation_plot_is_checked_before_the_fit(place, capsys, monkeypatch):
-    import asami_prob.cli as cli
+    import asami_prob.cli.app as app
 
-    monkeypatch.setattr(cli, "_fit", lambda args: 0)
+    monkeypatch.setattr(app, "_fit", lambda args: 0)  # never reached: the path is checked first
     code = main(["fit", str(place / "good.csv"), "--holdout", "0.3", "--validation-plot", str(place / "v.xyz")])
     assert code == 2 and "unknown image format 'xyz'" in capsys.readouterr().err

@@ -189,18 +189,37 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-#: Commands that compile the kernels on their first use.
-_COMPILING = frozenset({"simulate", "fit", "validate", "table1", "compare", "domains", "sweep"})
+#: The compiled modules each command runs on its first use (fit and validate: their estimator's, below).
+_COMPILING = {
+    "simulate": ("sims.compiled",),
+    "table1": ("estimators.kernels.classic", "sims.compiled"),
+    "compare": ("estimators.kernels.classic", "estimators.kernels.kalman", "sims.compiled"),
+    "domains": ("estimators.kernels.classic", "estimators.kernels.kalman", "sims.compiled"),
+    "sweep": ("estimators.kernels.classic", "estimators.kernels.kalman", "sims.compiled"),
+    "fit": (), "validate": (),
+}
 
 
-def _compile_notice(command: str) -> None:
-    """One line before a command's first compile of the kernels, so a first run does not wait in silence."""
+def _compiled_modules(args) -> tuple[str, ...]:
+    """The modules (below ``asami_prob``) whose kernels ``args``'s command compiles on first use."""
+    if args.command in ("fit", "validate"):
+        # classic runs its own kernel; kalman and batch the Kalman steps (batch: for the validation's filter)
+        return ("estimators.kernels.classic",) if getattr(args, "estimator", "kalman") == "classic" else (
+            "estimators.kernels.kalman",)
+    return _COMPILING.get(args.command, ())
+
+
+def _compile_notice(args) -> None:
+    """One line before a command's first compile of the kernels, so a first run does not wait in silence;
+    nothing when the kernels that command runs are cached already."""
+    import importlib
+
     from ..compiling import cache_is_warm
-    from ..estimators.kernels import classic, kalman
 
-    if command in _COMPILING and not all(cache_is_warm(m.__file__) for m in (classic, kalman)):
+    modules = [importlib.import_module(f"asami_prob.{name}") for name in _compiled_modules(args)]
+    if modules and not all(cache_is_warm(m.__file__) for m in modules):
         print(
-            f"asami-prob {command}: compiling the numerical kernels on first use (15-45 s of CPU, once per "
+            f"asami-prob {args.command}: compiling the numerical kernels on first use (20-65 s of CPU, once per "
             "install; `asami-prob warmup` does it ahead)",
             file=sys.stderr, flush=True,
         )
@@ -256,7 +275,7 @@ def main(argv=None) -> int:
         warnings.showwarning = show
         try:
             _check_outputs(args)
-            _compile_notice(args.command)
+            _compile_notice(args)
             return args.run(args)
         except KeyboardInterrupt:
             print(f"{name}: interrupted", file=sys.stderr)

@@ -206,3 +206,5 @@ def _check_outputs(args) -> None:
     _check_output(getattr(args, "json", None), "--json")
     if getattr(args, "plot", None) is not None:
         _check_output(args.plot, "--plot", _plot_formats())
+    if getattr(args, "validation_plot", None) is not None:
+        _check_output(args.validation_plot, "--validation-plot", _plot_formats())

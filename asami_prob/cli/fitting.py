@@ -117,7 +117,7 @@ def _fit(args) -> int:
         from ..plotting import plot_diagnosis
 
         figure = plot_diagnosis(estimator, log, diagnosis=diagnosis if diagnosis is not None else False)
-        figure.savefig(args.plot, dpi=100, bbox_inches="tight")
+        figure.savefig(args.plot, dpi=120, bbox_inches="tight")
         print(f"wrote {args.plot}")
     if held_out is not None:
         _holdout_report(estimator, held_out, log, args)
@@ -161,7 +161,7 @@ def _save_validation_plot(validation, path) -> None:
     matplotlib.use("Agg")
     from ..plotting import plot_validation
 
-    plot_validation(validation).savefig(path, dpi=100, bbox_inches="tight")
+    plot_validation(validation).savefig(path, dpi=120, bbox_inches="tight")
     print(f"wrote {path}")
 
 
