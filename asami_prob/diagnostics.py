@@ -30,6 +30,7 @@ from .warnings_rules import (  # noqa: F401 (re-exported: the warnings live ther
     DOMAIN_TOLERANCE,
     NIS_FACTOR,
     REVERSAL_TOLERANCE,
+    REVERSAL_END_READINGS,
     RATE_SLOPE_T,
     RATE_WINDOWS,
     RATE_MIN_READINGS,
@@ -162,9 +163,11 @@ class Diagnosis:
     distinct_commands : int
         Distinct command values in the log.
     sensor_reversal : float
-        How far the learned sensor model turns back over ``reading_range``:
-        the smaller of its total rise and its total fall over the grid,
-        as a fraction of the width of ``state_range`` (0 for a monotone model).
+        How far the learned sensor model turns back over the readings: the
+        smaller of its total rise and its total fall over a grid from the
+        11th smallest reading to the 11th largest (:data:`REVERSAL_END_READINGS`
+        left out at each end), as a fraction of the width of ``state_range``
+        (0 for a monotone model).
     rate_slope : float or None
         Slope (1/s) of the residual rate on the state (:func:`rate_slope_test`;
         None where it cannot be run: too few readings, or one command level);
@@ -188,6 +191,14 @@ class Diagnosis:
         The median |prediction error| over the median |persistence error|, on the same
         predictions: the typical prediction, which a few bad episodes (a restart between
         runs, a replayed stretch) do not decide. ``no-skill`` needs it at or above the limit too.
+    reading_step : float or None
+        The largest lasting jump of S(o) - int A(C) in robust sigmas (:func:`reading_step_change`, the
+        figure ``sensor-change`` reads); None with too few readings.
+    reading_step_at : float or None
+        Its time, in the log's own times (as the warning's message gives it).
+    clock_rate, clock_gain : float or None
+        The readings' clock rate against the commands' that :func:`timing_fit` found, and the misfit
+        there over that on one clock (the figures ``clock-drift`` reads); None where it was not run.
 
     Examples
     --------
@@ -226,6 +237,10 @@ class Diagnosis:
     command_levels: int | None = None
     filter_skill_ratio: float | None = None
     median_skill_ratio: float | None = None
+    reading_step: float | None = None
+    reading_step_at: float | None = None
+    clock_rate: float | None = None
+    clock_gain: float | None = None
 
     @property
     def codes(self) -> tuple[str, ...]:
@@ -408,8 +423,26 @@ def _span(values: np.ndarray) -> tuple[float, float]:
     return float(values.min()), float(values.max())
 
 
-def _predict_readings(estimator, events, horizon: float, start: float):
-    """Origins i, targets j and the readings predicted at j from the state at i (see :class:`Diagnosis`)."""
+def _sensor_reversal(sensor, observation, state_width: float) -> float:
+    """How far the sensor model turns back where the readings are: the smaller of its total rise and its total
+    fall over a grid of :data:`GRID` readings from the (n + 1)-th smallest reading to the (n + 1)-th largest,
+    n = :data:`REVERSAL_END_READINGS`, over ``state_width`` (the learned state range). The n readings at each
+    end are left out: a handful of readings (outliers, the last step of a coarse sensor) does not decide the
+    model's shape there, and a fit whose basis bends back beyond them is not judged on it."""
+    readings = np.sort(observation[~np.isnan(observation)])
+    n = REVERSAL_END_READINGS
+    low, high = (readings[n], readings[-1 - n]) if readings.size > 2 * n + 1 else (readings[0], readings[-1])
+    if not (high > low and state_width > 0):
+        return 0.0
+    ds = np.diff(np.asarray(sensor(np.linspace(low, high, GRID)), dtype=float))
+    rise, fall = float(np.sum(ds[ds > 0])), float(np.sum(-ds[ds < 0]))
+    return min(rise, fall) / state_width
+
+
+def _predict_readings(estimator, events, horizon: float, start: float, rho: float = 0.0):
+    """Origins i, targets j and the readings predicted at j from the state at i (see :class:`Diagnosis`);
+    ``rho``: the commands integrated up to the readings' times corrected for a readings' clock running ``rho``
+    fast (t0 + (t - t0) / (1 + rho)), as :func:`timing_fit` finds it."""
     t = np.asarray(events.t, dtype=float)
     obs_mask = ~np.isnan(events.observation)
     t_obs = t[obs_mask]
@@ -428,10 +461,11 @@ def _predict_readings(estimator, events, horizon: float, start: float):
         return np.interp(b, t, cumulative) - np.interp(a, t, cumulative)
 
     drift = _drift_of(estimator)
+    ti, tj = (t_obs[i], t_obs[j]) if rho == 0 else (t[0] + (t_obs[i] - t[0]) / (1.0 + rho),
+                                                     t[0] + (t_obs[j] - t[0]) / (1.0 + rho))
     if drift is None:
-        w_pred = w[i] + integral(t_obs[i], t_obs[j])  # exact: the command is held between events
+        w_pred = w[i] + integral(ti, tj)  # exact: the command is held between events
     else:  # dW/dt = A(C) + D(W): Heun's rule on 20 substeps, A's part exact on each
-        ti, tj = t_obs[i], t_obs[j]
         w_pred = w[i].copy()
         steps = 20
         for k in range(steps):
@@ -566,9 +600,7 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
     v_grid = np.asarray(action(np.linspace(*command_range, GRID)), dtype=float)
     velocity_range = (float(v_grid.min()), float(v_grid.max()))
     distinct = int(np.unique(command[~np.isnan(command)]).size)
-    ds = np.diff(s_grid)
-    rise, fall = float(np.sum(ds[ds > 0])), float(np.sum(-ds[ds < 0]))
-    reversal = min(rise, fall) / state_width if state_width > 0 else 0.0
+    reversal = _sensor_reversal(sensor, observation, state_width)
 
     # prediction
     with np.errstate(all="ignore"):  # a plant that runs away gives non-finite predictions: a warning below
@@ -630,13 +662,19 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
     timing = None if single_level else timing_fit(estimator, events)
     step = reading_step_change(estimator, events, th.step_readings, *(
         (0.0, 0.0) if timing is None else (timing["tau"], timing["rho"])))
+    clock_skill = None  # the skill ratio with the readings' clock corrected: does the clock explain no skill?
+    if timing is not None and timing["rho"] != 0 and math.isfinite(prediction_rmse) and not skill < th.skill_limit:
+        with np.errstate(all="ignore"):
+            _, o_true_c, o_pred_c, _ = _predict_readings(estimator, events, horizon, start, timing["rho"])
+            rmse_c = float(np.sqrt(np.mean((o_pred_c - o_true_c) ** 2)))
+        clock_skill = rmse_c / persistence_rmse if persistence_rmse > 0 and math.isfinite(rmse_c) else None
     figures = dict(
         unit=unit, levels=levels, reading_phase=reading_phase, distinct=distinct, spread=spread, single_level=single_level,
         command_range=command_range, reading_range=reading_range, nis_mean=nis_mean, nis_band=nis_band,
         reversal=reversal, rate_slope=rate_slope, rate_slope_t=rate_slope_t, drift=_drift_of(estimator),
         skill=skill, prediction_rmse=prediction_rmse, persistence_rmse=persistence_rmse, horizon=horizon,
         filter_skill=filter_skill, median_skill=median_skill, n_nonfinite=int(np.count_nonzero(_ran_away(o_pred, w_pred, reading_range))), n_predictions=int(o_pred.size),
-        replay=replay, timing=timing, step=step,
+        replay=replay, timing=timing, step=step, clock_skill=clock_skill,
     )
     warnings: list[tuple[str, str]] = []
     warnings += _single_command_level(figures, th)
@@ -676,6 +714,10 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
         command_levels=levels,
         filter_skill_ratio=filter_skill,
         median_skill_ratio=median_skill if math.isfinite(median_skill) else None,
+        reading_step=None if step is None else step[0],
+        reading_step_at=None if step is None else step[1],
+        clock_rate=None if timing is None else timing["rho"],
+        clock_gain=None if timing is None else timing["rho_gain"],
     )
 
 

@@ -37,15 +37,21 @@ each message names the next step to try:
     models are slightly wrong (a cubic sensor model, an actuator lag) sits
     at 1.0-2.3 on clean logs.
 ``not-monotone``
-    The learned sensor model turns back over the learned reading range by
+    The learned sensor model turns back where the readings are by
     more than :data:`REVERSAL_TOLERANCE` (10 %; 2 % before issue 20, see below) of the learned state range
     (the smaller of its total rise and its total fall over a grid of 1001
-    readings): its derivative changes sign, so it cannot be inverted there
-    and different states give the same reading. (A slight flattening at one
-    end, below 2 %, is left alone.)
+    readings from the 11th smallest reading to the 11th largest: the
+    :data:`REVERSAL_END_READINGS` (10) readings at each end are left out, a
+    handful of outliers or a coarse sensor's last step does not decide the
+    model's shape there): its derivative changes sign, so it cannot be
+    inverted there and different states give the same reading. (On the
+    warning corpus's tuning seeds the fits the truth accepts turned back by
+    up to 7.5 % over the whole range and 5.2 % without the ends; the tank
+    fitted without a drift option, a failed fit, 18 % and 13 %.)
 ``state-dependent-rate``
     |t| > :data:`RATE_SLOPE_T` (5) for the slope of the residual rate on the
-    state (:func:`rate_slope_test`), on an estimator without a drift model
+    state (:func:`rate_slope_test`, its actuator-lag term at 1/16 of the
+    median command hold: :data:`RATE_LAGS`), on an estimator without a drift model
     (with one, the slope is still reported). The remedy is the ``drift``
     option (dW/dt = A(c) + D(W)).
 
@@ -59,8 +65,13 @@ each message names the next step to try:
     prediction no better either (the median |error| against persistence's: on the warning corpus's
     tuning seeds a restart between runs, or a replayed stretch, made the RMSE ratio of fits the truth
     accepts 1.2-2.5 while their median ratio stayed below 1); not raised beside ``replay``,
-    which names the cause. (:func:`asami_prob.validate` also compares the models with
-    FOPDT and ARX baselines on held-out data.)
+    which names the cause, nor beside ``clock-drift`` where the skill ratio with the readings'
+    clock corrected by the rate found is below the limit (the clock is then the cause, and
+    clock-drift's sentence says so: on tuning seed 5001 an Aibo fit the truth accepts, its
+    readings' clock 2 % fast, predicted at 1.17 x persistence; a backwards action model makes
+    timing_fit find a rate too, and predicts no better on the corrected clock). (:func:`asami_prob.validate` also compares the models with
+    FOPDT and ARX baselines on held-out data, and raises its own ``no-skill`` when one predicts
+    better: a different claim, see docs/validation.md.)
 ``non-finite-prediction``
     A predicted state or reading is not a finite number, or lies more than
     :data:`RUNAWAY` (1000) reading ranges away: the learned plant runs away.
@@ -74,15 +85,19 @@ each message names the next step to try:
 ``clock-drift``
     The readings' clock runs at a rate against the commands' (:func:`timing_fit`:
     the rate, searched over +/- :data:`CLOCK_SEARCH`, that makes S(o) - int A(C)
-    smoothest) of at least :data:`CLOCK_RATE` (0.5 %), with a misfit at most
+    (- int D(W) with a drift model) smoothest) of at least :data:`CLOCK_RATE` (0.5 %), with a misfit at most
     :data:`CLOCK_GAIN` (0.9) times that on one clock, and not at the search's edge.
 ``sensor-change``
-    The largest lasting jump of S(o) - int A(C) (:func:`reading_step_change`,
-    trimmed means of :data:`STEP_READINGS` (10) readings on each side, with the delay
-    and clock :func:`timing_fit` found) exceeds :data:`STEP_SIGMA` (11) robust
-    sigmas: the readings moved to a new level the commands do not explain (a
-    sensor knocked, recalibrated or swapped). Not raised with a replay, whose
-    two ends are such jumps.
+    The largest lasting jump of S(o) - int A(C) (- int D(W) with a drift
+    model; :func:`reading_step_change`, trimmed means of :data:`STEP_READINGS`
+    (10) readings on each side, with the delay and clock :func:`timing_fit`
+    found; a jump whose spans hold a command change is judged against the
+    spread of those jumps, the others against theirs) exceeds
+    :data:`STEP_SIGMA` (13; 11 before issue 20's second pass) robust sigmas:
+    the readings moved to a new level the commands do not explain (a sensor
+    knocked, recalibrated or swapped). Not raised with a replay, whose two
+    ends are such jumps, nor beside ``clock-drift``, ``not-monotone`` or
+    ``no-skill`` (the residual is built on models those say are wrong).
 
 ``sensor-disagreement``
     Estimators of several sensors only (:func:`asami_prob.diagnostics.diagnose_sensors`): where two
@@ -108,6 +123,19 @@ the largest step of a clean log 8.7 robust sigmas (5 % outliers: 10.1), the
 cart's and heater's 10 % bias jumps 16-26 (the Aibo's and the tank's 4-10: not
 seen); the 2 % fast clock found at 1.5-4.3 % with a misfit ratio of 0.38-0.86,
 clean logs at 0-0.25 % and 0.96-1.0.
+
+Issue 20's second pass (``benchmarks/warning_corpus.py --half tuning --details``,
+the same seeds, after the drift prior): the tank's drift fits now mostly
+succeed in prediction, and S(o) - int A(C) without the drift's integral was
+mostly the tank's outflow (its 10 % bias jumps 2.4-8 robust sigmas, its 2 %
+fast clock found at 0.25-0.75 %); with int D(W) taken off, the jumps are
+15-18 and the clock is found at 0.5-0.75 %. Jumps at command changes (a plant's
+response the models miss) made the clean tank's largest step 10.4 and a
+restarted tank's 12.5; judged against the spread of the jumps at command
+changes, 7.0 and 7.5. The largest step of a log without a sensor change is
+then 11.8 robust sigmas (an Aibo log restarted twice; 5 % outliers 11.5), the
+smallest bias jump found 15.0: hence 13. The Aibo's bias jumps (4.8-8.7) and
+one cart's (6.2) stay below a clean log's steps.
 
 Messages give times and rates in the log's unit of time (``time_unit``,
 "s" by default as the log format defines it; "time units" for None).
@@ -214,10 +242,15 @@ DOMAIN_TOLERANCE = 0.01
 NIS_FACTOR = 3.0
 #: not-monotone: the sensor model's reversal, as a fraction of the learned state range.
 REVERSAL_TOLERANCE = 0.1
+#: not-monotone: the readings left out at each end of the range the reversal is measured over.
+REVERSAL_END_READINGS = 10
 #: state-dependent-rate: the |t| of the residual rate's slope on the state.
 RATE_SLOPE_T = 5.0
 #: The rate-slope test: number of windows the readings are cut into, and the fewest readings in one.
 RATE_WINDOWS, RATE_MIN_READINGS = 40, 5
+#: The rate-slope test: the time constants of its actuator-lag nuisance terms, as fractions of the median
+#: command hold (one: a lag as slow as the hold is a relaxation within each hold, the very thing tested).
+RATE_LAGS = (0.0625,)
 #: Newey-West lags (windows) for the slope's standard error.
 RATE_HAC_LAGS = 2
 
@@ -241,7 +274,7 @@ CLOCK_SEARCH = 0.05
 #: sensor-change: the readings on each side of a candidate jump (medians of this many).
 STEP_READINGS = 10
 #: sensor-change: the jump, in robust sigmas, above which the readings' level shifted.
-STEP_SIGMA = 11.0
+STEP_SIGMA = 13.0
 #: clock-drift: the least |clock rate| of the readings against the commands that counts.
 CLOCK_RATE = 0.005
 #: clock-drift: the misfit at the best clock rate over that at the commands' clock, at most.
@@ -381,7 +414,7 @@ def _hac_t(design: np.ndarray, target: np.ndarray, column: int, lags: int) -> tu
     return b, (b / se if se > 0 else math.nan)
 
 
-def rate_slope_test(estimator, events, windows: int = RATE_WINDOWS) -> tuple[float, float] | None:
+def rate_slope_test(estimator, events, windows: int = RATE_WINDOWS, lags=RATE_LAGS) -> tuple[float, float] | None:
     """Does the residual rate depend on the state? The slope (1/s) and its t-statistic.
 
     The readings after the first command are cut into ``windows``
@@ -396,10 +429,19 @@ def rate_slope_test(estimator, events, windows: int = RATE_WINDOWS) -> tuple[flo
     * the slopes of the integrated action features int phi_j(C) ds (a better
       action model in the same basis would remove those residuals);
     * the slopes of int (y_tau - A(C)) ds, y_tau a first-order lag of A(C)
-      with tau = the median command hold, 1/4 and 1/16 of it (an actuator
-      that lags its command leaves residuals after each command change,
-      and the back-and-forth policies change direction at the state's
-      extremes: without these terms a lag reads as a state dependence).
+      with tau = each of ``lags`` times the median command hold
+      (:data:`RATE_LAGS`: 1/16 of it). An actuator that lags its command
+      leaves residuals after each command change, and the back-and-forth
+      policies change direction at the state's extremes: without such a term
+      a lag reads as a state dependence (on the warning corpus's tuning seeds
+      5000-5002, |t| up to 5.8 on logs without one). Until issue 20's second
+      pass the terms were at the hold, 1/4 and 1/16 of it; but a lag as slow
+      as the hold is, within each hold, the approach to an equilibrium that a
+      relaxation makes: it took the tank's outflow (time constant about the
+      180 s hold) and left |t| 2.9-6.4 on the tank fitted without a drift
+      option. With 1/16 alone: the tank without drift -5.8 to -9.9, the
+      temperature block with cooling -11 to -16, every other log of the
+      corpus's tuning seeds within |t| 3.2.
 
     The t-statistic uses a Newey-West standard error over
     :data:`RATE_HAC_LAGS` windows (the rate noise is correlated in time).
@@ -413,6 +455,8 @@ def rate_slope_test(estimator, events, windows: int = RATE_WINDOWS) -> tuple[flo
     events : Log or Events
         The log it was fitted on.
     windows : int
+    lags : sequence of float
+        The lag terms' time constants, as fractions of the median command hold.
 
     Returns
     -------
@@ -431,7 +475,10 @@ def rate_slope_test(estimator, events, windows: int = RATE_WINDOWS) -> tuple[flo
     readings. The windowed rates with the lag and action terms gave |t| at
     most 4.4 on the same clean logs, and the slope's -1/slope recovers the
     heater's Newton cooling constant (226-409 s against the true 252.5 s,
-    Kalman without drift, seeds 1000-1004 and 2000-2004).
+    Kalman without drift, seeds 1000-1004 and 2000-2004): measured with the
+    three lag terms of before (see above); tests/test_diagnostics.py holds
+    the clean check seeds below the threshold and the cooling constant
+    within 150-450 s with the one term.
     """
     events = _events(events)
     t = np.asarray(events.t, dtype=float)
@@ -458,7 +505,7 @@ def rate_slope_test(estimator, events, windows: int = RATE_WINDOWS) -> tuple[flo
     hold = float(np.median(np.diff(command_times))) if command_times.size > 1 else float(t[-1] - t[0])
     hold = hold if hold > 0 else float(t[-1] - t[0])
     integrated = [_cumulative(t, features)[io, j] for j in range(features.shape[1])]
-    lagged = [_first_order_lag(t, rate, hold * f)[io] for f in (1.0, 0.25, 0.0625)]
+    lagged = [_first_order_lag(t, rate, hold * f)[io] for f in lags]
     first = int(np.searchsorted(t_obs, command_times[0], side="right"))
     n = io.size - first
     size = max(RATE_MIN_READINGS, n // windows)
@@ -556,8 +603,22 @@ def replayed_stretch(events, min_readings: int = REPLAY_MIN_READINGS, min_distin
     return best
 
 
+def _drift_integral(estimator, t_obs: np.ndarray) -> np.ndarray | None:
+    """int D(W) ds at each reading (trapezoid over the estimator's states at the readings), for an estimator
+    with a drift model whose history has one row per reading; else None."""
+    drift = _drift_of(estimator)
+    if drift is None:
+        return None
+    w = history_states(estimator)
+    if w.size != t_obs.size:
+        return None  # another log than the one fitted on: no states to run the drift along
+    d = np.asarray(drift(w), dtype=float)
+    return np.concatenate([[0.0], np.cumsum(0.5 * (d[1:] + d[:-1]) * np.diff(t_obs))])
+
+
 def _timing_parts(estimator, events):
-    """What every timing's residual needs: event times, int A(C) ds at them, reading times, S(readings)."""
+    """What every timing's residual needs: event times, int A(C) ds at them, reading times, S(readings), and
+    int D(W) ds at the readings (None without a drift model)."""
     t = np.asarray(events.t, dtype=float)
     held = held_commands(events.command)
     known = ~np.isnan(held)
@@ -565,15 +626,18 @@ def _timing_parts(estimator, events):
     rate[known] = estimator.action_model(held[known])
     mask = ~np.isnan(np.asarray(events.observation, dtype=float))
     states = np.asarray(estimator.sensor_model(np.asarray(events.observation, dtype=float)[mask]), dtype=float)
-    return t, _cumulative(t, rate), t[mask], states
+    return t, _cumulative(t, rate), t[mask], states, _drift_integral(estimator, t[mask])
 
 
 def _timing_residuals(parts, tau: float, rho: float):
     """S(o_k) - int A(C) ds up to t0 + (t_k - t0) / (1 + rho) - tau at each reading: the commands' effect
-    shifted by ``tau`` and the readings' clock corrected by ``rho``."""
-    t, cumulative, t_obs, states = parts
+    shifted by ``tau`` and the readings' clock corrected by ``rho``; with a drift model, less int D(W) ds
+    too (along the estimator's states, its time scaled by 1 / (1 + rho)), which is otherwise most of the
+    residual of a plant with a strong drift (a tank's outflow)."""
+    t, cumulative, t_obs, states, drift = parts
     when = t[0] + (t_obs - t[0]) / (1.0 + rho) - tau
-    return t_obs, states - np.interp(when, t, cumulative)
+    r = states - np.interp(when, t, cumulative)
+    return t_obs, (r if drift is None else r - drift / (1.0 + rho))
 
 
 def _timing_bins(t_obs, window: float, gap: float) -> np.ndarray:
@@ -671,18 +735,25 @@ def timing_fit(estimator, events):
                 rho_gain=best / at_zero_rho if at_zero_rho > 0 else math.nan)
 
 
-def reading_step_change(estimator, events, span: int = STEP_READINGS, tau: float = 0.0, rho: float = 0.0):
+def reading_step_change(estimator, events, span: int = STEP_READINGS, tau: float = 0.0, rho: float = 0.0,
+                        apart: bool = True):
     """The largest lasting jump of the readings that the commands do not explain, in robust sigmas.
 
-    y_k = S(o_k) - int A(C) ds (see :func:`timing_fit`; with the commands'
-    effect shifted by ``tau`` and the readings' clock corrected by ``rho``, so
-    that a lagging actuator leaves no step at each command change); at each
-    reading the mean of the next ``span`` values of y minus that of the
-    previous ``span`` (each trimmed of its ``span // 5`` largest and smallest), leaving out spans that hold a gap (an interval of 10
-    median reading intervals: a restart, a blackout). The largest
-    |difference| over 1.4826 times the median absolute deviation of all the
+    y_k = S(o_k) - int A(C) ds (- int D(W) ds with a drift model; see
+    :func:`timing_fit`; with the commands' effect shifted by ``tau`` and the
+    readings' clock corrected by ``rho``, so that a lagging actuator leaves no
+    step at each command change); at each reading the mean of the next
+    ``span`` values of y minus that of the previous ``span`` (each trimmed of
+    its ``span // 5`` largest and smallest), leaving out spans that hold a gap
+    (an interval of 10 median reading intervals: a restart, a blackout). The
+    largest |difference| over 1.4826 times the median absolute deviation of the
     differences (a robust sigma) is a level shift of the readings: a sensor
-    knocked, recalibrated or swapped mid-run.
+    knocked, recalibrated or swapped mid-run. With ``apart`` (the default) the
+    differences whose two spans hold a command change (where the readings see
+    it: shifted by ``tau``, on the readings' clock) get the robust sigma of
+    those, the others of theirs (each where there are at least ``2 span`` of
+    them, else the sigma of all): a plant's response to a command that the
+    models miss makes steps at command changes, which are not the sensor's.
 
     Returns
     -------
@@ -706,9 +777,26 @@ def reading_step_change(estimator, events, span: int = STEP_READINGS, tau: float
     if np.count_nonzero(ok) < 2 * m:
         return None
     jump, k = jump[ok], k[ok]
-    sigma = 1.4826 * float(np.median(np.abs(jump - np.median(jump))))
-    i = int(np.argmax(np.abs(jump)))
-    return (float(abs(jump[i]) / sigma) if sigma > 0 else math.inf), float(t_obs[k[i]])
+
+    def robust_sigma(values):
+        return 1.4826 * float(np.median(np.abs(values - np.median(values))))
+
+    sigma = np.full(jump.size, robust_sigma(jump))
+    if apart:
+        held = held_commands(events.command)
+        t = np.asarray(events.t, dtype=float)
+        known = np.flatnonzero(~np.isnan(held))
+        change = t[known[1:][np.diff(held[known]) != 0]]
+        change = np.sort(t[0] + (change + tau - t[0]) * (1.0 + rho))  # where the readings see it
+        lo, hi = t_obs[k - m], t_obs[k + m - 1]
+        near = np.searchsorted(change, hi, side="right") > np.searchsorted(change, lo, side="left")
+        for group in (near, ~near):
+            if np.count_nonzero(group) >= 2 * m:
+                sigma[group] = robust_sigma(jump[group])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = np.where(sigma > 0, np.abs(jump) / sigma, np.where(jump != 0, math.inf, 0.0))
+    i = int(np.argmax(z))
+    return float(z[i]), float(t_obs[k[i]])
 
 
 # ---- the warnings: one function each ------------------------------------------------------------
@@ -861,8 +949,11 @@ def _no_skill(f, th: Thresholds):
     if f.get("median_skill") is not None and f["median_skill"] < th.skill_limit:
         return []  # the typical prediction beats persistence: a few episodes (a restart, a replay) make the RMSE
     if f.get("replay") is not None:
-        return []  # the replay's warning names the cause and the next step (a clock-drift does not
-        # silence it: broken models make timing_fit find a rate too, e.g. a backwards action model)
+        return []  # the replay's warning names the cause and the next step
+    if _clock_explains(f, th) and _clock_drift(f, th):
+        return []  # the clock's warning names the cause: with the readings' clock corrected the models predict
+        # (a clock-drift alone does not silence it: broken models make timing_fit find a rate too, e.g. a
+        # backwards action model, and they do not predict on the corrected clock either)
     return [(
         "no-skill",
         f"{f['horizon']:.3g} {f['unit']} ahead the models predict the readings no better than repeating the "
@@ -898,18 +989,30 @@ def _replay(f, th: Thresholds):
     )]
 
 
+def _clock_explains(f, th: Thresholds) -> bool:
+    """Whether the skill ratio is at or above the limit on the logged clocks and below it with the readings'
+    clock corrected by the rate :func:`timing_fit` found (``clock_skill``)."""
+    skill, corrected = f.get("skill"), f.get("clock_skill")
+    return (skill is not None and corrected is not None and not (math.isfinite(skill) and skill < th.skill_limit)
+            and corrected < th.skill_limit)
+
+
 def _clock_drift(f, th: Thresholds):
     timing = f.get("timing")
     if timing is None or f.get("replay") is not None:
         return []
     rho, gain = timing["rho"], timing["rho_gain"]
-    if not (abs(rho) >= th.clock_rate and gain <= th.clock_gain and abs(rho) < CLOCK_SEARCH - 1e-12):
-        return []
+    if not (abs(rho) >= th.clock_rate - 1e-12 and gain <= th.clock_gain and abs(rho) < CLOCK_SEARCH - 1e-12):
+        return []  # (1e-12: the search grid's +0.005 is 0.0049999999999999975, its -0.005 -0.0050000000000000044)
     return [(
         "clock-drift",
         f"the readings fit the commands best with their clock running {100 * rho:+.2g} % against the commands' "
         f"(misfit {gain:.2f} times that on one clock): the readings' and the commands' timestamps come from "
-        "clocks that drift apart. Next: stamp both from one clock, or rescale the readings' times by "
+        "clocks that drift apart"
+        + (f"; the models predict the readings no better than persistence on the logged clocks (skill ratio "
+           f"{f['skill']:.3g}) but do with the readings' clock corrected ({f['clock_skill']:.3g})"
+           if _clock_explains(f, th) else "")
+        + ". Next: stamp both from one clock, or rescale the readings' times by "
         f"1 / (1 {'+' if rho >= 0 else '-'} {abs(rho):.3g}) about the log's start and fit again",
     )]
 
@@ -918,6 +1021,8 @@ def _sensor_change(f, th: Thresholds):
     step = f.get("step")
     if step is None or f.get("replay") is not None or not step[0] > th.step_sigma or _clock_drift(f, th):
         return []  # a replay's two ends are jumps; a drifting clock leaves steps at command changes
+    if _not_monotone(f, th) or _no_skill(f, th):
+        return []  # S(o) - int A(C) is built on models those warnings say are wrong: its jumps say nothing of the sensor
     return [(
         "sensor-change",
         f"at t = {step[1]:.4g} {f['unit']} the readings jump to a new level ({step[0]:.3g} robust sigmas, "

@@ -53,13 +53,24 @@ filter's switch to the reading measurement) and on ``cooling`` (models that
 miss the cooling make the innovations larger than the filter expects: true too). ``non-finite-prediction`` has no log kind here that
 needs it (no simulated plant overflows): only false alarms are measured.
 
-Run: ``python benchmarks/warning_corpus.py --half tuning --jobs 3 --no-validate`` (tuning) or
-``python benchmarks/warning_corpus.py --half report --jobs 3`` (report).
+Also measured, not scored: on the failed fits, whether the oracle (the same bases fitted by least squares
+with the true state, :func:`oracle_succeeded`) fails the same criteria, i.e. whether the bases rather than the
+estimator failed (a warning that reads the readings cannot see a failure the readings do not show); and how
+often :func:`asami_prob.validate`'s own ``no-skill`` (a baseline predicts the held-out readings better) fired.
+
+Run: ``python benchmarks/warning_corpus.py --half tuning --jobs 2`` (tuning) or
+``python benchmarks/warning_corpus.py --half report --jobs 2`` (report). ``--details`` prints every log's
+right answers, warnings and the figures each rule reads (skill ratios, reversal, rate t, NIS, step, clock);
+``--cache DIR`` pickles every fit there and reuses it on the next run, so that a change to the rules is
+re-measured without refitting (the fits do not depend on the rules; empty DIR after a change to the
+estimators or the corpus).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import pickle
 import sys
 import time
 import traceback
@@ -69,7 +80,7 @@ import numpy as np
 
 from asami_prob.diagnostics import WARNING_CODES, diagnose
 from asami_prob.estimators import ClassicASAMI, KalmanASAMI
-from asami_prob.evaluation import SuccessCriteria, evaluate
+from asami_prob.evaluation import SuccessCriteria, evaluate, oracle_fit
 from asami_prob.log import Log
 from asami_prob.models import Polynomial
 from asami_prob.screening import Screening
@@ -213,6 +224,19 @@ def fit_succeeded(estimator, truth) -> bool:
     return bool(evaluate(estimator.sensor_model, estimator.action_model, truth, SuccessCriteria()).success)
 
 
+def oracle_succeeded(estimator, log, truth):
+    """Whether the oracle (:func:`asami_prob.evaluation.oracle_fit`: the estimator's bases fitted by least squares
+    with the true state, on the same log) passes the same criteria; None where it cannot be fitted. Not a right
+    answer: measured beside the failed fits to tell a failure of the estimator from one of the bases."""
+    drift = getattr(estimator, "drift_model", None) if estimator.get_params().get("drift") is not None else None
+    try:
+        o = oracle_fit(log, estimator.sensor_model.basis, estimator.action_model.basis,
+                       None if drift is None else drift.basis)
+        return bool(evaluate(o.sensor_model, o.action_model, truth, SuccessCriteria()).success)
+    except (ValueError, np.linalg.LinAlgError):
+        return None
+
+
 class _Skipped(Exception):
     """validate not run (--no-validate)."""
 
@@ -221,15 +245,34 @@ def _due(fault_name):
     return {FAULT_CODES[fault_name]} if fault_name in FAULT_CODES else set()
 
 
-def run(seeds, jobs: int = 1, validating: bool = True):
-    """Every seed's cases, fitted, diagnosed and validated (``jobs`` processes over the seeds)."""
+def _fitted(case, log, cache, name):
+    """``case.make().fit(log, screening=case.screening)``, or, with a ``cache`` directory, the estimator pickled
+    there by an earlier run under ``name`` (the fits do not depend on the warning rules: re-diagnosing after a
+    rule change needs no refit). A refused or crashed fit is not cached."""
+    path = os.path.join(cache, name.replace(" ", "_").replace("/", "_") + ".pkl") if cache else None
+    if path and os.path.exists(path):
+        with open(path, "rb") as f:
+            return pickle.load(f)
+    est = case.make().fit(log, screening=case.screening)
+    if path:
+        with open(path + ".tmp", "wb") as f:
+            pickle.dump(est, f)
+        os.replace(path + ".tmp", path)
+    return est
+
+
+def run(seeds, jobs: int = 1, validating: bool = True, cache=None):
+    """Every seed's cases, fitted, diagnosed and validated (``jobs`` processes over the seeds); ``cache``: a
+    directory of pickled fits (see :func:`_fitted`)."""
+    if cache:
+        os.makedirs(cache, exist_ok=True)
     if jobs > 1:
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(jobs) as pool:
-            parts = list(pool.map(_run_seed, seeds, [validating] * len(seeds)))
+            parts = list(pool.map(_run_seed, seeds, [validating] * len(seeds), [cache] * len(seeds)))
     else:
-        parts = [_run_seed(seed, validating) for seed in seeds]
+        parts = [_run_seed(seed, validating, cache) for seed in seeds]
     rows = [r for part in parts for r in part[0]]
     crashes = {k: sum(part[1][k] for part in parts) for k in ("fit", "diagnose", "validate")}
     crashes["refused with a ValueError (not crashes)"] = {
@@ -237,7 +280,7 @@ def run(seeds, jobs: int = 1, validating: bool = True):
     return rows, crashes, [h for part in parts for h in part[2]]
 
 
-def _run_seed(seed, validating=True):
+def _run_seed(seed, validating=True, cache=None):
     rows, crashes, heater = [], {"fit": 0, "diagnose": 0, "validate": 0}, []
     refused = {"fit": 0, "diagnose": 0, "validate": 0}  # a clean ValueError naming the problem: not a crash
     for _ in (seed,):
@@ -247,7 +290,7 @@ def _run_seed(seed, validating=True):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 try:
-                    est = case.make().fit(log, screening=case.screening)
+                    est = _fitted(case, log, cache, f"{seed} {kind}")
                 except ValueError as exc:
                     refused["fit"] += 1
                     print(f"refused fit {kind} {seed}: {exc}", file=sys.stderr)
@@ -257,14 +300,20 @@ def _run_seed(seed, validating=True):
                     print(f"CRASH fit {kind} {seed}: {traceback.format_exc(limit=2)}", file=sys.stderr)
                     continue
                 success = None
+                figures, details = "", {}
                 if case.truth is not None:
                     success = fit_succeeded(est, case.truth)
-                figures = ""
+                    if not success:
+                        details["oracle_succeeded"] = oracle_succeeded(est, log, case.truth)
                 try:
                     d = diagnose(est, log, time_unit=unit)
                     codes |= set(d.codes)
                     figures = (f"skill {d.skill_ratio:.3g}, median {d.median_skill_ratio}, fresh-filter "
                                f"{d.filter_skill_ratio}, reversal {d.sensor_reversal:.3g}")
+                    details.update(skill=d.skill_ratio, median=d.median_skill_ratio, filter=d.filter_skill_ratio,
+                                   reversal=d.sensor_reversal, rate_t=d.rate_slope_t, nis=d.nis_mean,
+                                   step=d.reading_step, rho=d.clock_rate, rho_gain=d.clock_gain,
+                                   diagnose_codes=tuple(d.codes))
                 except ValueError as exc:
                     refused["diagnose"] += 1
                     print(f"refused diagnose {kind} {seed}: {exc}", file=sys.stderr)
@@ -275,9 +324,11 @@ def _run_seed(seed, validating=True):
                     if not validating:
                         raise _Skipped
                     train, test = split_log(log, 0.3)
-                    held = case.make().fit(train, screening=case.screening)
+                    held = _fitted(case, train, cache, f"{seed} {kind} train")
                     v = validate(held, test, train=train, time_unit=unit)
                     codes |= {c for c in v.codes if c == "non-finite-prediction"}
+                    details.update(validate_codes=tuple(v.codes), scores={
+                        sc.name: (sc.free_rmse, sc.k_rmse) for sc in v.scores})
                 except _Skipped:
                     pass
                 except ValueError as exc:
@@ -296,7 +347,7 @@ def _run_seed(seed, validating=True):
                     due.add("no-skill")
                 if "not-monotone" in codes:
                     due.add("not-monotone")  # a true finding on a failed fit (a failed fit need not reverse)
-            rows.append((kind, seed, due, codes, dont_care, success, figures))
+            rows.append((kind, seed, due, codes, dont_care, success, figures, details))
             if kind == "heater":
                 heater.append(_heater_measure(log, case.truth, seed))
     return rows, crashes, heater, refused
@@ -314,6 +365,30 @@ def _heater_measure(log, truth, seed):
         e = evaluate(est.sensor_model, est.action_model, truth)
         out["merged" if merge else "repeated"] = (float(nis.mean()), e.sensor_error, e.action_error)
     return out
+
+
+def _g(x, spec=".3g"):
+    return "-" if x is None else format(x, spec)
+
+
+def print_details(rows):
+    """Per log: the right answers, what fired, and the figure each rule reads (``--details``)."""
+    print("per log: success (ground truth), skill (RMSE ratio) / median ratio / fresh-filter ratio, reversal, "
+          "rate t, NIS, step (robust sigmas), clock rate / gain; validate: models' free / k RMSE over "
+          "persistence's, FOPDT's, ARX's; validate's codes")
+    for k, s, due, got, dont, success, _, det in rows:
+        sc = det.get("scores", {})
+        m = sc.get("models")
+        ratios = " ".join(
+            f"{name[:4]} {_g(m[0] / sc[name][0] if sc[name][0] else None)}/{_g(m[1] / sc[name][1] if sc[name][1] else None)}"
+            for name in ("persistence", "FOPDT", "ARX") if m and name in sc)
+        wrong = (due ^ got) - dont
+        print(f"  {'X' if wrong else ' '} {s} {k:<44} {'-' if success is None else 'ok' if success else 'FAIL'}"
+              f" sk {_g(det.get('skill'))}/{_g(det.get('median'))}/{_g(det.get('filter'))}"
+              f" rev {_g(det.get('reversal'))} t {_g(det.get('rate_t'), '.2f')} nis {_g(det.get('nis'))}"
+              f" step {_g(det.get('step'))} rho {_g(det.get('rho'))}/{_g(det.get('rho_gain'))}"
+              f" | {ratios} {list(det.get('validate_codes', ()))} | due {sorted(due)} fired {sorted(got)}"
+              + (f" not scored {sorted(dont - {'outside-learned-range'})}" if dont - {"outside-learned-range"} else ""))
 
 
 def report(rows, crashes, heater):
@@ -338,7 +413,18 @@ def report(rows, crashes, heater):
     print(f"failed fits (ground truth): {len(failed)}, of which diagnose or validate warned on {len(warned)}"
           + (f" ({len(warned) / len(failed):.2f})" if failed else "")
           + f"; successful fits: {len(ok)}, with no warning: {len(quiet)}")
-    for k, s, due, got, dont, success, figures in rows:
+    # not a right answer, a measure of one: on how many failed fits did the bases themselves fail (the oracle,
+    # the same bases fitted with the true state, fails the same criteria), and how many of no-skill's misses
+    missed = [row for row in failed if "no-skill" in row[2] and "no-skill" not in row[3]]
+    vs = [row for row in rows if "validate_codes" in row[7] and row[5] is not None]
+    print("validate's no-skill (not scored: it says that a baseline predicts the held-out readings better, not that "
+          f"the fit failed): on {sum(1 for r in vs if r[5] and 'no-skill' in r[7]['validate_codes'])} of the "
+          f"{sum(1 for r in vs if r[5])} fits the truth accepts, {sum(1 for r in vs if not r[5] and 'no-skill' in r[7]['validate_codes'])}"
+          f" of the {sum(1 for r in vs if not r[5])} it does not")
+    print(f"failed fits whose oracle (the same bases fitted by least squares with the true state) fails too: "
+          f"{sum(1 for row in failed if row[7].get('oracle_succeeded') is False)} of {len(failed)}; of no-skill's "
+          f"{len(missed)} misses: {sum(1 for row in missed if row[7].get('oracle_succeeded') is False)}")
+    for k, s, due, got, dont, success, figures, _ in rows:
         wrong = (due ^ got) - dont
         if wrong or (success is False and not (got - {"outside-learned-range"})):
             print(f"  {k} seed {s} ({'no truth' if success is None else 'fit ok' if success else 'FIT FAILED'}; "
@@ -359,10 +445,18 @@ def main(argv=None):
     parser.add_argument("--jobs", type=int, default=1, help="processes, over the seeds")
     parser.add_argument("--no-validate", action="store_true",
                         help="skip validate (its only code here, non-finite-prediction, never fires): faster tuning")
+    parser.add_argument("--details", action="store_true",
+                        help="print every log's right answers, warnings and the figures the rules read")
+    parser.add_argument("--cache", metavar="DIR",
+                        help="pickle each fit here and reuse it on the next run (re-diagnose after a rule change "
+                             "without refitting; delete DIR after a change to the estimators or the corpus)")
     args = parser.parse_args(argv)
     seeds = args.seeds or list(TUNING if args.half == "tuning" else REPORT)
     start = time.time()
-    report(*run(seeds, args.jobs, not args.no_validate))
+    results = run(seeds, args.jobs, not args.no_validate, args.cache)
+    report(*results)
+    if args.details:
+        print_details(results[0])
     print(f"({time.time() - start:.0f} s; seeds {seeds})")
 
 

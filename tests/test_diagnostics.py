@@ -455,10 +455,15 @@ def test_every_warning_names_a_next_step():
              n_nonfinite=3, n_predictions=100)
     th = dg.Thresholds()
     faults = dict(replay=None, timing=dict(tau=0.0, rho=0.02, rho_gain=0.5, tau_gain=1.0), step=(30.0, 5.0))
+    # a sensor change on models that invert and predict (beside not-monotone or no-skill it is not raised)
+    changed = {**f, **faults, "timing": dict(tau=0.0, rho=0.0, rho_gain=1.0, tau_gain=1.0), "reversal": 0.0,
+               "skill": 0.5}
+    assert dg._sensor_change({**changed, "reversal": 0.5}, th) == []
+    assert dg._sensor_change({**changed, "skill": 2.0, "n_nonfinite": 0}, th) == []
     found = (dg._single_command_level(f, th) + dg._noise_mismatch(f, th) + dg._not_monotone(f, th)
              + dg._state_dependent_rate(f, th) + dg._no_skill({**f, "n_nonfinite": 0}, th) + dg._non_finite_prediction(f, th)
              + dg._noise_mismatch({**f, "nis_mean": 9.0}, th) + dg._clock_drift({**f, **faults}, th)
-             + dg._sensor_change({**f, **faults, "timing": dict(tau=0.0, rho=0.0, rho_gain=1.0, tau_gain=1.0)}, th) + dg._replay({**f, "replay": (40, 1.0, 3.0)}, th))
+             + dg._sensor_change(changed, th) + dg._replay({**f, "replay": (40, 1.0, 3.0)}, th))
     from asami_prob.disagreement import Disagreement
 
     two = {"camera": None, "ir": None}
@@ -555,3 +560,98 @@ def test_the_clock_rate_is_recovered():
         timing = timing_fit(KalmanASAMI(Polynomial(3), Polynomial(4)).fit(faulty), faulty.events())
         # the grid's step is 0.25 %; the learned action model absorbs part of the rate (measured 1.5-2 % for 2 %)
         assert abs(timing["rho"] - rate) <= 0.0075, (rate, timing)
+
+
+# ---- issue 20's second pass: the rules' figures where the warning corpus's tuning seeds missed -----------
+
+
+def test_the_clock_rates_half_percent_counts_on_both_sides():
+    """The search grid's +0.5 % is 0.0049999999999999975: it counts as the 0.5 % threshold, as -0.5 % does."""
+    import asami_prob.diagnostics as dg
+
+    from asami_prob.warnings_rules import CLOCK_SEARCH
+
+    grid = np.linspace(-CLOCK_SEARCH, CLOCK_SEARCH, 41)  # as timing_fit searches
+    plus, minus = grid[np.argmin(np.abs(grid - 0.005))], grid[np.argmin(np.abs(grid + 0.005))]
+    assert plus < 0.005  # the float the grid holds
+    th = dg.Thresholds()
+    for rho in (plus, minus):
+        f = dict(unit="s", replay=None, timing=dict(tau=0.0, rho=rho, rho_gain=0.8, tau_gain=1.0))
+        assert dg._clock_drift(f, th)[0][0] == "clock-drift", rho
+    f = dict(unit="s", replay=None, timing=dict(tau=0.0, rho=0.0025, rho_gain=0.8, tau_gain=1.0))
+    assert dg._clock_drift(f, th) == []
+
+
+def test_no_skill_beside_clock_drift_only_where_the_corrected_clock_restores_the_skill():
+    import asami_prob.diagnostics as dg
+
+    th = dg.Thresholds()
+    f = dict(unit="s", skill=1.3, prediction_rmse=1.3, persistence_rmse=1.0, horizon=1.0, n_nonfinite=0,
+             n_predictions=100, replay=None, timing=dict(tau=0.0, rho=0.02, rho_gain=0.5, tau_gain=1.0))
+    explained = {**f, "clock_skill": 0.6}
+    assert dg._no_skill(explained, th) == []
+    assert "corrected (0.6)" in dg._clock_drift(explained, th)[0][1]
+    broken = {**f, "clock_skill": 1.4}  # e.g. a backwards action model: timing_fit finds a rate, nothing predicts
+    assert dg._no_skill(broken, th)[0][0] == "no-skill"
+    assert "corrected" not in dg._clock_drift(broken, th)[0][1]
+
+
+def test_a_reversal_among_the_last_readings_at_an_end_is_not_judged():
+    from asami_prob.diagnostics import REVERSAL_END_READINGS, _sensor_reversal
+
+    def sensor(o):  # rises to 100, falls beyond
+        o = np.asarray(o, dtype=float)
+        return np.where(o <= 100.0, o, 200.0 - o)
+
+    bulk = np.linspace(0.0, 100.0, 1000)
+    few = np.r_[bulk, np.full(REVERSAL_END_READINGS // 2, 150.0)]
+    many = np.r_[bulk, np.full(2 * REVERSAL_END_READINGS, 150.0)]
+    assert _sensor_reversal(sensor, few, 100.0) == 0.0  # the 5 readings at 150 are left out with 5 more
+    assert _sensor_reversal(sensor, many, 100.0) == pytest.approx(0.5, rel=1e-2)  # 20 readings there: judged
+
+
+def test_the_timing_residual_takes_the_drift_off():
+    from asami_prob.warnings_rules import _timing_residuals
+
+    t = np.arange(10.0)
+    cumulative, states, drift = 2.0 * t, 5.0 * t, 3.0 * t  # int A, S(o), int D(W)
+    _, r = _timing_residuals((t, cumulative, t, states, drift), 0.0, 0.0)
+    assert np.allclose(r, 0.0)
+    _, without = _timing_residuals((t, cumulative, t, states, None), 0.0, 0.0)
+    assert np.allclose(without, 3.0 * t)
+
+
+class _Identity:
+    """Models for reading_step_change on constructed readings: S(o) = o, A(c) = 0, no drift."""
+
+    sensor_model = staticmethod(lambda o: np.asarray(o, dtype=float))
+    action_model = staticmethod(lambda c: np.zeros(np.shape(c)))
+
+    @staticmethod
+    def get_params():
+        return {}
+
+
+def test_jumps_at_command_changes_are_judged_among_themselves():
+    """A plant's response the models miss steps the residual at every command change; a sensor's jump
+    between command changes is told from them (with ``apart``), and the steps alone are not a sensor change."""
+    from asami_prob.warnings_rules import reading_step_change
+
+    rng = np.random.default_rng(11)
+    n, hold = 3000, 150
+    t = np.arange(n, dtype=float)
+    changes = np.arange(hold, n, hold)
+    command = np.full(n, np.nan)
+    command[0] = 0.0
+    command[changes] = np.arange(1, changes.size + 1) % 2
+    steps = np.zeros(n)
+    for k in changes:  # a step of 5-8 (10-18 of the statistic's sigmas), up or down, at each command change
+        steps[k:] += rng.choice([-1.0, 1.0]) * rng.uniform(5.0, 8.0)
+    obs = steps + rng.normal(0.0, 1.0, n)
+    events = Events(t, command, obs)
+    pooled, _ = reading_step_change(_Identity(), events, apart=False)
+    judged, _ = reading_step_change(_Identity(), events)
+    assert pooled > 13.0 > judged, (pooled, judged)
+    jumped = obs + np.where(t >= 1220.0, 8.0, 0.0)  # a sensor's jump between two command changes
+    z, at = reading_step_change(_Identity(), Events(t, command, jumped))
+    assert z > 13.0 and abs(at - 1220.0) <= 10.0, (z, at)
