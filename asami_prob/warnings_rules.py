@@ -46,7 +46,7 @@ each message names the next step to try:
     model's shape there): its derivative changes sign, so it cannot be
     inverted there and different states give the same reading. (On the
     warning corpus's tuning seeds the fits the truth accepts turned back by
-    up to 7.5 % over the whole range and 5.2 % without the ends; the tank
+    up to 7.5 % over the whole range and 5.1 % without the ends; the tank
     fitted without a drift option, a failed fit, 18 % and 13 %.)
 ``state-dependent-rate``
     |t| > :data:`RATE_SLOPE_T` (5) for the slope of the residual rate on the
