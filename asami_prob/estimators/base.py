@@ -490,8 +490,18 @@ class StreamingEstimator:
         if status == DUE:
             self._snapshot_step()
 
+    def _command_step(self, t: float, command: float) -> None:
+        """A command through the steps (``command(st, t, c)``; classic ASAMI's also takes A_0(c))."""
+        status = self._steps.command(self._st, float(t), float(command))
+        if status:
+            raise_status(status, t, command, "command", self._st[CLOCK_T])
+
     def _refused(self, status: int, t: float, observation: float) -> None:
         raise_status(status, t, observation, "observation", self._st[CLOCK_T])
+
+    def _snapshot_width(self) -> int:
+        """A snapshot row of the steps: [rel, mean (dim), P (dim x dim)] (classic ASAMI's differs)."""
+        return 1 + self._layout.dim * (self._layout.dim + 1)
 
     def _snapshot_step(self) -> None:
         """A snapshot row from the steps (and the next one scheduled), kept as a snapshot."""
@@ -577,35 +587,29 @@ class StreamingEstimator:
             return 0.0, 1.0
         return unit_map(self._sensor_model_raw() if raw_sensor is None else raw_sensor, units)
 
+    def _user_model(self, what: str, raw_model, in_units):
+        """The ``what`` model: started, finite, ``in_units(raw)`` when ``units`` are given, else its own."""
+        self._require_started()
+        raw = self._finite(raw_model(), what)
+        if getattr(self, "units", None) is None:
+            return raw
+        return in_units(raw)
+
     @property
     def sensor_model(self):
         """S: readings (array) to states (array of the same shape), in the ``units`` given, else the
         estimator's own. Raises before the model exists."""
-        self._require_started()
-        raw = self._finite(self._sensor_model_raw(), "sensor")
-        if getattr(self, "units", None) is None:
-            return raw
-        a, b = self._unit_map(raw)
-        return sensor_in_units(raw, a, b)
+        return self._user_model("sensor", self._sensor_model_raw, lambda raw: sensor_in_units(raw, *self._unit_map(raw)))
 
     @property
     def action_model(self):
         """A: commands to state velocities (state units per second of the log's time)."""
-        self._require_started()
-        raw = self._finite(self._action_model_raw(), "action")
-        if getattr(self, "units", None) is None:
-            return raw
-        return action_in_units(raw, self._unit_map()[1])
+        return self._user_model("action", self._action_model_raw, lambda raw: action_in_units(raw, self._unit_map()[1]))
 
     @property
     def drift_model(self):
         """D: states to rates, with the ``drift`` option (see the estimator's ``_drift_model_raw``)."""
-        self._require_started()
-        raw = self._finite(self._drift_model_raw(), "drift")
-        if getattr(self, "units", None) is None:
-            return raw
-        a, b = self._unit_map()
-        return drift_in_units(raw, a, b)
+        return self._user_model("drift", self._drift_model_raw, lambda raw: drift_in_units(raw, *self._unit_map()))
 
     def _drift_model_raw(self):
         raise ValueError(f"{type(self).__name__} has no drift model")

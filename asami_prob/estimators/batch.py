@@ -46,7 +46,7 @@ from ..models.bases import Basis
 from ..models.constraints import as_constraints, linear_constraints
 from ..models.gaussian import GaussianLinearModel
 from .base import StreamingEstimator, as_events, data_domains, resolve_bases
-from .gauge import default_references, robust_reading_range, secant_slope
+from .gauge import reference_readings, robust_reading_range, secant_slope
 from .kalman import action_prior
 from .layout import StateLayout
 from .measurements import ReadingNoise
@@ -288,12 +288,8 @@ class BatchASAMI(StreamingEstimator):
         events = as_events(log)
         observation_domain, command_domain = data_domains(events)
         sensor, action = resolve_bases(self.sensor, self.action, observation_domain, command_domain)
-        if self.references is not None:
-            references = self.references
-        else:
-            robust = robust_reading_range(events.observation)
-            references = default_references(robust if robust is not None else sensor.domain)
-        self.references_ = tuple(float(o) for o in references)
+        robust = None if self.references is not None else robust_reading_range(events.observation)
+        self.references_ = reference_readings(self.references, robust, sensor.domain)
         layout = StateLayout.pinned(sensor, action, self.references_, self.span)  # s = s_p + N u
         graph = observation_graph(events, action, self.decimate)
         secant = secant_slope(self.references_, self.span)

@@ -22,7 +22,7 @@ from scipy.linalg import null_space
 
 from ..models.bases import Basis
 
-__all__ = ["default_references", "robust_reading_range", "pin_sensor", "secant_slope"]
+__all__ = ["default_references", "reference_readings", "robust_reading_range", "pin_sensor", "secant_slope"]
 
 #: Where the default references sit in the observation domain (fractions of its width).
 REFERENCE_FRACTIONS = (0.25, 0.75)
@@ -41,6 +41,20 @@ def default_references(observation_domain) -> tuple[float, float]:
     low, high = observation_domain
     f1, f2 = REFERENCE_FRACTIONS
     return (low + f1 * (high - low), low + f2 * (high - low))
+
+
+def reference_readings(references, fit_range, observation_domain) -> tuple[float, float]:
+    """The references a run pins: those given, else the defaults over ``fit_range`` (``fit(log)``: the log's
+    :func:`robust_reading_range`, or None), else over the sensor's ``observation_domain``.
+
+    Examples
+    --------
+    >>> reference_readings(None, (20.0, 60.0), (0.0, 160.0)), reference_readings((1, 2), None, (0.0, 160.0))
+    ((30.0, 50.0), (1.0, 2.0))
+    """
+    if references is None:
+        references = default_references(fit_range if fit_range is not None else observation_domain)
+    return tuple(float(o) for o in references)
 
 
 def robust_reading_range(observations) -> tuple[float, float] | None:

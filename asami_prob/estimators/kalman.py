@@ -78,9 +78,9 @@ from .base import ExtendedHistory, Snapshot, StreamingEstimator, as_events, reso
 from ..screening import FitWarning
 from .discrepancy import NO_ESTIMATE, mean_models, resolve_bands
 from .divergence import DivergenceWarning, InnovationWatch, check_divergence
-from .gauge import default_references, pin_sensor, robust_reading_range, secant_slope
+from .gauge import default_references, pin_sensor, reference_readings, robust_reading_range, secant_slope
 from .layout import StateLayout
-from .kernels import choose_engine, raise_status, steps_for
+from .kernels import choose_engine, steps_for
 from .kernels import kalman as _steps
 from .kernels.jit import plain
 from .kalman_extended import MAX_DRIFT_SUBSTEPS, KalmanObjectPath  # noqa: F401
@@ -376,13 +376,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         """Start a new run from the prior."""
         self._validate()
         sensor, action = resolve_bases(self.sensor, self.action, observation_domain, command_domain)
-        if self.references is not None:
-            references = self.references
-        elif self._fit_range is not None:  # fit(log): the robust range of the log's readings
-            references = default_references(self._fit_range)
-        else:
-            references = default_references(sensor.domain)
-        self.references_ = tuple(float(o) for o in references)
+        self.references_ = reference_readings(self.references, self._fit_range, sensor.domain)
         # degree selection (a basis that SelectsDegree): side regressions of the filter's own
         # estimates, as in the classic estimator, hold the running sums the selectors test; the
         # filter's state grows or shrinks when a selected degree changes
@@ -598,14 +592,6 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         """After an observation's step, with ``divergence``: its normalised innovation squared to the watch."""
         st = self._st
         self._watch_divergence(t, float(st[_steps.INNOVATION] ** 2 / st[_steps.INNOVATION_VARIANCE]))
-
-    def _command_step(self, t: float, command: float) -> None:
-        status = self._steps.command(self._st, float(t), float(command))
-        if status:
-            raise_status(status, t, command, "command", self._st[_steps.T])
-
-    def _snapshot_width(self) -> int:
-        return 1 + self._layout.dim * (self._layout.dim + 1)
 
     def _replay(self, events, progress=None) -> None:
         """``fit``'s replay: the whole log through the steps' replay (or event by event on the object path)."""

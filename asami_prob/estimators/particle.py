@@ -107,9 +107,9 @@ from ..models.bases import Basis
 from ..models.gaussian import GaussianLinearModel
 from .base import Snapshot, StreamingEstimator, as_events, resolve_bases
 from .checks import number
-from .gauge import default_references, robust_reading_range, secant_slope
+from .gauge import reference_readings, robust_reading_range, secant_slope
 from .kalman import action_prior
-from .kernels import choose_engine, raise_status, steps_for
+from .kernels import choose_engine, steps_for
 from .kernels import particle as _steps
 from .kernels.jit import plain, view
 from .kernels.linear import pack_basis, supports_basis
@@ -343,13 +343,7 @@ class ParticleASAMI(StreamingEstimator):
                 raise ValueError(f"ParticleASAMI takes plain Polynomial or RBF bases, got {type(basis).__name__} "
                                  f"(degree selection is not offered)")
         engine = choose_engine(self.engine, None)
-        if self.references is not None:
-            references = self.references
-        elif self._fit_range is not None:
-            references = default_references(self._fit_range)
-        else:
-            references = default_references(sensor.domain)
-        self.references_ = tuple(float(o) for o in references)
+        self.references_ = reference_readings(self.references, self._fit_range, sensor.domain)
         self._layout = layout = StateLayout.pinned(sensor, action, self.references_, self.span)
         self._start_run()
         self._steps = steps_for(_steps, engine)
@@ -423,14 +417,6 @@ class ParticleASAMI(StreamingEstimator):
         self._steps = steps_for(_steps, engine or "python")
         self._rn, self._ru, self._rg = view(self._st, _steps.RN), view(self._st, _steps.RU), view(self._st, _steps.RG)
         self._bind_events()
-
-    def _command_step(self, t: float, command: float) -> None:
-        status = self._steps.command(self._st, float(t), float(command))
-        if status:
-            raise_status(status, t, command, "command", self._st[_steps.T])
-
-    def _snapshot_width(self) -> int:
-        return 1 + self._layout.dim * (self._layout.dim + 1)
 
     #: Observations per block of ``fit``'s random numbers (bounds the memory: N floats per observation and stream).
     BLOCK = 2048

@@ -34,7 +34,7 @@ from ..models.gaussian import GaussianLinearModel
 from ..models.spec import as_basis
 from ..screening import screen_for_fit
 from .base import StreamingEstimator, data_domains, resolve_bases
-from .gauge import default_references, pin_sensor, robust_reading_range, secant_slope
+from .gauge import pin_sensor, reference_readings, robust_reading_range, secant_slope
 from .kernels import choose_engine, raise_status, steps_for
 from .kernels import kalman as _one
 from .kernels import several as _steps
@@ -185,13 +185,7 @@ class SeveralSensorKalman(StreamingEstimator):
                                           domains.get(name), command_domain)
             bases[name] = basis
         first = bases[names[0]]
-        if self.references is not None:
-            references = self.references
-        elif self._fit_range is not None:
-            references = default_references(self._fit_range)
-        else:
-            references = default_references(first.domain)
-        self.references_ = tuple(float(o) for o in references)
+        self.references_ = reference_readings(self.references, self._fit_range, first.domain)
         # the gauge once: the first sensor pinned, s_1 = s_p + N u_1; the others free, s_k = u_k
         pieces = [pin_sensor(first, self.references_, self.span)]
         pieces += [(np.zeros(bases[n].n_features + 1), np.eye(bases[n].n_features + 1)) for n in names[1:]]
