@@ -33,7 +33,7 @@ import numpy as np
 
 from .jit import ARRAY_SLOTS, allocate, mat, step, vec, view
 from .linear import (CLOCK_T, CLOCK_T0, DUE, ERR_ARITHMETIC, ERR_FEATURES, ERR_VALUE, OK, clock, features, next_snapshot,
-                     wls_solve, wls_update)
+                     replay_events, wls_solve, wls_update)
 
 #: With ``t_start`` not given (NaN in its slot): the ramp-up's first half ends at the run's
 #: ``START_READINGS``-th reading, t_start = the time of that reading since the run's start
@@ -273,32 +273,26 @@ def restart(st: np.ndarray, fresh: np.ndarray) -> None:
     st[:] = fresh
 
 
+@step(inline=True)
+def _replayed_command(st, a0_velocities, i, t, c):
+    return command(st, t, c, a0_velocities[i])
+
+
+@step(inline=True)
+def _replayed_observation(st, a0_velocities, k, history, row, t, obs):
+    return observation(st, history, row, t, obs)
+
+
 @step
 def replay(st, times, commands, observations, a0_velocities, history, snapshots):
     """Feed a whole log (command first, then reading, at each event); returns (status, event, snapshots).
 
-    ``history`` has a row per observation (or none: shape (0, 4)); ``snapshots`` a row per
-    snapshot (:func:`snapshot`), or none.
+    ``a0_velocities``: A_0(C) of each event's command; ``history`` has a row per observation (or
+    none: shape (0, 4)); ``snapshots`` a row per snapshot (:func:`snapshot`), or none. The loop is
+    :func:`.linear.replay_events`.
     """
-    row = 0
-    keep = history.shape[0] > 0
-    n_snap = 0
-    for i in range(times.size):
-        c = commands[i]
-        if not math.isnan(c):
-            status = command(st, times[i], c, a0_velocities[i])
-            if status != OK:
-                return status, i, n_snap
-        o = observations[i]
-        if not math.isnan(o):
-            status = observation(st, history, row if keep else -1, times[i], o)
-            if status == DUE and snapshots.shape[0] > 0:
-                snapshot(st, snapshots[n_snap])
-                n_snap += 1
-            elif status != OK and status != DUE:
-                return status, i, n_snap
-            row += 1
-    return OK, times.size, n_snap
+    return replay_events(st, times, commands, observations, history, snapshots, a0_velocities,
+                         _replayed_command, _replayed_observation, snapshot)
 
 
 #: The steps an estimator calls (:func:`asami_prob.estimators.kernels.steps_for`).

@@ -46,7 +46,8 @@ from collections import namedtuple
 import numpy as np
 
 from .jit import ARRAY_SLOTS, allocate, mat, step, vec, view
-from .linear import CLOCK_T, CLOCK_T0, DUE, ERR_ARITHMETIC, ERR_VALUE, OK, clock, features, next_snapshot, series
+from .linear import (CLOCK_T, CLOCK_T0, DUE, ERR_ARITHMETIC, ERR_VALUE, OK, clock, features, next_snapshot, replay_events,
+                     series)
 
 # ---- the scalar slots ------------------------------------------------------------------------
 T0, T, HOLDING, R, Q, TUNED, FIRST_T, LAST_T, N_READINGS = CLOCK_T0, CLOCK_T, 2, 3, 4, 5, 6, 7, 8
@@ -155,6 +156,17 @@ def _quadratic(p, h):
             acc += p[i, j] * h[j]
         total += h[i] * acc
     return total
+
+
+@step(inline=True)
+def _sensor_coefficients(a):
+    """The pinned sensor's coefficients s = s_p + N u into ``a.s`` (u: x's slots after W); ``a``: the views."""
+    s, offset, null, x = a.s, a.offset, a.null, a.x
+    for j in range(s.size):
+        acc = offset[j]
+        for k in range(null.shape[1]):
+            acc += null[j, k] * x[1 + k]
+        s[j] = acc
 
 
 @step(inline=True)
@@ -565,13 +577,9 @@ def measure(st, a, history, hrow, rel, obs):
 
     ``a``: the views; their x and P may be another state's (:mod:`.several`, a filter of several sensors).
     """
-    x, p, s, row, offset, null = a.x, a.p, a.s, a.row, a.offset, a.null
+    x, p, s, row = a.x, a.p, a.s, a.row
     w_pred = x[int(st[MEASURED])]  # the predicted state the sensor reads (W; L with a sensing lag)
-    for j in range(s.size):  # s = s_p + N u
-        acc = offset[j]
-        for k in range(null.shape[1]):
-            acc += null[j, k] * x[1 + k]
-        s[j] = acc
+    _sensor_coefficients(a)  # s = s_p + N u
     row[0] = 1.0
     features(a.s_basis, obs, row, 1)  # row = [1, psi(obs)]
     s_pred = _dot(row, s)  # S(obs) before the update
@@ -633,29 +641,24 @@ def restart(st: np.ndarray, fresh: np.ndarray) -> None:
     st[:] = fresh
 
 
+@step(inline=True)
+def _replayed_command(st, a, i, t, c):
+    return _command(st, a, t, c)
+
+
+@step(inline=True)
+def _replayed_observation(st, a, k, history, hrow, t, obs):
+    return _observation(st, a, history, hrow, t, obs)
+
+
 @step
 def replay(st, times, commands, observations, history, snapshots):
-    """Feed a whole log; returns (status, event index, snapshots written) (rows as :func:`snapshot`)."""
-    keep = history.shape[0] > 0
-    hrow = 0
-    n_snap = 0
-    a = views(st)
-    for i in range(times.size):
-        c = commands[i]
-        if not math.isnan(c):
-            status = _command(st, a, times[i], c)
-            if status != OK:
-                return status, i, n_snap
-        o = observations[i]
-        if not math.isnan(o):
-            status = _observation(st, a, history, hrow if keep else -1, times[i], o)
-            if status == DUE and snapshots.shape[0] > 0:
-                snapshot(st, snapshots[n_snap])
-                n_snap += 1
-            elif status != OK and status != DUE:
-                return status, i, n_snap
-            hrow += 1
-    return OK, times.size, n_snap
+    """Feed a whole log; returns (status, event index, snapshots written) (rows as :func:`snapshot`).
+
+    The loop is :func:`.linear.replay_events`, on the views built once.
+    """
+    return replay_events(st, times, commands, observations, history, snapshots, views(st),
+                         _replayed_command, _replayed_observation, snapshot)
 
 
 #: The steps an estimator calls (:func:`asami_prob.estimators.kernels.steps_for`).

@@ -23,7 +23,8 @@ import numpy as np
 from ...models.bases import RBF, Polynomial
 from .jit import step
 
-__all__ = ["pack_basis", "supports_basis", "clock", "features", "series", "wls_update", "wls_solve", "next_snapshot", "RCOND"]
+__all__ = ["pack_basis", "supports_basis", "clock", "features", "series", "wls_update", "wls_solve", "next_snapshot",
+           "replay_events", "RCOND"]
 
 #: As in :mod:`asami_prob.models.least_squares`: a squared Cholesky pivot below RCOND times the
 #: largest diagonal entry of the normal matrix counts as singular.
@@ -62,6 +63,37 @@ def next_snapshot(rel, interval):
     if following <= rel:  # rounding at an exact multiple
         following += interval
     return following
+
+
+@step(inline=True)
+def replay_events(st, times, commands, observations, history, snapshots, context, on_command, on_observation, snapshot):
+    """Every kernel's ``replay`` loop: at each event its command, then its reading; returns (status, event, snapshots).
+
+    ``on_command(st, context, i, t, c)`` and ``on_observation(st, context, k, history, row, t, o)`` are a
+    module's steps for event ``i`` (``k``: the observation's index; ``row``: its history row, or -1 when
+    ``history`` has no rows), ``context`` what they take besides the state. ``snapshot(st, out)`` writes a
+    row of ``snapshots`` when an observation's status is ``DUE`` (none when ``snapshots`` has no rows).
+    The loop stops at the first status other than OK (or DUE), returning it with the event's index.
+    """
+    keep = history.shape[0] > 0
+    k = 0
+    n_snap = 0
+    for i in range(times.size):
+        c = commands[i]
+        if not math.isnan(c):
+            status = on_command(st, context, i, times[i], c)
+            if status != OK:
+                return status, i, n_snap
+        o = observations[i]
+        if not math.isnan(o):
+            status = on_observation(st, context, k, history, k if keep else -1, times[i], o)
+            if status == DUE and snapshots.shape[0] > 0:
+                snapshot(st, snapshots[n_snap])
+                n_snap += 1
+            elif status != OK and status != DUE:
+                return status, i, n_snap
+            k += 1
+    return OK, times.size, n_snap
 
 
 @step(inline=True)

@@ -27,7 +27,7 @@ from .jit import ARRAY_SLOTS, allocate, mat, step, vec, view
 from .kalman import (FIXED_Q, FIXED_R, HIGH, LOW, MINIMUM_TRIPLES, CLIP, NEXT_SNAPSHOT, Q, Q_RATIO, R, R_RATIO,
                      READING_NOISE, ROBUST, SECANT, SNAPSHOT_INTERVAL, TRIPLE_LENGTH, TUNED, HOLDING, _observe_noise,
                      reading_std)
-from .linear import CLOCK_T, CLOCK_T0, DUE, ERR_ARITHMETIC, ERR_VALUE, OK, clock, features, next_snapshot
+from .linear import CLOCK_T, CLOCK_T0, DUE, ERR_ARITHMETIC, ERR_VALUE, OK, clock, features, next_snapshot, replay_events
 
 # ---- this filter's scalar slots (after the Kalman layout's 44) --------------------------------
 T0, T = CLOCK_T0, CLOCK_T
@@ -517,37 +517,31 @@ def snapshot(st, out):
     st[NEXT_SNAPSHOT] = next_snapshot(rel, st[SNAPSHOT_INTERVAL])
 
 
+@step(inline=True)
+def _replayed_command(st, randoms, i, t, c):
+    return command(st, t, c)
+
+
+@step(inline=True)
+def _replayed_observation(st, randoms, k, history, hrow, t, obs):
+    """The k-th observation's random numbers into the state (rows k of ``randoms``), then its step."""
+    normals, uniforms, gammas = randoms
+    vec(st, RN)[:] = normals[k]
+    vec(st, RU)[:] = uniforms[k]
+    if st[DOF] > 0.0:
+        vec(st, RG)[:] = gammas[k]
+    return observation(st, history, hrow, t, obs)
+
+
 @step
 def replay(st, times, commands, observations, normals, uniforms, gammas, history, snapshots):
     """Feed events; row k of ``normals``, ``uniforms``, ``gammas`` holds the random numbers of the k-th observation.
 
-    Returns (status, event index, snapshots written) (rows as :func:`snapshot`).
+    Returns (status, event index, snapshots written) (rows as :func:`snapshot`); the loop is
+    :func:`.linear.replay_events`.
     """
-    keep = history.shape[0] > 0
-    hrow = 0
-    n_snap = 0
-    rn, ru, rg = vec(st, RN), vec(st, RU), vec(st, RG)
-    heavy = st[DOF] > 0.0
-    for i in range(times.size):
-        c = commands[i]
-        if not math.isnan(c):
-            status = command(st, times[i], c)
-            if status != OK:
-                return status, i, n_snap
-        o = observations[i]
-        if not math.isnan(o):
-            rn[:] = normals[hrow]
-            ru[:] = uniforms[hrow]
-            if heavy:
-                rg[:] = gammas[hrow]
-            status = observation(st, history, hrow if keep else -1, times[i], o)
-            if status == DUE and snapshots.shape[0] > 0:
-                snapshot(st, snapshots[n_snap])
-                n_snap += 1
-            elif status != OK and status != DUE:
-                return status, i, n_snap
-            hrow += 1
-    return OK, times.size, n_snap
+    return replay_events(st, times, commands, observations, history, snapshots, (normals, uniforms, gammas),
+                         _replayed_command, _replayed_observation, snapshot)
 
 
 #: The steps an estimator calls (:func:`asami_prob.estimators.kernels.steps_for`).

@@ -30,8 +30,8 @@ import math
 
 from .jit import mat, step, vec
 from .kalman import (A_BASIS, G, H, HIGH, INTEGRAND, LAG_C, LAG_G, LAG_V, LOW, NEXT_SNAPSHOT, NULL, OFFSET, OK, DUE, P, R, R_RATIO, ROW,
-                     ROW2, S, S_BASIS, SECANT, T0, TRIPLE_LENGTH, V, X, Views, _command, _predict, _quadratic, measure,
-                     reading_std, views)
+                     ROW2, S, S_BASIS, SECANT, T0, TRIPLE_LENGTH, V, X, Views, _command, _predict, _quadratic,
+                     _sensor_coefficients, measure, reading_std, views)
 from .linear import ERR_VALUE, features, series
 
 __all__ = ["joint_views", "command", "observation", "predict", "free_secant", "STEPS", "DETERMINED"]
@@ -61,12 +61,8 @@ def command(states, t, c):
 @step
 def free_secant(st, a):
     """A free sensor's secant slope over its domain and its posterior standard deviation (state units per reading)."""
-    x, p, s, row, row2, offset, null, s_basis = a.x, a.p, a.s, a.row, a.row2, a.offset, a.null, a.s_basis
-    for j in range(s.size):  # s = s_p + N u
-        acc = offset[j]
-        for k in range(null.shape[1]):
-            acc += null[j, k] * x[1 + k]
-        s[j] = acc
+    p, s, row, row2, null, s_basis = a.p, a.s, a.row, a.row2, a.null, a.s_basis
+    _sensor_coefficients(a)  # s = s_p + N u
     low, high = st[LOW], st[HIGH]
     slope = (series(s_basis, s, high) - series(s_basis, s, low)) / (high - low)
     row[0] = 1.0
