@@ -636,13 +636,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         dim = layout.dim
         x, p = row[1 : 1 + dim], row[1 + dim :].reshape(dim, dim)
         x = self._reported_mean(x, p)  # projected where there are shape constraints
-        s = layout.sensor_coefficients(x[layout.iu])
-        sensor = GaussianLinearModel(
-            layout.sensor, s[0], s[1:], covariance=layout.null @ p[layout.iu, layout.iu] @ layout.null.T
-        )
-        a = x[layout.ia]
-        action = GaussianLinearModel(layout.action, a[0], a[1:], covariance=p[layout.ia, layout.ia])
-        return Snapshot(float(row[0]), sensor, action)
+        return Snapshot(float(row[0]), *layout.models(x, p))
 
     # ---- divergence ------------------------------------------------------
     def _start_watch(self) -> None:
@@ -819,16 +813,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         along the two directions the references pin. Shapes (1 + n_s + n_a (+ n_d),) and its square.
         """
         self._require_started()
-        layout = self._layout
-        x, p = self.filter_.x[:, 0], self.filter_.P
-        n_s = layout.null.shape[0]
-        t = np.zeros((x.size - layout.n_u + n_s, x.size))  # [W, u, a, d] -> [W, s, a, d]
-        t[0, 0] = 1.0
-        t[1 : 1 + n_s, layout.iu] = layout.null
-        t[1 + n_s :, layout.iu.stop :] = np.eye(x.size - layout.iu.stop)
-        mean = t @ x
-        mean[1 : 1 + n_s] += layout.offset
-        return mean, t @ p @ t.T
+        return self._layout.explicit(self.filter_.x[:, 0], self.filter_.P)
 
     # ---- shape constraints on the reported models -------------------------
     _projection = None  # (key of the posterior, its constrained mean)

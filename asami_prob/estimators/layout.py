@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..models.bases import Basis
+from ..models.gaussian import GaussianLinearModel
 from .gauge import pin_sensor
 
 __all__ = ["StateLayout", "resize_posterior"]
@@ -139,6 +140,28 @@ class StateLayout:
         """s = s_p + N u."""
         return self.offset + self.null @ u
 
+    def models(self, x: np.ndarray, p: np.ndarray) -> tuple[GaussianLinearModel, GaussianLinearModel]:
+        """The sensor and action models of N(x, P): S = [1, psi] . (s_p + N u), A = [1, phi] . a, with their covariances."""
+        s = self.sensor_coefficients(x[self.iu])
+        sensor = GaussianLinearModel(self.sensor, s[0], s[1:], covariance=self.null @ p[self.iu, self.iu] @ self.null.T)
+        a = x[self.ia]
+        return sensor, GaussianLinearModel(self.action, a[0], a[1:], covariance=p[self.ia, self.ia])
+
+    def explicit(self, x: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """N(x, P) over x = [W, u, a, ...] as the Gaussian over z = [W, s, a, ...] = M x + m (s = s_p + N u).
+
+        Every slot after u carries over as it is. Shapes (x.size - n_u + n_s,) and its square; the
+        covariance is singular along the directions the gauge pins.
+        """
+        n_s = self.n_s
+        m = np.zeros((x.size - self.n_u + n_s, x.size))  # [W, u, a, ...] -> [W, s, a, ...]
+        m[0, 0] = 1.0
+        m[1 : 1 + n_s, self.iu] = self.null
+        m[1 + n_s :, self.iu.stop :] = np.eye(x.size - self.iu.stop)
+        mean = m @ x
+        mean[1 : 1 + n_s] += self.offset  # z = M x + m
+        return mean, m @ p @ m.T
+
 
 def resize_posterior(
     x: np.ndarray, p: np.ndarray, old: StateLayout, new: StateLayout, prior_std: float
@@ -168,13 +191,7 @@ def resize_posterior(
     if old.n_d or new.n_d or old.n_lag or new.n_lag:
         raise ValueError("a posterior with drift coefficients or lag states is not resized")
     old_ns, old_na = old.n_s, old.n_a
-    m_old = np.zeros((1 + old_ns + old_na, old.dim))
-    m_old[0, 0] = 1.0
-    m_old[1 : 1 + old_ns, old.iu] = old.null
-    m_old[1 + old_ns :, old.ia] = np.eye(old_na)
-    z_mean = m_old @ x
-    z_mean[1 : 1 + old_ns] += old.offset  # z = M x + m
-    z_cov = m_old @ p @ m_old.T
+    z_mean, z_cov = old.explicit(x, p)  # z = [W, s, a] = M x + m
     new_ns, new_na = new.n_s, new.n_a
     ks, ka = min(old_ns, new_ns), min(old_na, new_na)
     keep = [0] + [1 + i for i in range(ks)] + [1 + old_ns + i for i in range(ka)]

@@ -456,31 +456,22 @@ class ParticleASAMI(StreamingEstimator):
         self._steps.moments(self._st, out)
         return out[:dim], out[dim:].reshape(dim, dim)
 
-    def _models(self, x, p) -> tuple[GaussianLinearModel, GaussianLinearModel]:
-        layout = self._layout
-        s = layout.sensor_coefficients(x[layout.iu])
-        sensor = GaussianLinearModel(layout.sensor, s[0], s[1:],
-                                     covariance=layout.null @ p[layout.iu, layout.iu] @ layout.null.T)
-        a = x[layout.ia]
-        action = GaussianLinearModel(layout.action, a[0], a[1:], covariance=p[layout.ia, layout.ia])
-        return sensor, action
-
     def _sensor_model_raw(self) -> GaussianLinearModel:
         self._require_started()
-        return self._models(*self._moments())[0]
+        return self._layout.models(*self._moments())[0]
 
     def _action_model_raw(self) -> GaussianLinearModel:
         self._require_started()
-        return self._models(*self._moments())[1]
+        return self._layout.models(*self._moments())[1]
 
     def _snapshot_models(self):
-        return self._models(*self._moments())
+        return self._layout.models(*self._moments())
 
     def _collect_snapshots(self, rows) -> None:
         self.history_.add_snapshot_rows(functools.partial(self._snapshot_from_row, self._layout.dim), rows)
 
     def _snapshot_from_row(self, dim, row) -> Snapshot:
-        return Snapshot(float(row[0]), *self._models(row[1 : 1 + dim], row[1 + dim :].reshape(dim, dim)))
+        return Snapshot(float(row[0]), *self._layout.models(row[1 : 1 + dim], row[1 + dim :].reshape(dim, dim)))
 
     def joint_posterior(self) -> tuple[np.ndarray, np.ndarray]:
         """The moment-matched posterior over [W, s, a] (the sensor's explicit coefficients), as ``KalmanASAMI``'s.
@@ -488,16 +479,7 @@ class ParticleASAMI(StreamingEstimator):
         Shapes (1 + n_s + n_a,) and its square; singular along the two directions the references pin.
         """
         self._require_started()
-        layout = self._layout
-        x, p = self._moments()
-        n_s = layout.null.shape[0]
-        t = np.zeros((x.size - layout.n_u + n_s, x.size))
-        t[0, 0] = 1.0
-        t[1 : 1 + n_s, layout.iu] = layout.null
-        t[1 + n_s :, layout.iu.stop :] = np.eye(x.size - layout.iu.stop)
-        mean = t @ x
-        mean[1 : 1 + n_s] += layout.offset
-        return mean, t @ p @ t.T
+        return self._layout.explicit(*self._moments())
 
     @property
     def resamples_(self) -> int:
