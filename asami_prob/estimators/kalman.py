@@ -78,9 +78,9 @@ from .base import ExtendedHistory, Snapshot, StreamingEstimator, as_events, reso
 from ..screening import FitWarning
 from .discrepancy import NO_ESTIMATE, mean_models, resolve_bands
 from .divergence import DivergenceWarning, InnovationWatch, check_divergence
-from .gauge import default_references, pin_sensor, robust_reading_range, secant_slope
+from .gauge import default_references, pin_sensor, reference_readings, robust_reading_range, secant_slope
 from .layout import StateLayout
-from .kernels import choose_engine, raise_status, steps_for
+from .kernels import choose_engine, steps_for
 from .kernels import kalman as _steps
 from .kernels.jit import plain
 from .kalman_extended import MAX_DRIFT_SUBSTEPS, KalmanObjectPath  # noqa: F401
@@ -357,13 +357,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         """Start a new run from the prior."""
         self._validate()
         sensor, action = resolve_bases(self.sensor, self.action, observation_domain, command_domain)
-        if self.references is not None:
-            references = self.references
-        elif self._fit_range is not None:  # fit(log): the robust range of the log's readings
-            references = default_references(self._fit_range)
-        else:
-            references = default_references(sensor.domain)
-        self.references_ = tuple(float(o) for o in references)
+        self.references_ = reference_readings(self.references, self._fit_range, sensor.domain)
         # degree selection (a basis that SelectsDegree): side regressions of the filter's own
         # estimates, as in the classic estimator, hold the running sums the selectors test; the
         # filter's state grows or shrinks when a selected degree changes
@@ -580,14 +574,6 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         st = self._st
         self._watch_divergence(t, float(st[_steps.INNOVATION] ** 2 / st[_steps.INNOVATION_VARIANCE]))
 
-    def _command_step(self, t: float, command: float) -> None:
-        status = self._steps.command(self._st, float(t), float(command))
-        if status:
-            raise_status(status, t, command, "command", self._st[_steps.T])
-
-    def _snapshot_width(self) -> int:
-        return 1 + self._layout.dim * (self._layout.dim + 1)
-
     def _replay(self, events, progress=None) -> None:
         """``fit``'s replay: the whole log through the steps' replay (or event by event on the object path)."""
         if self._steps is None or self.divergence is not None:  # event by event (the watch between events)
@@ -631,13 +617,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         dim = layout.dim
         x, p = row[1 : 1 + dim], row[1 + dim :].reshape(dim, dim)
         x = self._reported_mean(x, p)  # projected where there are shape constraints
-        s = layout.sensor_coefficients(x[layout.iu])
-        sensor = GaussianLinearModel(
-            layout.sensor, s[0], s[1:], covariance=layout.null @ p[layout.iu, layout.iu] @ layout.null.T
-        )
-        a = x[layout.ia]
-        action = GaussianLinearModel(layout.action, a[0], a[1:], covariance=p[layout.ia, layout.ia])
-        return Snapshot(float(row[0]), sensor, action)
+        return Snapshot(float(row[0]), *layout.models(x, p))
 
     # ---- divergence ------------------------------------------------------
     def _start_watch(self) -> None:
@@ -814,16 +794,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         along the two directions the references pin. Shapes (1 + n_s + n_a (+ n_d),) and its square.
         """
         self._require_started()
-        layout = self._layout
-        x, p = self.filter_.x[:, 0], self.filter_.P
-        n_s = layout.null.shape[0]
-        t = np.zeros((x.size - layout.n_u + n_s, x.size))  # [W, u, a, d] -> [W, s, a, d]
-        t[0, 0] = 1.0
-        t[1 : 1 + n_s, layout.iu] = layout.null
-        t[1 + n_s :, layout.iu.stop :] = np.eye(x.size - layout.iu.stop)
-        mean = t @ x
-        mean[1 : 1 + n_s] += layout.offset
-        return mean, t @ p @ t.T
+        return self._layout.explicit(self.filter_.x[:, 0], self.filter_.P)
 
     # ---- shape constraints on the reported models -------------------------
     _projection = None  # (key of the posterior, its constrained mean)

@@ -107,9 +107,9 @@ from ..models.bases import Basis
 from ..models.gaussian import GaussianLinearModel
 from .base import Snapshot, StreamingEstimator, as_events, resolve_bases
 from .checks import number
-from .gauge import default_references, robust_reading_range, secant_slope
+from .gauge import reference_readings, robust_reading_range, secant_slope
 from .kalman import action_prior
-from .kernels import choose_engine, raise_status, steps_for
+from .kernels import choose_engine, steps_for
 from .kernels import particle as _steps
 from .kernels.jit import plain, view
 from .kernels.linear import pack_basis, supports_basis
@@ -343,13 +343,7 @@ class ParticleASAMI(StreamingEstimator):
                 raise ValueError(f"ParticleASAMI takes plain Polynomial or RBF bases, got {type(basis).__name__} "
                                  f"(degree selection is not offered)")
         engine = choose_engine(self.engine, None)
-        if self.references is not None:
-            references = self.references
-        elif self._fit_range is not None:
-            references = default_references(self._fit_range)
-        else:
-            references = default_references(sensor.domain)
-        self.references_ = tuple(float(o) for o in references)
+        self.references_ = reference_readings(self.references, self._fit_range, sensor.domain)
         self._layout = layout = StateLayout.pinned(sensor, action, self.references_, self.span)
         self._start_run()
         self._steps = steps_for(_steps, engine)
@@ -424,14 +418,6 @@ class ParticleASAMI(StreamingEstimator):
         self._rn, self._ru, self._rg = view(self._st, _steps.RN), view(self._st, _steps.RU), view(self._st, _steps.RG)
         self._bind_events()
 
-    def _command_step(self, t: float, command: float) -> None:
-        status = self._steps.command(self._st, float(t), float(command))
-        if status:
-            raise_status(status, t, command, "command", self._st[_steps.T])
-
-    def _snapshot_width(self) -> int:
-        return 1 + self._layout.dim * (self._layout.dim + 1)
-
     #: Observations per block of ``fit``'s random numbers (bounds the memory: N floats per observation and stream).
     BLOCK = 2048
 
@@ -470,31 +456,22 @@ class ParticleASAMI(StreamingEstimator):
         self._steps.moments(self._st, out)
         return out[:dim], out[dim:].reshape(dim, dim)
 
-    def _models(self, x, p) -> tuple[GaussianLinearModel, GaussianLinearModel]:
-        layout = self._layout
-        s = layout.sensor_coefficients(x[layout.iu])
-        sensor = GaussianLinearModel(layout.sensor, s[0], s[1:],
-                                     covariance=layout.null @ p[layout.iu, layout.iu] @ layout.null.T)
-        a = x[layout.ia]
-        action = GaussianLinearModel(layout.action, a[0], a[1:], covariance=p[layout.ia, layout.ia])
-        return sensor, action
-
     def _sensor_model_raw(self) -> GaussianLinearModel:
         self._require_started()
-        return self._models(*self._moments())[0]
+        return self._layout.models(*self._moments())[0]
 
     def _action_model_raw(self) -> GaussianLinearModel:
         self._require_started()
-        return self._models(*self._moments())[1]
+        return self._layout.models(*self._moments())[1]
 
     def _snapshot_models(self):
-        return self._models(*self._moments())
+        return self._layout.models(*self._moments())
 
     def _collect_snapshots(self, rows) -> None:
         self.history_.add_snapshot_rows(functools.partial(self._snapshot_from_row, self._layout.dim), rows)
 
     def _snapshot_from_row(self, dim, row) -> Snapshot:
-        return Snapshot(float(row[0]), *self._models(row[1 : 1 + dim], row[1 + dim :].reshape(dim, dim)))
+        return Snapshot(float(row[0]), *self._layout.models(row[1 : 1 + dim], row[1 + dim :].reshape(dim, dim)))
 
     def joint_posterior(self) -> tuple[np.ndarray, np.ndarray]:
         """The moment-matched posterior over [W, s, a] (the sensor's explicit coefficients), as ``KalmanASAMI``'s.
@@ -502,16 +479,7 @@ class ParticleASAMI(StreamingEstimator):
         Shapes (1 + n_s + n_a,) and its square; singular along the two directions the references pin.
         """
         self._require_started()
-        layout = self._layout
-        x, p = self._moments()
-        n_s = layout.null.shape[0]
-        t = np.zeros((x.size - layout.n_u + n_s, x.size))
-        t[0, 0] = 1.0
-        t[1 : 1 + n_s, layout.iu] = layout.null
-        t[1 + n_s :, layout.iu.stop :] = np.eye(x.size - layout.iu.stop)
-        mean = t @ x
-        mean[1 : 1 + n_s] += layout.offset
-        return mean, t @ p @ t.T
+        return self._layout.explicit(*self._moments())
 
     @property
     def resamples_(self) -> int:
