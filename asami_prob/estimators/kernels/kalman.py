@@ -541,8 +541,9 @@ def command(st, t, c):
     return _command(st, views(st), t, c)
 
 
-@step(inline=True)
+@step
 def _command(st, a, t, c):
+    """:func:`command` on the views ``a`` (compiled once, not inlined: the replay, ``command`` and :mod:`.several` call it)."""
     if not math.isfinite(c):
         return ERR_VALUE
     status = _predict(st, a, t)
