@@ -63,6 +63,8 @@ from .warnings_rules import (  # noqa: F401 (re-exported: the warnings live ther
     REPLAY_MIN_READINGS,
     REPLAY_MIN_DISTINCT,
     STEP_READINGS,
+    _commanded_rate,
+    _commands_clock,
     _cumulative,
     _drift_of,
     _first_order_lag,
@@ -451,18 +453,13 @@ def _predict_readings(estimator, events, horizon: float, start: float, rho: floa
     j = np.searchsorted(t_obs, t_obs + horizon, side="left")
     i = np.flatnonzero((t_obs >= start) & (j < t_obs.size))
     j = j[i]
-    held = held_commands(events.command)
-    known = ~np.isnan(held)
-    rate = np.zeros(t.size)
-    rate[known] = estimator.action_model(held[known])
-    cumulative = _cumulative(t, rate)  # int A(C) ds: piecewise linear between events
+    cumulative = _cumulative(t, _commanded_rate(estimator.action_model, held_commands(events.command)))  # int A(C) ds
 
     def integral(a, b):
         return np.interp(b, t, cumulative) - np.interp(a, t, cumulative)
 
     drift = _drift_of(estimator)
-    ti, tj = (t_obs[i], t_obs[j]) if rho == 0 else (t[0] + (t_obs[i] - t[0]) / (1.0 + rho),
-                                                     t[0] + (t_obs[j] - t[0]) / (1.0 + rho))
+    ti, tj = (t_obs[i], t_obs[j]) if rho == 0 else (_commands_clock(t_obs[i], t[0], rho), _commands_clock(t_obs[j], t[0], rho))
     if drift is None:
         w_pred = w[i] + integral(ti, tj)  # exact: the command is held between events
     else:  # dW/dt = A(C) + D(W): Heun's rule on 20 substeps, A's part exact on each

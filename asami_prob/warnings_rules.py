@@ -344,6 +344,20 @@ class Thresholds:
 # ---- figures the rules read -------------------------------------------------------------------
 
 
+def _commanded_rate(action, held: np.ndarray) -> np.ndarray:
+    """A(C) at each event, C the command in force there (``held``, :func:`held_commands`; 0 before the first)."""
+    known = ~np.isnan(held)
+    rate = np.zeros(held.size)
+    rate[known] = action(held[known])
+    return rate
+
+
+def _commands_clock(t: np.ndarray, t0: float, rho: float) -> np.ndarray:
+    """Readings' times ``t`` on the commands' clock, the readings' running ``rho`` fast from ``t0``:
+    t0 + (t - t0) / (1 + rho)."""
+    return t0 + (t - t0) / (1.0 + rho)
+
+
 def _cumulative(t: np.ndarray, rate_at_event: np.ndarray) -> np.ndarray:
     """int_{t_0}^{t_k} r(s) ds at each event, r held from each event to the next (0 where NaN)."""
     rate = np.nan_to_num(rate_at_event, nan=0.0)
@@ -487,8 +501,7 @@ def rate_slope_test(estimator, events, windows: int = RATE_WINDOWS, lags=RATE_LA
     if np.unique(held[known]).size < 2:
         return None
     action = estimator.action_model
-    rate = np.zeros(t.size)
-    rate[known] = action(held[known])
+    rate = _commanded_rate(action, held)
     features = np.zeros((t.size, action.basis.n_features))
     features[known] = action.basis.features(held[known])
     obs_mask = ~np.isnan(events.observation)
@@ -620,10 +633,7 @@ def _timing_parts(estimator, events):
     """What every timing's residual needs: event times, int A(C) ds at them, reading times, S(readings), and
     int D(W) ds at the readings (None without a drift model)."""
     t = np.asarray(events.t, dtype=float)
-    held = held_commands(events.command)
-    known = ~np.isnan(held)
-    rate = np.zeros(t.size)
-    rate[known] = estimator.action_model(held[known])
+    rate = _commanded_rate(estimator.action_model, held_commands(events.command))
     mask = ~np.isnan(np.asarray(events.observation, dtype=float))
     states = np.asarray(estimator.sensor_model(np.asarray(events.observation, dtype=float)[mask]), dtype=float)
     return t, _cumulative(t, rate), t[mask], states, _drift_integral(estimator, t[mask])
@@ -635,7 +645,7 @@ def _timing_residuals(parts, tau: float, rho: float):
     too (along the estimator's states, its time scaled by 1 / (1 + rho)), which is otherwise most of the
     residual of a plant with a strong drift (a tank's outflow)."""
     t, cumulative, t_obs, states, drift = parts
-    when = t[0] + (t_obs - t[0]) / (1.0 + rho) - tau
+    when = _commands_clock(t_obs, t[0], rho) - tau
     r = states - np.interp(when, t, cumulative)
     return t_obs, (r if drift is None else r - drift / (1.0 + rho))
 
