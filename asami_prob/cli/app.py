@@ -196,7 +196,6 @@ _COMPILING = {
     "compare": ("estimators.kernels.classic", "estimators.kernels.kalman", "sims.compiled"),
     "domains": ("estimators.kernels.classic", "estimators.kernels.kalman", "sims.compiled"),
     "sweep": ("estimators.kernels.classic", "estimators.kernels.kalman", "sims.compiled"),
-    "fit": (), "validate": (),
 }
 
 
