@@ -14,7 +14,7 @@ import warnings
 
 from numba import njit
 
-__all__ = ["CacheWarning", "cached_njit", "cache_is_warm"]
+__all__ = ["CacheWarning", "cached_njit", "cache_is_warm", "interrupted"]
 
 
 class CacheWarning(UserWarning):
@@ -65,3 +65,33 @@ def cache_is_warm(source_file) -> bool:
     # numba's first locator, when NUMBA_CACHE_DIR is set, is that folder (numba.core.caching)
     places = [Path(os.environ["NUMBA_CACHE_DIR"])] if os.environ.get("NUMBA_CACHE_DIR") else [path.parent / "__pycache__"]
     return any(next(place.rglob(f"{path.stem}.*.nbi"), None) is not None for place in places if place.is_dir())
+
+
+def interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` is a Ctrl-C: a :class:`KeyboardInterrupt`, or one that came inside compiled code.
+
+    A SIGINT that arrives while a numba-compiled function runs is raised when control returns to
+    Python; the dispatcher then returns a result with the exception set, and Python reports
+    ``SystemError: CPUDispatcher(...) returned a result with an exception set``, the
+    KeyboardInterrupt as its cause. Both are the user's interrupt.
+
+    >>> interrupted(KeyboardInterrupt()), interrupted(ValueError())
+    (True, False)
+    >>> try:
+    ...     try:
+    ...         raise KeyboardInterrupt
+    ...     except KeyboardInterrupt as inner:
+    ...         raise SystemError("returned a result with an exception set") from inner
+    ... except SystemError as exc:
+    ...     interrupted(exc)
+    True
+    """
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        if not isinstance(exc, SystemError):
+            return False
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False

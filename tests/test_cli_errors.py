@@ -241,6 +241,44 @@ def test_interrupt_saves_and_the_rerun_resumes(tmp_path):
     assert f"resumed: {saved} done, 1 to run" in rerun.stderr
 
 
+def _interrupt_inside_a_kernel(*args, **kwargs):
+    """What a Ctrl-C during a numba call looks like when control returns to Python."""
+    try:
+        raise KeyboardInterrupt
+    except KeyboardInterrupt as inner:
+        raise SystemError("CPUDispatcher(<function explore_kernel>) returned a result with an exception set") from inner
+
+
+def test_an_interrupt_inside_compiled_code_is_an_interrupt(tmp_path, capsys, monkeypatch):
+    """A SIGINT that lands in a compiled kernel surfaces as SystemError (its cause the KeyboardInterrupt):
+    the sweep still says what it saved and exits 130 (the clean-clone CI run of 22 Dec 2026 got status 1)."""
+    from asami_prob.experiments.sweep_core import Sweep
+
+    config = tmp_path / "sweep.toml"
+    config.write_text(CONFIG)
+    store = tmp_path / "results.sqlite"
+    monkeypatch.setattr(Sweep, "run", _interrupt_inside_a_kernel)
+    assert main(["sweep", str(config), "--store", str(store)]) == 130
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        f"asami-prob sweep: interrupted: 0 trials saved in {store}; rerun the same command to resume")
+    import asami_prob.cli.app as app
+
+    monkeypatch.setattr(app, "_simulate", _interrupt_inside_a_kernel)
+    assert main(["simulate", "aibo", "--seed", "0", "--out", str(tmp_path / "log.csv")]) == 130
+    assert capsys.readouterr().err.strip() == "asami-prob simulate: interrupted"
+
+
+def test_a_system_error_of_another_cause_is_an_internal_error(tmp_path, capsys, monkeypatch):
+    import asami_prob.cli.app as app
+
+    def broken(args):
+        raise SystemError("something else")
+
+    monkeypatch.setattr(app, "_simulate", broken)
+    assert main(["simulate", "aibo", "--seed", "0", "--out", str(tmp_path / "log.csv")]) == 1
+    assert "internal error" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("flags, message", [
     (["--plot", "{p}/out.xyz"], "--plot {p}/out.xyz: unknown image format 'xyz'"),
     (["--plot", "{p}/missing/out.png"], "--plot {p}/missing/out.png: the folder {p}/missing does not exist"),

@@ -8,6 +8,7 @@ import sqlite3
 import sys
 import warnings
 
+from ..compiling import interrupted
 from ..sims import DOMAINS
 from .arguments import (
     _basis,
@@ -288,6 +289,9 @@ def main(argv=None) -> int:
         except (ValueError, OSError) as exc:
             return fail(exc)
         except Exception as exc:
+            if interrupted(exc):  # Ctrl-C inside a compiled kernel: a SystemError caused by it
+                print(f"{name}: interrupted", file=sys.stderr)
+                return 130
             if os.environ.get("ASAMI_PROB_TRACEBACK"):
                 raise
             return fail(f"internal error (please report it; ASAMI_PROB_TRACEBACK=1 shows where): "

@@ -7,6 +7,7 @@ import sqlite3
 import sys
 from concurrent.futures import ProcessPoolExecutor
 
+from ..compiling import interrupted
 from ..evaluation import PAPER_CALIBRATION, calibration_figures
 from ..sims import get_domain
 from .arguments import _check_store
@@ -154,7 +155,9 @@ def _sweep(args) -> int:
                 frame = sweep.run(executor=pool, **run)
         else:
             frame = sweep.run(**run)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, SystemError) as exc:
+        if not interrupted(exc):  # a SystemError of another cause is an internal error
+            raise
         saved = _saved(sweep, args.store)
         print(f"asami-prob sweep: interrupted: {saved} trial{'s' if saved != 1 else ''} saved in {args.store}; "
               "rerun the same command to resume", file=sys.stderr)
