@@ -41,8 +41,13 @@ first (simplest) candidate ``c`` whose block losses are not above the best's by 
 ``margin`` of the best's (RMSE for ``"free"`` and ``"k"``; ``margin`` nats a reading for
 ``"likelihood"``). Blocks, not readings, because the errors of a prediction are correlated over
 time: a block is long against the correlation, so the block differences are nearly independent.
+For the squared errors (``"free"``, ``"k"``) the paired differences are of the blocks'
+*logarithms* (the log of the ratio of two candidates' block losses): a free run's error grows
+along the held-out part, so the raw differences grow with it and one late block dominates their
+spread (a plant 13 x worse in RMSE scored z = 2.2 on raw differences), while the ratio is steady
+from block to block. The log-likelihood is already on a log scale and is differenced as it is.
 So a drift is taken only where it predicts the held-out readings better, by more than chance
-and by more than a few percent: where the truth has no drift, command only is kept.
+and by more than a few percent.
 
 Everything is deterministic: the same log and arguments give the same choice and the same
 fitted models, bit for bit (there is nothing random in it; no seed is needed).
@@ -252,7 +257,8 @@ class CandidateScore:
         RMSE of the predicted readings scored, reading units (for ``"likelihood"``: of its
         one-step predictions); NaN where the loss is inf.
     z : float
-        (this loss - the best's) / its standard error over the paired blocks; 0 for the best;
+        The mean paired difference of this candidate's block losses and the best's over its
+        standard error (of the blocks' logarithms for ``"free"`` and ``"k"``); 0 for the best;
         NaN where not finite.
     n_scored : int
         Held-out readings scored.
@@ -260,6 +266,9 @@ class CandidateScore:
         Wall time of its fit and prediction.
     error : str
         Why the loss is inf ('' otherwise).
+    blocks : tuple of float
+        The mean loss of each of the :data:`BLOCKS` blocks of scored readings (empty where the
+        loss is inf): what ``z`` is computed from.
     """
 
     structure: Structure
@@ -269,13 +278,15 @@ class CandidateScore:
     n_scored: int
     seconds: float = field(compare=False)
     error: str = ""
+    blocks: tuple = field(default=(), compare=False)
 
     def to_dict(self) -> dict:
         def clean(x):
             return float(x) if math.isfinite(x) else None
 
         return {"structure": self.structure.name, "loss": clean(self.loss), "rmse": clean(self.rmse),
-                "z": clean(self.z), "n_scored": self.n_scored, "seconds": self.seconds, "error": self.error}
+                "z": clean(self.z), "n_scored": self.n_scored, "seconds": self.seconds, "error": self.error,
+                "blocks": [clean(b) for b in self.blocks]}
 
 
 @dataclass(frozen=True)
@@ -443,6 +454,29 @@ def _block_means(loss: np.ndarray, blocks: int) -> np.ndarray:
     return np.array([part.mean() for part in np.array_split(loss, blocks)])
 
 
+def paired_z(blocks: np.ndarray, best: np.ndarray, log_ratio: bool) -> float:
+    """z of a candidate's block losses against the best's: mean paired difference / its standard error.
+
+    ``log_ratio``: the differences of the blocks' logarithms (squared-error losses, >= 0; a zero
+    block counts as the smallest positive float). inf where every difference is one positive value.
+
+    >>> paired_z(np.array([4.0, 8.0, 16.0]), np.array([1.0, 2.0, 4.0]), log_ratio=True)
+    inf
+    >>> round(paired_z(np.array([2.0, 4.0, 3.0]), np.array([1.0, 1.0, 1.0]), log_ratio=False), 3)
+    3.464
+    """
+    a, b = np.asarray(blocks, dtype=float), np.asarray(best, dtype=float)
+    if log_ratio:
+        tiny = np.finfo(float).tiny
+        a, b = np.log(np.maximum(a, tiny)), np.log(np.maximum(b, tiny))
+    diff = a - b
+    se = float(np.std(diff, ddof=1)) / math.sqrt(diff.size)
+    gap = float(diff.mean())
+    if se <= 1e-12 * max(abs(gap), 1e-300):  # one difference repeated: no spread to scale by
+        return math.inf if gap > 0 else 0.0
+    return gap / se
+
+
 def choose_structure(log, candidates=None, *, estimator="kalman", sensor=None, action=None,
                      holdout: float = HOLDOUT, criterion: str = "free", threshold: float = THRESHOLD,
                      margin: float = MARGIN, fit_options=None, **options):
@@ -466,8 +500,9 @@ def choose_structure(log, candidates=None, *, estimator="kalman", sensor=None, a
     criterion : {"free", "k", "likelihood"}
         What is scored on the held-out part (see the module docstring).
     threshold : float
-        z: a candidate is worse than the best beyond the statistics when its mean block loss is
-        above the best's by more than ``threshold`` standard errors of the paired block differences.
+        z: a candidate is worse than the best beyond the statistics when its block losses are
+        above the best's by more than ``threshold`` standard errors of the paired block differences
+        (of their logarithms for ``"free"`` and ``"k"``).
     margin : float
         ... and by more than this fraction of the best's RMSE (``"free"``, ``"k"``), or this many
         nats a reading (``"likelihood"``).
@@ -531,12 +566,9 @@ def choose_structure(log, candidates=None, *, estimator="kalman", sensor=None, a
     best = min((s for s, *_ in finite), key=lambda s: means[s.name])
 
     def z_of(name: str) -> float:
-        diff = blocks[name] - blocks[best.name]
         if name == best.name:
             return 0.0
-        se = float(np.std(diff, ddof=1)) / math.sqrt(diff.size)
-        gap = float(diff.mean())
-        return math.inf if se == 0 and gap > 0 else (0.0 if se == 0 else gap / se)
+        return paired_z(blocks[name], blocks[best.name], log_ratio=criterion != "likelihood")
 
     def close_enough(name: str) -> bool:
         if z_of(name) <= threshold:
@@ -552,7 +584,8 @@ def choose_structure(log, candidates=None, *, estimator="kalman", sensor=None, a
             scores.append(CandidateScore(structure, math.inf, math.nan, math.nan, 0, seconds, message or "failed"))
         else:
             scores.append(CandidateScore(structure, means[structure.name], rmses[structure.name],
-                                         z_of(structure.name), n_scored, seconds))
+                                         z_of(structure.name), n_scored, seconds,
+                                         blocks=tuple(float(b) for b in blocks[structure.name])))
     fitted = _build(estimator, chosen, sensor, action, options)
     fitted.fit(log, progress=progress, **fit_options)
     choice = StructureChoice(

@@ -51,7 +51,7 @@ from asami_prob.models import Polynomial
 from asami_prob.planning import PlanningError, operating_point
 from asami_prob.sims import Aibo, RandomMachine, Tank, Temperature, Throttle
 from asami_prob.sims.random_machine import TIME_UNITS
-from asami_prob.structure import choose_structure
+from asami_prob.structure import choose_structure, paired_z
 
 DOMAINS = (
     ("aibo", Aibo(), False),
@@ -245,24 +245,29 @@ def report(rows: list[dict], lengths: list[dict]) -> None:
 
 
 def tune(rows: list[dict]) -> None:
-    """Re-apply the rule with other thresholds and margins to a run's stored scores: picks and error ratios."""
-    print(f"{'threshold':>10}{'margin':>8}{'true picked':>13}{'auto/true S (mean)':>20}{'worst':>8}")
-    for threshold in (1.0, 1.5, 2.0, 3.0):
-        for margin in (0.0, 0.05, 0.1, 0.2):
-            picks, rel = [], []
-            for r in rows:
-                if r.get("crashed"):
-                    continue
-                s = {d["structure"]: d for d in r["scores"]}
-                finite = [d for d in r["scores"] if d["loss"] is not None]
-                best = min(finite, key=lambda d: d["loss"])
-                chosen = next(d for d in finite if d is best or (d["z"] is not None and d["z"] <= threshold)
-                              or best["rmse"] >= (1 - margin) * d["rmse"])["structure"]
-                picks.append(chosen == r["true"])
-                rel.append(r[chosen]["sensor_error"] / r["true_fit"]["sensor_error"])
-                del s
-            rel = np.array(rel)
-            print(f"{threshold:>10g}{margin:>8g}{f'{sum(picks)}/{len(picks)}':>13}{rel.mean():>20.3f}{rel.max():>8.2f}")
+    """Re-apply the rule with other tests, thresholds and margins to a run's stored block losses.
+
+    ``test``: ``raw`` (paired differences of the block losses) or ``log`` (of their logarithms, the
+    rule's test for the free run since 22 Dec 2026, chosen with this table on tuning seeds 5000-5004).
+    """
+    print(f"{'test':>5}{'threshold':>10}{'margin':>8}{'true picked':>13}{'auto/true S (mean)':>20}{'worst':>8}")
+    for test in ("raw", "log"):
+        for threshold in (1.0, 1.5, 2.0, 3.0):
+            for margin in (0.0, 0.05, 0.1, 0.2):
+                picks, rel = [], []
+                for r in rows:
+                    if r.get("crashed"):
+                        continue
+                    finite = [d for d in r["scores"] if d["loss"] is not None and d.get("blocks")]
+                    best = min(finite, key=lambda d: d["loss"])
+                    chosen = next(d for d in finite if d is best
+                                  or paired_z(np.array(d["blocks"]), np.array(best["blocks"]), test == "log") <= threshold
+                                  or best["rmse"] >= (1 - margin) * d["rmse"])["structure"]
+                    picks.append(chosen == r["true"])
+                    rel.append(r[chosen]["sensor_error"] / r["true_fit"]["sensor_error"])
+                rel = np.array(rel)
+                print(f"{test:>5}{threshold:>10g}{margin:>8g}{f'{sum(picks)}/{len(picks)}':>13}"
+                      f"{rel.mean():>20.3f}{rel.max():>8.2f}")
 
 
 def main() -> None:
