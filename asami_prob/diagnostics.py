@@ -22,6 +22,7 @@ import numpy as np
 
 from .log import Events
 from .log import held_commands
+from .log.runs import labels_from_starts, reading_runs
 from .prediction import GRID, _events, invert_sensor_on_grid, predict  # noqa: F401 (invert_sensor_on_grid: public here too)
 from .warnings_rules import (  # noqa: F401 (re-exported: the warnings live there)
     WARNING_CODES,
@@ -453,6 +454,10 @@ def _predict_readings(estimator, events, horizon: float, start: float, rho: floa
     j = np.searchsorted(t_obs, t_obs + horizon, side="left")
     i = np.flatnonzero((t_obs >= start) & (j < t_obs.size))
     j = j[i]
+    starts = getattr(estimator, "runs_", None)
+    if starts is not None and len(starts) > 1:  # several runs: no prediction from one run into the next
+        run = reading_runs(starts, events.observation)
+        i, j = i[run[i] == run[j]], j[run[i] == run[j]]
     cumulative = _cumulative(t, _commanded_rate(estimator.action_model, held_commands(events.command)))  # int A(C) ds
 
     def integral(a, b):
@@ -838,7 +843,7 @@ def diagnose_sensors(estimator, log, *, time_unit: str | None = "s",
 def _filter_skill(estimator, events, horizon: float, start: float) -> float | None:
     """The skill ratio of the models in a fresh frozen-model filter (:func:`asami_prob.predict`), second half."""
     try:
-        p = predict(estimator, events, k=horizon)
+        p = predict(estimator, events, k=horizon, runs=labels_from_starts(getattr(estimator, "runs_", [0]), len(events.t)))
     except (ValueError, TypeError):
         return None
     origin = np.searchsorted(p.t, p.t - horizon, side="right") - 1

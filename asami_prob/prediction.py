@@ -29,9 +29,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .log import Events, held_commands
+from .log.runs import run_slices, run_starts_of
 from .screening import second_difference_noise
 
-__all__ = ["Plant", "Prediction", "predict", "plant_of", "reading_noise_estimate", "invert_sensor_on_grid", "INIT_READINGS"]
+__all__ = ["Plant", "Prediction", "predict", "plant_of", "reading_noise_estimate", "invert_sensor_on_grid", "INIT_READINGS",
+           "split_runs"]
 
 #: Points of the grid the sensor model is inverted on.
 GRID = 1001
@@ -158,6 +160,10 @@ class Prediction:
         Predictions that should have been made (free run from ``start``, k-step
         where an origin exists) and are not finite numbers, or lie more than
         :data:`RUNAWAY` learned reading ranges away (the plant ran away).
+    run : ndarray of int, shape (n,), or None
+        A log of several runs: the run of each reading (0, 1, ...); each run has its own free
+        run from its own first readings, and no k-step prediction crosses from one run into
+        the next. None for a log of one run.
 
     Examples
     --------
@@ -192,6 +198,7 @@ class Prediction:
     nis_mean: float | None
 
     n_nonfinite: int = 0
+    run: np.ndarray | None = None
 
     @property
     def finite(self) -> bool:
@@ -558,8 +565,56 @@ def _log_likelihood(nis, s_var):
     return float(-0.5 * np.sum(nis[ok] + np.log(s_var[ok]))) - 0.5 * 1e6 * float(np.count_nonzero(~ok))
 
 
+def split_runs(events, starts) -> list[Events]:
+    """The events of each run (:func:`asami_prob.log.runs.run_slices`), each run's first event given the command
+    held at its start when it has none (the command goes on, as in ``fit``)."""
+    t, command, observation = (np.asarray(a, dtype=float) for a in (events.t, events.command, events.observation))
+    held = held_commands(command)
+    out = []
+    for part in run_slices(starts, t.size):
+        c = command[part].copy()
+        if part.start > 0 and np.isnan(c[0]):
+            c[0] = held[part.start - 1]
+        out.append(Events(t[part], c, observation[part]))
+    return out
+
+
+def _predict_runs(models, runs, k, reading_noise, process_noise, init_readings) -> Prediction:
+    """:func:`predict` run by run, one :class:`Prediction` of them all (the first run's scalars; q of the longest)."""
+    counts = [int(np.count_nonzero(np.isfinite(r.observation))) for r in runs]
+    if max(counts) < 2:
+        raise ValueError(f"log: no run has 2 readings ({counts}); prediction needs at least 2 in a run")
+    longest = int(np.argmax(counts))
+    first = predict(models, runs[longest], k, reading_noise=reading_noise, process_noise=process_noise,
+                    init_readings=init_readings)
+    options = dict(reading_noise=first.reading_noise, process_noise=first.process_noise, init_readings=init_readings)
+    parts = [first if j == longest else (predict(models, r, k, **options) if n >= 2 else None)
+             for j, (r, n) in enumerate(zip(runs, counts))]
+    names = ["state", "state_std", "reading", "reading_low", "reading_high"] + (
+        ["k_state", "k_reading", "k_reading_low", "k_reading_high"] if k is not None else [])
+    arrays = {name: [] for name in ["t", "readings"] + names}
+    for r, n, part in zip(runs, counts, parts):
+        seen = np.isfinite(r.observation)
+        arrays["t"].append(np.asarray(r.t, dtype=float)[seen])
+        arrays["readings"].append(np.asarray(r.observation, dtype=float)[seen])
+        for name in names:
+            arrays[name].append(np.full(n, np.nan) if part is None else getattr(part, name))
+    made = [p for p in parts if p is not None]
+    nis = [(p.nis_mean, c) for p, c in zip(parts, counts) if p is not None and p.nis_mean is not None]
+    lead = made[0]
+    return Prediction(
+        **{name: np.concatenate(v) for name, v in arrays.items()}, k=k,
+        **({} if k is not None else dict(k_state=None, k_reading=None, k_reading_low=None, k_reading_high=None)),
+        start=lead.start, initial_state=lead.initial_state, initial_std=lead.initial_std,
+        reading_noise=first.reading_noise, process_noise=first.process_noise,
+        nis_mean=float(sum(m * c for m, c in nis) / sum(c for _, c in nis)) if nis else None,
+        n_nonfinite=int(sum(p.n_nonfinite for p in made)),
+        run=np.concatenate([np.full(n, j) for j, n in enumerate(counts)]),
+    )
+
+
 def predict(models, log, k: float | None = None, *, reading_noise: float | None = None,
-            process_noise: float | None = None, init_readings: int = INIT_READINGS) -> Prediction:
+            process_noise: float | None = None, init_readings: int = INIT_READINGS, runs=None) -> Prediction:
     """Run the learned plant on a log: free run from its commands alone, and k steps ahead.
 
     Parameters
@@ -587,6 +642,11 @@ def predict(models, log, k: float | None = None, *, reading_noise: float | None 
         readings (from the first command on: the state before the first command is
         at rest; with fewer than 3 readings, their mean S(o)). Its standard deviation
         is the line's at that point.
+    runs : array_like, optional
+        A run label per event, as a log's ``segment`` column (default: the log's own). A log of
+        several runs is predicted run by run (:attr:`Prediction.run`): each free run starts from
+        its run's first readings, no k-step prediction crosses into the next run, the reading
+        noise is the longest run's estimate and the frozen filter's q the value chosen on it.
 
     Returns
     -------
@@ -612,6 +672,9 @@ def predict(models, log, k: float | None = None, *, reading_noise: float | None 
     """
     plant = plant_of(models)
     events = _events(log)
+    starts = run_starts_of(log, runs, len(events.t))
+    if starts.size > 1:
+        return _predict_runs(plant, split_runs(events, starts), k, reading_noise, process_noise, init_readings)
     if not (isinstance(init_readings, (int, np.integer)) and init_readings >= 1):
         raise ValueError(f"init_readings must be a positive integer, got {init_readings!r}")
     if k is not None:

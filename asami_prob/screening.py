@@ -63,7 +63,12 @@ Flagged (counted and warned, kept):
 * a **gap**: an interval between events longer than ``gap`` times the median
   interval. Nothing in it is wrong, and every estimator handles an interval of
   any length in a bounded number of steps; but dead reckoning across it is
-  unreliable, and the user should know.
+  unreliable, and the user should know. With ``gap_restarts`` a gap also
+  ends a run: the fit restarts the state at the event after it, as at a
+  change of a log's ``segment`` (:mod:`asami_prob.log.runs`). Off by default:
+  a gap in the logging does not say that the machine was restarted, and a
+  fit that restarts loses what the held command says about the state
+  (docs/validation.md, "Logs made of several runs", measures both).
 
 Setting a threshold to None turns its check off.
 """
@@ -135,6 +140,9 @@ class Screening:
     merge_repeated_commands : bool
         Make absent a command event equal to the command held (counted as
         ``repeated command``).
+    gap_restarts : bool
+        A gap also starts a new run (the state restarts there; see
+        :mod:`asami_prob.log.runs`). Default False.
 
     Examples
     --------
@@ -153,6 +161,7 @@ class Screening:
     stuck_holds: float | None = 1.0
     stuck_ratio: float | None = 10.0
     merge_repeated_commands: bool = True
+    gap_restarts: bool = False
 
     @classmethod
     def from_text(cls, text: str) -> "Screening":
@@ -164,7 +173,7 @@ class Screening:
         ... # doctest: +NORMALIZE_WHITESPACE
         Screening(reading_margin=0.5, reading_quantile=0.01, command_margin=2.0, command_quantile=0.1,
                   stuck_readings=200, gap=None, repeated_times=True, stuck_steps=2.0, stuck_holds=1.0,
-                  stuck_ratio=10.0, merge_repeated_commands=False)
+                  stuck_ratio=10.0, merge_repeated_commands=False, gap_restarts=False)
         """
         import dataclasses
 
@@ -192,9 +201,10 @@ class Screening:
         return cls(**values)
 
 
-def _fit_report(n_events, skipped, flagged, t, merged) -> "FitReport":
+def _fit_report(n_events, skipped, flagged, t, merged, runs=None) -> "FitReport":
     """A :class:`FitReport` from plain dicts (unpickling)."""
-    return FitReport(n_events, MappingProxyType(skipped), MappingProxyType(flagged), t, merged)
+    runs = np.zeros(1, dtype=int) if runs is None else runs
+    return FitReport(n_events, MappingProxyType(skipped), MappingProxyType(flagged), t, merged, runs)
 
 
 @dataclass(frozen=True)
@@ -216,6 +226,9 @@ class FitReport:
     merged : ndarray of int
         Indices of the command events merged into the command held
         (``repeated command``; not counted in ``n_skipped``).
+    runs : ndarray of int
+        The first event of each run the fit replayed (``[0]``: one run): where the
+        log's ``segment`` changes and, with ``gap_restarts``, after each gap.
 
     Examples
     --------
@@ -234,11 +247,17 @@ class FitReport:
     flagged: Mapping[str, np.ndarray]
     t: np.ndarray = field(repr=False)
     merged: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    runs: np.ndarray = field(default_factory=lambda: np.zeros(1, dtype=int))
 
     def __reduce__(self):
         # the read-only mappings do not pickle: rebuild them from plain dicts (a fitted
         # estimator holds its report, so this is what makes it picklable)
-        return (_fit_report, (self.n_events, dict(self.skipped), dict(self.flagged), self.t, self.merged))
+        return (_fit_report, (self.n_events, dict(self.skipped), dict(self.flagged), self.t, self.merged, self.runs))
+
+    @property
+    def n_runs(self) -> int:
+        """How many runs the fit replayed (the state restarted at each one's first event)."""
+        return int(np.asarray(self.runs).size)
 
     @property
     def n_merged(self) -> int:
@@ -308,12 +327,17 @@ class FitReport:
             )
 
         parts = []
+        if self.n_runs > 1:
+            starts = ", ".join(f"{float(self.t[i]):.6g}" for i in self.runs[1:6]) + (", ..." if self.n_runs > 6 else "")
+            parts.append(f"{self.n_runs} runs (the state restarted at t = {starts} s)")
         if self.n_merged:
             parts.append(f"merged {self.n_merged} repeated command{'s' if self.n_merged != 1 else ''} into the command held")
         if self.n_skipped:
             parts.append(f"skipped {self.n_skipped} value{'s' if self.n_skipped != 1 else ''}: {part(self.skipped)}")
         if self.n_flagged:
             parts.append(f"flagged {self.n_flagged} event{'s' if self.n_flagged != 1 else ''}: {part(self.flagged)}")
+            if not np.isin(self.flagged["gap"], self.runs).all():  # a gap the state was carried across
+                parts[-1] += " (if the machine was restarted or ran on unlogged there, screening gap_restarts=true)"
         return "; ".join(parts) if parts else "nothing skipped or flagged"
 
 
@@ -445,7 +469,7 @@ def _gaps(t: np.ndarray, factor: float | None) -> np.ndarray:
     return np.flatnonzero(dt > factor * typical) + 1
 
 
-def screen_events(events: Events, screening: Screening | None = None) -> tuple[Events, FitReport]:
+def screen_events(events: Events, screening: Screening | None = None, runs=None) -> tuple[Events, FitReport]:
     """Screen a log's events: raise for the unplaceable, skip and count the bad values, flag gaps.
 
     Parameters
@@ -454,6 +478,9 @@ def screen_events(events: Events, screening: Screening | None = None) -> tuple[E
         Times, commands, observations, each of shape (n,).
     screening : Screening, optional
         Thresholds; default ``Screening()``.
+    runs : array_like of int, optional
+        The first event of each run the log says it has (its ``segment``); default one run.
+        With ``gap_restarts`` each gap starts one more.
 
     Returns
     -------
@@ -488,7 +515,11 @@ def screen_events(events: Events, screening: Screening | None = None) -> tuple[E
     skipped = {kind: np.flatnonzero(masks[kind]) for kind in SKIPPED}
     flagged = {"gap": _gaps(t, s.gap)}
     merged = np.flatnonzero(_repeated_commands(command, bad_command)) if s.merge_repeated_commands else np.zeros(0, int)
-    report = FitReport(t.size, MappingProxyType(skipped), MappingProxyType(flagged), t, merged)
+    starts = np.zeros(1, dtype=int) if runs is None else np.asarray(runs, dtype=int)
+    if s.gap_restarts:
+        starts = np.union1d(starts, flagged["gap"])
+    flagged["gap"] = np.setdiff1d(flagged["gap"], starts)  # nothing is carried across a gap where a run starts
+    report = FitReport(t.size, MappingProxyType(skipped), MappingProxyType(flagged), t, merged, starts)
     screened = report.apply(events)
     for kind, values, what in (("command", command, "command"), ("observation", observation, "reading")):
         kept = np.asarray(getattr(screened, kind), dtype=float)
@@ -497,17 +528,17 @@ def screen_events(events: Events, screening: Screening | None = None) -> tuple[E
     return screened, report
 
 
-def screen_for_fit(events: Events, screening=None, stacklevel: int = 3) -> tuple[Events, FitReport | None]:
+def screen_for_fit(events: Events, screening=None, stacklevel: int = 3, runs=None) -> tuple[Events, FitReport | None]:
     """:func:`screen_events` as ``fit`` calls it, with a :class:`FitWarning` when anything was skipped or flagged.
 
     ``screening``: None (the default thresholds), a :class:`Screening`, or False (no screening:
-    the events as given and no report).
+    the events as given and no report). ``runs``: the first event of each run (:func:`screen_events`).
     """
     if screening is False:
         return events, None
     if screening is not None and not isinstance(screening, Screening):
         raise TypeError(f"screening must be None, False or a Screening, got {screening!r}")
-    events, report = screen_events(events, screening)
+    events, report = screen_events(events, screening, runs)
     if not report.clean:
         warnings.warn(f"fit: {report.summary()} (see fit_report_)", FitWarning, stacklevel=stacklevel)
     return events, report

@@ -29,7 +29,8 @@ from .baselines import BASELINES, fit_baselines
 from .diagnostics import default_horizon
 from .warnings_rules import warning_lines
 from .prediction import _events
-from .prediction import Prediction, predict
+from .prediction import Prediction, predict, split_runs
+from .log.runs import labels_from_starts, run_starts_of
 
 __all__ = ["Score", "Validation", "validate", "score", "NO_SKILL_MARGIN", "split_log", "predict"]
 
@@ -222,12 +223,13 @@ def split_log(log, holdout: float):
                 f"holdout {holdout:g} leaves a part of the log with {np.count_nonzero(~np.isnan(o))} readings "
                 f"and {np.count_nonzero(~np.isnan(c))} commands: at least 10 readings and a command each"
             )
-        parts.append(Log(t=t[sl], command=c, observation=o))
+        segment = getattr(log, "segment", None)  # a log of several runs keeps its runs
+        parts.append(Log(t=t[sl], command=c, observation=o, segment=None if segment is None else segment[sl]))
     return parts[0], parts[1]
 
 
 def validate(models, log, k: float | None = None, *, train=None, time_unit: str | None = "s",
-             baselines=BASELINES, **predict_options) -> Validation:
+             baselines=BASELINES, runs=None, **predict_options) -> Validation:
     """Score the learned models' free-run and k-step predictions of a log's readings beside baselines.
 
     Parameters
@@ -248,6 +250,11 @@ def validate(models, log, k: float | None = None, *, train=None, time_unit: str 
         The log's unit of time, for the messages; None: "time units".
     baselines : sequence of str
         From :data:`asami_prob.baselines.BASELINES`.
+    runs : array_like, optional
+        A run label per event (default: the log's ``segment`` column, if it has one). A log of
+        several runs is predicted run by run, the models' and the baselines' (each run's free run
+        from its own first readings, scored after its first reading); the baselines are fitted on
+        the whole training log.
     **predict_options
         Passed to :func:`asami_prob.predict` (``reading_noise``, ``process_noise``, ``init_readings``).
 
@@ -256,9 +263,11 @@ def validate(models, log, k: float | None = None, *, train=None, time_unit: str 
     Validation
     """
     events = _events(log)
+    starts = run_starts_of(log, runs, len(events.t))
+    labels = labels_from_starts(starts, len(events.t))
     unit = "time units" if time_unit is None else str(time_unit)
     k = default_horizon(events) if k is None else float(k)
-    prediction = predict(models, events, k=k, **predict_options)
+    prediction = predict(models, events, k=k, runs=labels, **predict_options)
     y = prediction.readings
     fitted = fit_baselines(events if train is None else _events(train), names=tuple(baselines))
     if train is None:
@@ -271,16 +280,28 @@ def validate(models, log, k: float | None = None, *, train=None, time_unit: str 
         if model is None:
             continue
         with np.errstate(all="ignore"):
-            baseline_predictions[name] = model.predict(events, k=k)
+            if labels is None:
+                baseline_predictions[name] = model.predict(events, k=k)
+            else:  # run by run; a run of fewer than 2 readings is not predicted
+                parts = [model.predict(r, k=k) if np.count_nonzero(np.isfinite(r.observation)) >= 2 else
+                         (np.full(np.count_nonzero(np.isfinite(r.observation)), np.nan),) * 2
+                         for r in split_runs(events, starts)]
+                baseline_predictions[name] = tuple(np.concatenate([part[j] for part in parts]) for j in range(2))
     start_index = int(np.searchsorted(prediction.t, prediction.start, side="left"))
     free_mask = np.zeros(y.size, dtype=bool)
     free_mask[start_index:] = True
+    if prediction.run is not None:  # several runs: each run's free run, from its own start
+        free_mask = ~np.isnan(prediction.state)
     k_mask = ~np.isnan(prediction.k_state)
     for free, ahead in baseline_predictions.values():
         free_mask &= ~np.isnan(free)
         k_mask &= ~np.isnan(ahead)
     # the free run's first readings gave its initial state: score after them
     free_mask[: start_index + 1] = False
+    if prediction.run is not None:
+        for j in np.unique(prediction.run):
+            own = np.flatnonzero((prediction.run == j) & ~np.isnan(prediction.state))
+            free_mask[own[:1]] = False
 
     def row(name, free, ahead):
         return Score(name, *score(y[free_mask], free[free_mask]), *score(y[k_mask], ahead[k_mask]))

@@ -185,7 +185,7 @@ def test_a_mapping_still_requires_every_row_to_have_the_header_cell_count(tmp_pa
         (
             {"time": "Time", "command": "Q1", "observation": "T1"},
             r"columns= has unknown key\(s\) \['time'\];"
-            r" the keys are \['t', 'command', 'observation', 'state'\]",
+            r" the keys are \['t', 'command', 'observation', 'state', 'segment'\]",
         ),
         (
             {"t": "Time", "command": "Q1", "observation": "Q1"},

@@ -80,13 +80,19 @@ def _fit(args) -> int:
     if screening is not None and cls is BatchASAMI:
         print("asami-prob fit: --screening is not offered with --estimator batch", file=sys.stderr)
         return 2
+    runs = {} if log.segment is None else {"runs": log.segment}  # a segment column: a log of several runs
+    if plant == "auto" and runs and log.run_starts.size > 1:
+        print("asami-prob fit: --plant auto does not take a log of several runs (a segment column) yet: give the "
+              "structure (--plant command|drift:...)", file=sys.stderr)
+        return 2
     if plant == "auto":
         from ..structure import choose_structure
 
         estimator = choose_structure(events, estimator=estimator, fit_options={
             "progress": _progress(sys.stderr), **({} if screening is None else {"screening": screening})})
     else:
-        estimator.fit(events, progress=_progress(sys.stderr), **({} if screening is None else {"screening": screening}))
+        estimator.fit(events, progress=_progress(sys.stderr), **runs,
+                      **({} if screening is None else {"screening": screening}))
     estimator.sensor_model, estimator.action_model  # a fit that learned no models (shorter than t_start) fails here
     n_commands = int(np.count_nonzero(~np.isnan(events.command)))
     n_readings = int(np.count_nonzero(~np.isnan(events.observation)))

@@ -18,6 +18,7 @@ from typing import Callable, Protocol, runtime_checkable
 import numpy as np
 
 from ..log import Events, Log
+from ..log.runs import run_slices, run_starts_of
 from ..screening import FitWarning, screen_for_fit
 from ..models.bases import Basis, check_domain
 from ..models.spec import as_basis
@@ -624,7 +625,7 @@ class StreamingEstimator:
         a, b = self._unit_map()
         return a + b * np.asarray(states, dtype=float)
 
-    def fit(self, log, progress=None, screening=None):
+    def fit(self, log, progress=None, screening=None, runs=None):
         """Consume a whole log (a :class:`~asami_prob.Log` or its :class:`~asami_prob.Events`).
 
         Bases without a domain take the log's observation range (sensor) and
@@ -637,12 +638,19 @@ class StreamingEstimator:
         report is ``fit_report_``; a :class:`~asami_prob.screening.FitWarning`
         says when it skipped or flagged anything, and when the data do not determine a
         model's coefficients (``undetermined_``: what was found; empty when all is well).
+        ``runs``: a run label per event, as a log's ``segment`` column (default: the log's own, if
+        it has one). A log of several runs (:mod:`asami_prob.log.runs`; with the screening's
+        ``gap_restarts``, also the gaps) is replayed run after run, the state restarted at each
+        run's first event and the models learning on (``runs_``: each run's first event); an
+        estimator that cannot restart its state raises a ValueError saying so.
         """
         events = as_events(log)
-        events, self.fit_report_ = screen_for_fit(events, screening)  # bad events: raise, or skip and count
+        starts = run_starts_of(log, runs, len(events.t))
+        events, self.fit_report_ = screen_for_fit(events, screening, runs=starts)  # bad events: raise, or skip and count
+        self.runs_ = starts if self.fit_report_ is None else self.fit_report_.runs
         observation_domain, command_domain = data_domains(events)
         self.reset(observation_domain=observation_domain, command_domain=command_domain)
-        self._replay(events, progress)
+        self._replay_runs(events, self.runs_, progress)
         self.undetermined_ = self._undetermined(events)
         if self.undetermined_:
             warnings.warn(FitWarning("fit: " + "; ".join(self.undetermined_)), stacklevel=2)
@@ -651,6 +659,40 @@ class StreamingEstimator:
     def _undetermined(self, events: Events) -> list[str]:
         """Messages for the models whose coefficients the data do not determine (none here)."""
         return []
+
+    _in_runs = False  # True while a log of several runs is replayed run by run
+
+    def _replay_runs(self, events: Events, starts, progress=None) -> None:
+        """``fit``'s replay of a log of one run (:meth:`_replay`) or of several, run by run (:meth:`_new_run` between)."""
+        if len(starts) <= 1:
+            return self._replay(events, progress)
+        unsupported = self._runs_unsupported()
+        if unsupported is not None:
+            raise ValueError(f"the log has {len(starts)} runs (its segment column, or gaps with the screening's "
+                             f"gap_restarts), and {unsupported}: fit one run, or use KalmanASAMI or ClassicASAMI")
+        n = len(events.t)
+        self._in_runs = True
+        try:
+            self._prepare_runs(events)
+            for k, part in enumerate(run_slices(starts, n)):
+                run = Events(events.t[part], events.command[part], events.observation[part])
+                if k:
+                    self._new_run(run)
+                inner = None if progress is None else (lambda f, a=part.start, b=part.stop: progress((a + f * (b - a)) / n))
+                self._replay(run, inner)
+        finally:
+            self._in_runs = False
+
+    def _runs_unsupported(self) -> str | None:
+        """Why this estimator cannot restart its state between runs (None: it can)."""
+        return f"{type(self).__name__} does not restart its state between runs"
+
+    def _prepare_runs(self, events: Events) -> None:
+        """Before a replay run by run: what ``fit`` takes from the whole log (nothing here)."""
+
+    def _new_run(self, events: Events) -> None:
+        """Restart the state for a new run whose events are ``events`` (the models kept)."""
+        raise NotImplementedError
 
     def _replay(self, events: Events, progress=None) -> None:
         """Feed the events of ``fit`` (estimators with a compiled kernel replace this)."""

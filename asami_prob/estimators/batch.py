@@ -45,6 +45,7 @@ import numpy as np
 from ..models.bases import Basis
 from ..models.constraints import as_constraints, linear_constraints
 from ..models.gaussian import GaussianLinearModel
+from ..log.runs import run_starts_of
 from .base import StreamingEstimator, as_events, data_domains, resolve_bases
 from .gauge import reference_readings, robust_reading_range, secant_slope
 from .kalman import action_prior
@@ -277,7 +278,7 @@ class BatchASAMI(StreamingEstimator):
         as_constraints(self.action_constraints)
 
     # ---- the fit -----------------------------------------------------------------
-    def fit(self, log, progress=None):
+    def fit(self, log, progress=None, runs=None):
         """Solve the MAP problem for a whole log (a :class:`~asami_prob.Log` or its Events); returns self.
 
         ``progress`` (if given) is called with 1.0 when done.
@@ -286,6 +287,9 @@ class BatchASAMI(StreamingEstimator):
 
         self._validate()
         events = as_events(log)
+        if run_starts_of(log, runs, len(events.t)).size > 1:
+            raise ValueError("the log has several runs (its segment column): BatchASAMI solves one run, with one "
+                             "initial state; fit one run, or use KalmanASAMI or ClassicASAMI")
         observation_domain, command_domain = data_domains(events)
         sensor, action = resolve_bases(self.sensor, self.action, observation_domain, command_domain)
         robust = None if self.references is not None else robust_reading_range(events.observation)

@@ -342,7 +342,7 @@ class ClassicASAMI(StreamingEstimator):
     def _replay(self, events, progress=None) -> None:
         """``fit``'s replay: the whole log through the steps' replay (event by event on the object path or with
         the divergence watch)."""
-        if self.t_start is None:  # stated in readings: fit knows how many the log has
+        if self.t_start is None and not self._in_runs:  # stated in readings: fit knows how many the log has
             self._fit_start(events)
         if self._steps is None or self.divergence is not None:
             return super()._replay(events, progress)
@@ -357,6 +357,38 @@ class ClassicASAMI(StreamingEstimator):
             return replay_steps(st, t[part], commands[part], observations[part], a0[part], rows, snapshots)
 
         self._replay_steps(events, progress, chunk, self._snapshot_width())
+
+    def _prepare_runs(self, events) -> None:
+        """Several runs: t_start stated in readings is counted on the whole log."""
+        if self.t_start is None:
+            self._fit_start(events)
+
+    def _runs_unsupported(self) -> str | None:
+        if self._steps is None:
+            return ("this configuration runs on the readable object path (a drift basis, constraints, robust, "
+                    "degree selection or a subclass's own step), which does not restart its state between runs")
+        return None
+
+    def _new_run(self, events) -> None:
+        """A new run at ``events``' first event: W_a restarts, the regressions go on learning.
+
+        W_a = S_t(first reading of the run), the current sensor model's reading (0 before there is
+        one): the state in the units the models have. The sensor regression (S_t, Eqs. 1-2) is
+        shared by every run as it is. The action regression (Eq. 3) fits W_s = alpha + V . a, its
+        intercept alpha the state at the run's start: each run has its own. Its running mean starts
+        again (total weight 0, so the run's first point is the mean) while its co-moment, which
+        holds what the runs say about a, is kept: the slopes are then the pooled within-run
+        least-squares fit (one intercept per run, a shared), and alpha this run's. The integrals V
+        restart at 0; the clock jumps to the run's start (nothing is integrated over the gap); the
+        ramp-up is not run again.
+        """
+        st = self._st
+        readings = events.observation[np.isfinite(events.observation)]
+        model = self._model(0) if readings.size else None
+        st[_steps.W_A] = 0.0 if model is None else float(model(readings[:1])[0])
+        st[_steps.A_N] = 0.0
+        view(st, _steps.INTEGRALS)[:] = 0.0
+        st[_steps.T] = max(float(st[_steps.T]), float(events.t[0]))
 
     def _fit_start(self, events) -> None:
         """``fit``'s t_start stated in readings: the time of the log's ``min(START_READINGS, n // 4)``-th reading."""
@@ -613,10 +645,10 @@ class ClassicASAMI(StreamingEstimator):
             return model
         return GaussianLinearModel(model.basis, model.intercept, model.coefficients, covariance=sandwich[which])
 
-    def fit(self, log, progress=None, screening=None):
+    def fit(self, log, progress=None, screening=None, runs=None):
         """Consume a whole log (see :meth:`StreamingEstimator.fit`); with ``bands=Sandwich()`` also the
-        sandwich covariances of both regressions (:func:`classic_sandwich`)."""
-        super().fit(log, progress, screening)
+        sandwich covariances of both regressions (:func:`classic_sandwich`; not for a log of several runs)."""
+        super().fit(log, progress, screening, runs)
         if self.bands is not None:
             events, _ = screen_for_fit(as_events(log), screening)
             with warnings.catch_warnings():
@@ -717,7 +749,8 @@ def classic_sandwich(estimator: ClassicASAMI, events, blocks: int | None):
     """
     history = estimator.history
     if (estimator.drift is not None or estimator.sensor_constraints is not None or estimator.action_constraints
-            is not None or "rejected" in history.columns or estimator.restarts_):
+            is not None or "rejected" in history.columns or estimator.restarts_
+            or len(getattr(estimator, "runs_", [0])) > 1):
         return None, None
     sensor, action = estimator._bases
     seen = np.isfinite(events.observation)

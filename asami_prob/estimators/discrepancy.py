@@ -80,6 +80,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..log import held_commands
+from ..log.runs import labels_from_starts
 from ..models.bases import RBF, Polynomial
 from ..models.gaussian import LazyDiscrepancy, PinnedDiscrepancy
 from ..models.regressions import LinearModel
@@ -163,8 +164,10 @@ class Discrepancy:
         params = {**_params(estimator), "sensor": sensor, "action": action,
                   "references": estimator.references_, "bands": None, "record_history": False,
                   "units": None, "divergence": None}
-        return PendingEstimate(self, type(estimator), params, events, means, scale,
-                               getattr(estimator, "gauge", "pinned") == "pinned")
+        pending = PendingEstimate(self, type(estimator), params, events, means, scale,
+                                  getattr(estimator, "gauge", "pinned") == "pinned")
+        pending._runs = labels_from_starts(getattr(estimator, "runs_", [0]), len(events.t))  # several runs: the same
+        return pending
 
     def _compute(self, pending) -> tuple:
         """The estimate of a :class:`PendingEstimate` (the embedded richer fit)."""
@@ -172,7 +175,7 @@ class Discrepancy:
         rich = estimator_type(**params)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the richer fit's own warnings (undetermined coefficients) are not the user's
-            rich.fit(events)
+            rich.fit(events, runs=getattr(pending, "_runs", None))
         observation = events.observation[np.isfinite(events.observation)]
         held = held_commands(events.command)[np.isfinite(events.observation)]  # the command at each reading
         held = held[np.isfinite(held)]  # readings before any command: none

@@ -82,7 +82,8 @@ from .gauge import default_references, pin_sensor, reference_readings, robust_re
 from .layout import StateLayout
 from .kernels import choose_engine, steps_for
 from .kernels import kalman as _steps
-from .kernels.jit import plain
+from .kernels.jit import plain, view
+from ..log.runs import run_labels
 from .kalman_extended import MAX_DRIFT_SUBSTEPS, KalmanObjectPath  # noqa: F401
 from .kalman_views import FilterView, NoiseView
 from .kernels.linear import pack_basis, supports_basis
@@ -431,13 +432,15 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
             raise ValueError(f"passes must be None or an integer >= 1, got {self.passes!r}")
         return self.passes
 
-    def fit(self, log, progress=None, screening=None):
+    def fit(self, log, progress=None, screening=None, runs=None):
         """Consume a whole log (see :meth:`StreamingEstimator.fit`).
 
         Default references: the 25 % and 75 % points of the robust range of the
         log's readings (:func:`~asami_prob.estimators.gauge.robust_reading_range`,
         the 1 % and 99 % quantiles), so that a few stray readings do not move the gauge.
+        A log of several runs: at each run's first event the state restarts (:meth:`_new_run`).
         """
+        runs = run_labels(log) if runs is None else runs
         events = as_events(log)
         self._fit_range = robust_reading_range(events.observation)
         times = np.asarray(events.t)[np.isfinite(np.asarray(events.observation, dtype=float))]
@@ -452,7 +455,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
                     if k + 1 < n_passes:  # the earlier passes' warnings: said again by the last pass
                         warnings.simplefilter("ignore", FitWarning)
                         warnings.simplefilter("ignore", DivergenceWarning)
-                    super().fit(events, inner, screening)
+                    super().fit(events, inner, screening, runs)
                 if k + 1 < n_passes:
                     self._pass_start = np.array(self.filter_.x[:, 0], dtype=float)
         finally:
@@ -585,6 +588,44 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
             return replay_steps(st, t[part], commands[part], observations[part], rows, snapshots)
 
         self._replay_steps(events, progress, chunk, self._snapshot_width())
+
+    def _runs_unsupported(self) -> str | None:
+        if self._steps is None:
+            return ("this configuration runs on the readable filterpy path (a drift basis, degree selection or a "
+                    "subclass's own step), which does not restart its state between runs")
+        return None
+
+    def _new_run(self, events) -> None:
+        """A new run at ``events``' first event: the state restarts, the models and their covariance go on.
+
+        The plant's states (W, and with lags the rate r and the sensed L) get the prior's variance
+        again and no correlation with the coefficients (a new start owes nothing to the last run's
+        end); W's mean is the current sensor model's reading of the run's first reading, so that
+        the reading update linearises where the state is (the prior mean's pull, weight
+        1/prior_std**2, is negligible). The gauge is the pinned sensor's, so this W is in the
+        units the coefficients are in. The clock jumps to the run's start (no prediction over
+        the gap); no reading triple of the noise estimate spans two runs.
+        """
+        st, layout = self._st, self._layout
+        x, p = view(st, _steps.X), view(st, _steps.P)
+        prior_x, prior_p = self._prior
+        slots = [0] + [i for i in (layout.ir, layout.il) if i is not None]
+        readings = events.observation[np.isfinite(events.observation)]
+        w0 = float(prior_x[0])
+        if readings.size:
+            s = layout.sensor_coefficients(x[layout.iu])
+            w0 = float(s[0] + layout.sensor.features(readings[:1])[0] @ s[1:])  # S(first reading)
+        st[_steps.T] = max(float(st[_steps.T]), float(events.t[0]))
+        st[_steps.TRIPLE_LENGTH] = 0.0
+        st[_steps.REJECTION_RUN] = 0.0
+        x[slots] = prior_x[slots]
+        x[0] = w0
+        if layout.il is not None:
+            x[layout.il] = w0
+        block = prior_p[np.ix_(slots, slots)]
+        p[slots, :] = 0.0
+        p[:, slots] = 0.0
+        p[np.ix_(slots, slots)] = block
 
     def _undetermined(self, events) -> list[str]:
         """Coefficients the readings left where the prior put them: posterior std above 0.1 of the prior's.

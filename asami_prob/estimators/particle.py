@@ -105,6 +105,7 @@ import numpy as np
 
 from ..models.bases import Basis
 from ..models.gaussian import GaussianLinearModel
+from ..log.runs import run_labels
 from .base import Snapshot, StreamingEstimator, as_events, resolve_bases
 from .checks import number
 from .gauge import reference_readings, robust_reading_range, secant_slope
@@ -388,12 +389,15 @@ class ParticleASAMI(StreamingEstimator):
             N_UNIFORMS=_steps.uniforms_per_observation(n, quantised, outliers),
         )
 
-    def fit(self, log, progress=None, screening=None):
-        """Consume a whole log (:meth:`StreamingEstimator.fit`); default references from its robust reading range."""
+    def fit(self, log, progress=None, screening=None, runs=None):
+        """Consume a whole log (:meth:`StreamingEstimator.fit`); default references from its robust reading range.
+
+        A log of several runs is refused (a ValueError): the particles do not restart their state between runs."""
+        runs = run_labels(log) if runs is None else runs
         events = as_events(log)
         self._fit_range = robust_reading_range(events.observation)
         try:
-            return super().fit(events, progress, screening)
+            return super().fit(events, progress, screening, runs)
         finally:
             self._fit_range = None
 

@@ -32,6 +32,7 @@ import numpy as np
 from ..log import Events, SensorEvents
 from ..models.gaussian import GaussianLinearModel
 from ..models.spec import as_basis
+from ..log.runs import run_starts_of
 from ..screening import screen_for_fit
 from .base import StreamingEstimator, data_domains, resolve_bases
 from .gauge import pin_sensor, reference_readings, robust_reading_range, secant_slope
@@ -273,6 +274,9 @@ class SeveralSensorKalman(StreamingEstimator):
         report in ``fit_report_[name]``); each sensor's basis without a domain takes the range of its
         own readings. Sensors of the log the estimator does not name are left out.
         """
+        if run_starts_of(log, None, len(log.t)).size > 1:
+            raise ValueError("the log has several runs (its segment column): the filter of several sensors does not "
+                             "restart its state between runs; fit one run, or one sensor with KalmanASAMI")
         events = log.sensor_events() if hasattr(log, "sensor_events") else log
         if not isinstance(events, SensorEvents):
             raise TypeError(f"expected a Log or its SensorEvents, got {type(log).__name__}")

@@ -61,6 +61,15 @@ of them: ``read_log(path, columns={"t": "Time", "command": "Q1",
 mapped too) and ignores the rest. :func:`parse_column_mapping` turns the
 command-line form ``t=Time,command=Q1,observation=T1`` into that mapping.
 
+Several runs
+------------
+A log made of several runs of one machine (restarted, or moved by hand, between them) may say so in
+an optional ``segment`` column: a number per row, an empty cell continuing the previous row's run; a
+run starts wherever the number changes (:attr:`Log.run_starts`, :mod:`asami_prob.log.runs`). It is
+mapped like the other columns (``columns={..., "segment": "Run"}``, ``--columns ...,segment=Run``).
+``fit`` restarts the state at each run's start; ``predict`` runs each run's free run from its own
+first readings.
+
 Several sensors
 ---------------
 A machine with several sensors of one state logs one column per sensor, named

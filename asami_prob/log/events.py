@@ -16,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .errors import LogFormatError
+from .runs import segment_starts
 
 __all__ = ["Log", "Events", "SensorEvents", "held_commands", "validate_events", "is_sensor_name"]
 
@@ -54,7 +55,7 @@ def _fold(name: str) -> str:
     ``"ſtate"`` stays itself, where ``casefold`` makes it ``"state"``)."""
     return name.translate(_ASCII_LOWER)
 
-COLUMNS = ("t", "command", "observation", "state")
+COLUMNS = ("t", "command", "observation", "state", "segment")
 REQUIRED = ("t", "command", "observation")
 #: The key of a ``columns=`` mapping that names several sensors' file columns.
 SENSORS_KEY = "observations"
@@ -151,6 +152,12 @@ class Log:
     state : array_like, shape (n,), optional
         True state at each event (simulated logs only; NaN where unknown).
         Only evaluation code reads it: estimators are handed :meth:`events`.
+    segment : array_like, shape (n,), optional
+        The run each event belongs to, for a log made of several runs (the machine
+        restarted or moved by hand between them): a number per event, NaN where it
+        continues the previous event's run. A new run starts at each event whose
+        label differs from the previous one's (:attr:`run_starts`); ``fit`` restarts
+        the state there and keeps the models learning (:mod:`asami_prob.log.runs`).
 
     Raises
     ------
@@ -172,6 +179,7 @@ class Log:
     observation: np.ndarray | None = None
     state: np.ndarray | None = None
     sensors: Mapping[str, np.ndarray] | None = None
+    segment: np.ndarray | None = None
 
     def __post_init__(self):
         if self.sensors is not None:
@@ -186,24 +194,34 @@ class Log:
             object.__setattr__(self, "observation", readings[names[0]])
         elif self.observation is None:
             raise LogFormatError("a log needs observation (one sensor's readings) or sensors (several)")
-        for name in ("t", "command", "observation") + (("state",) if self.state is not None else ()):
+        for name in ("t", "command", "observation") + (("state",) if self.state is not None else ()) + (
+                ("segment",) if self.segment is not None else ()):
             object.__setattr__(self, name, _frozen(getattr(self, name), name))
         if self.sensors is not None:
             object.__setattr__(self, "observation", self.sensors[names[0]])  # the first sensor's, one array
         n = self.t.size
-        for name, array in (("command", self.command), ("state", self.state), *self.readings.items()):
+        for name, array in (("command", self.command), ("state", self.state), ("segment", self.segment),
+                            *self.readings.items()):
             if array is not None and array.size != n:
                 raise LogFormatError(f"{name} has {array.size} entries but t has {n}")
         validate_events(self.t, self.command, self.observation, self.state,
                         sensors=None if self.sensors is None else dict(self.sensors))
+        if self.segment is not None and np.isinf(self.segment).any():
+            i = int(np.flatnonzero(np.isinf(self.segment))[0])
+            raise LogFormatError(f"segment is infinite at event {i}")
 
     def __len__(self) -> int:
         return int(self.t.size)
 
     def __reduce__(self):  # the read-only view of the sensors does not pickle: rebuild from a dict
         if self.sensors is None:
-            return (Log, (self.t, self.command, self.observation, self.state))
-        return (Log, (self.t, self.command, None, self.state, dict(self.sensors)))
+            return (Log, (self.t, self.command, self.observation, self.state, None, self.segment))
+        return (Log, (self.t, self.command, None, self.state, dict(self.sensors), self.segment))
+
+    @property
+    def run_starts(self) -> np.ndarray:
+        """The index of each run's first event: ``[0]`` for a log of one run (no ``segment``, or one label)."""
+        return segment_starts(self.segment, len(self))
 
     @property
     def sensor_names(self) -> tuple[str, ...]:
@@ -273,6 +291,8 @@ class Log:
             out.extend((SENSORS_KEY, name, values) for name, values in self.sensors.items())
         if self.has_state:
             out.append(("state", "state", self.state))
+        if self.segment is not None:
+            out.append(("segment", "segment", self.segment))
         return out
 
     def to_csv(self, path, columns=None) -> None:
@@ -288,7 +308,7 @@ class Log:
         columns_out = self._columns_out()
         arrays = [array for _, _, array in columns_out]
         mapping = dict(columns or {})
-        keys = COLUMNS if self.sensors is None else ("t", "command", "state", SENSORS_KEY)
+        keys = COLUMNS if self.sensors is None else ("t", "command", "state", "segment", SENSORS_KEY)
         unknown = sorted(set(mapping) - set(keys))
         if unknown:
             raise ValueError(f"columns= has unknown key(s) {unknown}; the keys are {list(keys)}")

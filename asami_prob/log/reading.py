@@ -339,9 +339,9 @@ def read_log(path, columns: Mapping[str, str] | None = None, max_bytes: int | No
     columns : mapping, optional
         The project's column names to the file's, e.g.
         ``{"t": "Time", "command": "Q1", "observation": "T1"}``; ``"state"``
-        may be mapped too. With a mapping, the file's other columns are
+        and ``"segment"`` (the run of each row, :mod:`asami_prob.log`) may be mapped too. With a mapping, the file's other columns are
         ignored (not even parsed). Without one, the header must name exactly
-        ``t``, ``command``, ``observation`` and optionally ``state`` (and
+        ``t``, ``command``, ``observation`` and optionally ``state`` and ``segment`` (and
         unnamed columns whose cells are all empty). With or without a
         mapping, header names (and the mapping's file names) are matched
         after trimming spaces and ignoring ASCII case.
