@@ -24,6 +24,7 @@ from .log import Events
 from .log import held_commands
 from .log.runs import labels_from_starts, reading_runs
 from .prediction import GRID, _events, invert_sensor_on_grid, predict  # noqa: F401 (invert_sensor_on_grid: public here too)
+from .timing import reading_step_change, timing_fit  # noqa: F401 (re-exported)
 from .warnings_rules import (  # noqa: F401 (re-exported: the warnings live there)
     WARNING_CODES,
     warning_lines,
@@ -56,8 +57,6 @@ from .warnings_rules import (  # noqa: F401 (re-exported: the warnings live ther
     _sensor_disagreement,
     SENSOR_DISAGREEMENT,
     replayed_stretch,
-    timing_fit,
-    reading_step_change,
     STEP_SIGMA,
     CLOCK_RATE,
     CLOCK_GAIN,

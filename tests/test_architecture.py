@@ -31,7 +31,7 @@ FLOORS = (
     ("3. estimators and domains", ("estimators", "sims")),
     (
         "4. judging and using",
-        ("evaluation", "coverage", "diagnostics", "warnings_rules", "disagreement", "calibration", "prediction",
+        ("evaluation", "coverage", "diagnostics", "warnings_rules", "timing", "disagreement", "calibration", "prediction",
          "baselines", "validation", "structure", "io", "planning", "experiments"),
     ),
     ("5. the face", ("cli", "plotting")),

@@ -611,7 +611,7 @@ def test_a_reversal_among_the_last_readings_at_an_end_is_not_judged():
 
 
 def test_the_timing_residual_takes_the_drift_off():
-    from asami_prob.warnings_rules import _timing_residuals
+    from asami_prob.timing import _timing_residuals
 
     t = np.arange(10.0)
     cumulative, states, drift = 2.0 * t, 5.0 * t, 3.0 * t  # int A, S(o), int D(W)
@@ -635,7 +635,7 @@ class _Identity:
 def test_jumps_at_command_changes_are_judged_among_themselves():
     """A plant's response the models miss steps the residual at every command change; a sensor's jump
     between command changes is told from them (with ``apart``), and the steps alone are not a sensor change."""
-    from asami_prob.warnings_rules import reading_step_change
+    from asami_prob.timing import reading_step_change
 
     rng = np.random.default_rng(11)
     n, hold = 3000, 150

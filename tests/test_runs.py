@@ -181,3 +181,17 @@ def test_fit_on_the_command_line_reports_the_runs(tmp_path, capsys):
     assert main(["fit", str(path), "--estimator", "kalman", "--out", str(tmp_path / "m.json")]) == 0
     out = capsys.readouterr().out
     assert "3 runs (the state restarted at t = " in out
+
+
+def test_a_run_start_without_a_gap_is_no_sensor_change():
+    """The state restarts where the segment changes: without the runs, the restart reads as a step of 39 robust
+    sigmas (trial 0, 3 runs 0.05 s apart); with them, 6.0, below STEP_SIGMA (13)."""
+    from asami_prob.diagnostics import STEP_SIGMA
+    from asami_prob.timing import reading_step_change
+
+    log = several_runs(0, gap=0.05)
+    fitted = kalman().fit(log)
+    with_runs = reading_step_change(fitted, log.events())[0]
+    fitted.runs_ = np.array([0])
+    without = reading_step_change(fitted, log.events())[0]
+    assert with_runs < STEP_SIGMA < without, (with_runs, without)
