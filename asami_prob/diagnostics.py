@@ -23,6 +23,7 @@ import numpy as np
 from .log import Events
 from .log import held_commands
 from .log.runs import labels_from_starts, reading_runs
+from .screening import quantisation
 from .prediction import GRID, _events, invert_sensor_on_grid, predict  # noqa: F401 (invert_sensor_on_grid: public here too)
 from .timing import reading_step_change, timing_fit  # noqa: F401 (re-exported)
 from .warnings_rules import (  # noqa: F401 (re-exported: the warnings live there)
@@ -193,6 +194,9 @@ class Diagnosis:
         The median |prediction error| over the median |persistence error|, on the same
         predictions: the typical prediction, which a few bad episodes (a restart between
         runs, a replayed stretch) do not decide. ``no-skill`` needs it at or above the limit too.
+        Where persistence's median error is 0 (readings quantised more coarsely than the state
+        moves in a horizon), the ratio of the fractions of predictions off the reading's level
+        instead (:func:`typical_skill`).
     reading_step : float or None
         The largest lasting jump of S(o) - int A(C) in robust sigmas (:func:`reading_step_change`, the
         figure ``sensor-change`` reads); None with too few readings.
@@ -441,6 +445,40 @@ def _sensor_reversal(sensor, observation, state_width: float) -> float:
     return min(rise, fall) / state_width
 
 
+def typical_skill(o_now, o_true, o_pred, readings) -> float:
+    """The typical prediction's skill: median |o_pred - o_true| over median |o_now - o_true| (persistence's).
+
+    Where persistence's median error is 0 (more than half the readings equal the one a horizon
+    earlier: readings quantised more coarsely than the state moves, e.g. an Aibo's readings 4
+    times coarser) the ratio of medians is 0 or undefined, whatever the models. The medians are
+    then a tie at zero, the models' predictions rounded to the reading's levels as persistence's
+    are; what breaks it is how often each misses the level: the fraction of the models'
+    predictions more than half a quantisation step (:func:`asami_prob.screening.quantisation`) from
+    the reading, over that of persistence's. inf where neither applies (no step, or persistence
+    never misses).
+
+    Examples
+    --------
+    >>> o_true = np.array([0.0, 0.0, 0.0, 4.0, 4.0])
+    >>> o_now = np.array([0.0, 0.0, 0.0, 0.0, 4.0])                        # misses 1 of 5
+    >>> typical_skill(o_now, o_true, np.array([0.3, 0.1, -0.2, 3.5, 4.4]), o_true)  # misses none
+    0.0
+    >>> typical_skill(o_now, o_true, np.array([2.5, 0.1, -0.2, 1.0, 4.4]), o_true)  # misses 2 of 5
+    2.0
+    """
+    with np.errstate(all="ignore"):
+        typical = float(np.median(np.abs(o_pred - o_true)))
+        persistence = float(np.median(np.abs(o_now - o_true)))
+        if persistence > 0:
+            return typical / persistence
+        readings = np.asarray(readings, dtype=float)
+        step = quantisation(readings[np.isfinite(readings)])[0]
+        if not step > 0:
+            return math.inf
+        missed = float(np.mean(np.abs(o_now - o_true) > 0.5 * step))
+        return float(np.mean(~(np.abs(o_pred - o_true) <= 0.5 * step))) / missed if missed > 0 else math.inf
+
+
 def _predict_readings(estimator, events, horizon: float, start: float, rho: float = 0.0):
     """Origins i, targets j and the readings predicted at j from the state at i (see :class:`Diagnosis`);
     ``rho``: the commands integrated up to the readings' times corrected for a readings' clock running ``rho``
@@ -612,10 +650,7 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
         prediction_rmse = float(np.sqrt(np.mean((o_pred - o_true) ** 2)))
     persistence_rmse = float(np.sqrt(np.mean((o_now - o_true) ** 2)))
     skill = prediction_rmse / persistence_rmse if persistence_rmse > 0 else math.inf
-    with np.errstate(all="ignore"):  # the typical prediction: a few episodes (a restart, a replay) do not decide it
-        typical = float(np.median(np.abs(o_pred - o_true)))
-    typical_persistence = float(np.median(np.abs(o_now - o_true)))
-    median_skill = typical / typical_persistence if typical_persistence > 0 else math.inf
+    median_skill = typical_skill(o_now, o_true, o_pred, observation)
     if not math.isfinite(prediction_rmse):
         skill = math.nan
     th = thresholds if thresholds is not None else Thresholds()

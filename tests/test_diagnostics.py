@@ -655,3 +655,15 @@ def test_jumps_at_command_changes_are_judged_among_themselves():
     jumped = obs + np.where(t >= 1220.0, 8.0, 0.0)  # a sensor's jump between two command changes
     z, at = reading_step_change(_Identity(), Events(t, command, jumped))
     assert z > 13.0 and abs(at - 1220.0) <= 10.0, (z, at)
+
+
+def test_the_typical_skill_is_defined_on_readings_coarser_than_the_state_moves():
+    """An Aibo log with its readings 4 times coarser (seed 5000): 54 % of the readings equal the one a horizon
+    earlier, so persistence's median error is 0 and the ratio of medians was undefined (None), leaving the fit
+    no exemption from no-skill. The fractions off the reading's level: the Kalman fit's 0.55 of persistence's."""
+    log = Aibo().simulate(150.0, 5000)
+    coarse = Log(t=log.t, command=log.command, observation=4.0 * np.round(log.observation / 4.0))
+    d = diagnose(KalmanASAMI(Polynomial(3), Polynomial(4)).fit(coarse), coarse)
+    assert d.median_skill_ratio is not None and 0.3 < d.median_skill_ratio < 0.8, d.median_skill_ratio
+    d1 = diagnose(KalmanASAMI(Polynomial(3), Polynomial(4)).fit(log), log)  # fine readings: the ratio of medians
+    assert abs(d1.median_skill_ratio - 0.325) < 0.01, d1.median_skill_ratio
