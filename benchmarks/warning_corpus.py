@@ -26,7 +26,10 @@ fire. Log kinds (each for every seed):
   steps`` (board-shaped: 1 Hz rows, the pump setting repeated, a slow sensor quantised to 4 ADC
   counts); ``tank, minutes``;
 * ``<domain>, 3 runs``: three runs of a third of a trial each, the state starting afresh, with a gap
-  of a tenth of a trial between them (a machine restarted); also in minutes.
+  of a tenth of a trial between them (a machine restarted), and a ``segment`` column saying so (so the fit
+  restarts the state at each run: :mod:`asami_prob.log.runs`); also in minutes. The tank's has none: its fit
+  (the drift option) runs on the readable filter, which refuses a log of several runs; its state is carried
+  across the gaps.
 
 Seeds are split once: thresholds are chosen on :data:`TUNING` (5000-5002, ``--half tuning``), the
 table is reported on :data:`REPORT` (6000-6002, ``--half report``, the default).
@@ -43,7 +46,13 @@ Each log is fitted (Kalman, defaults unless said), diagnosed and validated
 counted (a ValueError naming the problem is counted apart, as refused).
 Right answers of the fit-failure codes: ``no-skill`` is due where the ground
 truth says the fit failed (``evaluate(...).success`` is False) and no other warning fired (with
-one, it is not scored there: the fit is already flagged);
+one, it is not scored there: the fit is already flagged). A second definition is reported beside it
+(``(bases-failed not scored)``): the same, but not scored on a failed fit whose oracle fails too. The
+warning promises "the models predict the readings no better than repeating the current one"; where the
+same bases fitted with the true state fail the truth's criteria as well, the failure is the bases' and the
+fit is about as good as they allow, which says nothing of whether it predicts better than persistence (the
+tank's fits, whose bases cannot represent Torricelli's outflow, predict 5 to 9 times better), so the
+truth's verdict does not give the right answer there;
 ``not-monotone`` is right on a failed fit and a false alarm on a successful
 one; neither is scored on logs without ground truth (one-step, single-level,
 minutes). ``noise-mismatch`` is not scored on the fault logs (a sensor that
@@ -103,9 +112,10 @@ def heater_shaped(log: Log, step: float = STEP_COUNTS, interval: float = 1.0) ->
     return Log(t=t, command=command, observation=obs)
 
 
-def several_runs(domain, seed: int, runs: int = 3) -> Log:
+def several_runs(domain, seed: int, runs: int = 3, segment: bool = True) -> Log:
     """``runs`` runs of a domain, each a third of its trial, one after the other with a gap of a tenth of a
-    trial between them (the machine restarted: the state starts afresh from the simulator's start)."""
+    trial between them (the machine restarted: the state starts afresh from the simulator's start); with
+    ``segment``, a segment column 0, 1, 2 saying so."""
     part, gap = domain.trial_duration / runs, 0.1 * domain.trial_duration
     t, c, o, w, offset = [], [], [], [], 0.0
     for k in range(runs):
@@ -113,11 +123,12 @@ def several_runs(domain, seed: int, runs: int = 3) -> Log:
         t.append(log.t - log.t[0] + offset)
         c.append(log.command), o.append(log.observation), w.append(log.state)
         offset = float(t[-1][-1]) + gap
-    return Log(np.concatenate(t), np.concatenate(c), np.concatenate(o), np.concatenate(w))
+    labels = np.concatenate([np.full(x.size, float(k)) for k, x in enumerate(t)]) if segment else None
+    return Log(np.concatenate(t), np.concatenate(c), np.concatenate(o), np.concatenate(w), segment=labels)
 
 
 def in_minutes(log: Log) -> Log:
-    return Log(t=log.t / 60.0, command=log.command, observation=log.observation, state=log.state)
+    return Log(t=log.t / 60.0, command=log.command, observation=log.observation, state=log.state, segment=log.segment)
 
 
 #: Codes whose right answer is the ground truth's verdict on the fit (see the module docstring).
@@ -205,14 +216,15 @@ def corpus(seed: int):
     for fault_name in FAULT_CODES:
         out.append(Case(f"tank {fault_name}", FAULTS[fault_name](tank_log, seed=seed), tank.ground_truth(),
                         make=tank_fit, due=_due(fault_name), dont_care={"noise-mismatch"}))
-    # several runs: the machine restarted (the state starts afresh) after a gap in time
-    # (noise-mismatch not scored: the estimators do not restart the state, so a restart is an innovation far
-    # larger than the filter expects, which is true)
-    runs = {"noise-mismatch"}
-    out.append(Case("aibo, 3 runs", several_runs(Aibo(), seed), aibo.ground_truth(), dont_care=runs))
-    out.append(Case("temperature, 3 runs", several_runs(Temperature(), seed), block.ground_truth(), dont_care=runs))
-    out.append(Case("tank, 3 runs", several_runs(tank, seed), tank.ground_truth(), make=tank_fit, dont_care=runs))
-    out.append(Case("aibo, 3 runs, minutes", in_minutes(several_runs(Aibo(), seed)), unit="min", dont_care=runs))
+    # several runs: the machine restarted (the state starts afresh) after a gap in time, a segment column saying
+    # so: the fits restart the state, and every warning is scored. The tank's (the drift option: the readable
+    # filter, which does not restart) has no segment column: its state is carried across the gaps, a restart is
+    # an innovation far larger than the filter expects, which is true (noise-mismatch not scored there)
+    out.append(Case("aibo, 3 runs", several_runs(Aibo(), seed), aibo.ground_truth()))
+    out.append(Case("temperature, 3 runs", several_runs(Temperature(), seed), block.ground_truth()))
+    out.append(Case("tank, 3 runs", several_runs(tank, seed, segment=False), tank.ground_truth(), make=tank_fit,
+                    dont_care={"noise-mismatch"}))
+    out.append(Case("aibo, 3 runs, minutes", in_minutes(several_runs(Aibo(), seed)), unit="min"))
     return out
 
 
@@ -391,6 +403,18 @@ def print_details(rows):
               + (f" not scored {sorted(dont - {'outside-learned-range'})}" if dont - {"outside-learned-range"} else ""))
 
 
+def _bases_failed(row) -> bool:
+    """A failed fit whose oracle (the same bases fitted with the true state) fails the same criteria."""
+    return row[5] is False and row[7].get("oracle_succeeded") is False
+
+
+def _counts(scored, code):
+    tp = sum(1 for due, got in scored if code in due and code in got)
+    fp = sum(1 for due, got in scored if code not in due and code in got)
+    fn = sum(1 for due, got in scored if code in due and code not in got)
+    return tp, fp, fn
+
+
 def report(rows, crashes, heater):
     print(f"{len(rows)} logs; crashes: {crashes}")
     print(f"{'code':<24}{'TP':>4}{'FP':>4}{'FN':>4}{'precision':>11}{'recall':>8}")
@@ -404,6 +428,12 @@ def report(rows, crashes, heater):
         prec = tp / (tp + fp) if tp + fp else float("nan")
         rec = tp / (tp + fn) if tp + fn else float("nan")
         print(f"{code:<24}{tp:>4}{fp:>4}{fn:>4}{prec:>11.2f}{rec:>8.2f}")
+        if code == "no-skill":  # the second definition (module docstring): not scored where the bases failed too
+            tp, fp, fn = _counts([(row[2], row[3]) for row in rows if code not in row[4] and not _bases_failed(row)],
+                                 code)
+            prec = tp / (tp + fp) if tp + fp else float("nan")
+            rec = tp / (tp + fn) if tp + fn else float("nan")
+            print(f"{'  (bases-failed not scored)':<24}{tp:>4}{fp:>4}{fn:>4}{prec:>11.2f}{rec:>8.2f}")
     # "the fit failed": evaluate(...).success is False (the SuccessCriteria of asami_prob.evaluation: the learned
     # models' errors against the truth within the stated bounds); warned: any warning at all
     failed = [row for row in rows if row[5] is False]

@@ -181,6 +181,11 @@ def test_fit_on_the_command_line_reports_the_runs(tmp_path, capsys):
     assert main(["fit", str(path), "--estimator", "kalman", "--out", str(tmp_path / "m.json")]) == 0
     out = capsys.readouterr().out
     assert "3 runs (the state restarted at t = " in out
+    renamed = tmp_path / "renamed.csv"  # a file of other software: the run column named its own way
+    several_runs(1, each=30.0).to_csv(renamed, columns={"t": "Time", "segment": "Run"})
+    assert main(["fit", str(renamed), "--estimator", "classic",
+                 "--columns", "t=Time,command=command,observation=observation,segment=Run"]) == 0
+    assert "3 runs (the state restarted at t = " in capsys.readouterr().out
 
 
 def test_a_run_start_without_a_gap_is_no_sensor_change():
