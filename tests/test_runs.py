@@ -200,3 +200,13 @@ def test_a_run_start_without_a_gap_is_no_sensor_change():
     fitted.runs_ = np.array([0])
     without = reading_step_change(fitted, log.events())[0]
     assert with_runs < STEP_SIGMA < without, (with_runs, without)
+
+
+@pytest.mark.parametrize("cls", [KalmanASAMI, ClassicASAMI])
+def test_both_engines_restart_alike(cls):
+    log = several_runs(2, each=15.0)
+    auto = cls(Polynomial(3), Polynomial(4)).fit(log)
+    readable = cls(Polynomial(3), Polynomial(4), engine="python").fit(log)
+    x = np.linspace(20.0, 50.0, 7)
+    np.testing.assert_allclose(readable.sensor_model(x), auto.sensor_model(x), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(readable.history.state, auto.history.state, rtol=1e-9, atol=1e-9)
