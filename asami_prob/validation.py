@@ -164,8 +164,10 @@ class Validation:
             return "n/a" if x is None or not math.isfinite(x) else format(x, spec)
 
         u = self.time_unit
+        run = getattr(self.prediction, "run", None)
+        runs = "" if run is None else f" in {int(run.max()) + 1} runs, each run's free run from its own start"
         lines = [
-            f"Validation on {self.n_readings} readings (free run: {self.n_free} readings; "
+            f"Validation on {self.n_readings} readings (free run{runs}: {self.n_free} readings; "
             f"{g(self.k)} {u} ahead: {self.n_k}); baselines fitted on {self.baselines_fitted_on}",
             f"  {'':<13}{'free run':^30}{f'{g(self.k)} {u} ahead':^30}",
             f"  {'predictor':<13}{'RMSE':>10}{'NRMSE':>10}{'fit %':>10}{'RMSE':>10}{'NRMSE':>10}{'fit %':>10}",

@@ -170,6 +170,7 @@ def test_predict_validate_and_diagnose_run_by_run():
     rmse = lambda q: float(np.sqrt(np.nanmean((q.reading - q.readings) ** 2)))  # noqa: E731
     assert rmse(p) < 0.5 * rmse(flat)
     v = validate(fitted, log)
+    assert "free run in 3 runs, each run's free run from its own start" in str(v)
     assert v.n_free == p.readings.size - 3 and v.score_of("models").free_rmse < v.score_of("persistence").free_rmse
     d = diagnose(fitted, log)
     assert d.skill_ratio < 1 and "no-skill" not in d.codes
