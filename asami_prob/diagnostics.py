@@ -655,7 +655,10 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
     single_level = levels < 2 or spread <= th.command_spread * scale
     slope = None if single_level else rate_slope_test(estimator, events)
     rate_slope, rate_slope_t = (None, None) if slope is None else slope
-    replay = replayed_stretch(events, th.replay_min_readings, th.replay_min_distinct)
+    # on the log as logged: the fit's screening skips the repeat it finds ("replayed reading"), the user is told
+    replay = replayed_stretch(_events(log), th.replay_min_readings, th.replay_min_distinct)
+    report = getattr(estimator, "fit_report_", None)
+    replay_skipped = 0 if report is None else report.counts().get("replayed reading", 0)
     timing = None if single_level else timing_fit(estimator, events)
     step = reading_step_change(estimator, events, th.step_readings, *(
         (0.0, 0.0) if timing is None else (timing["tau"], timing["rho"])))
@@ -671,7 +674,7 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
         reversal=reversal, rate_slope=rate_slope, rate_slope_t=rate_slope_t, drift=_drift_of(estimator),
         skill=skill, prediction_rmse=prediction_rmse, persistence_rmse=persistence_rmse, horizon=horizon,
         filter_skill=filter_skill, median_skill=median_skill, n_nonfinite=int(np.count_nonzero(_ran_away(o_pred, w_pred, reading_range))), n_predictions=int(o_pred.size),
-        replay=replay, timing=timing, step=step, clock_skill=clock_skill,
+        replay=replay, replay_skipped=replay_skipped, timing=timing, step=step, clock_skill=clock_skill,
     )
     warnings: list[tuple[str, str]] = []
     warnings += _single_command_level(figures, th)

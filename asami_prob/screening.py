@@ -49,6 +49,19 @@ and of the log, is used): a value that is wrong on its own.
   to come its last ``stuck_steps`` steps (the plant's time scale: a working
   sensor sees a change of command; a moving plant does not stop dead, a
   settling one slows down first).
+* a **replayed reading**: a stretch of readings logged twice, a logger's
+  buffer flushed again (:func:`replayed_stretches`): ``replayed_readings``
+  (25) or more consecutive readings, taking at least ``replayed_distinct`` (4)
+  distinct values, that occur again value for value later in the log; the
+  later copy is skipped (its readings were taken earlier than their times say;
+  the first copy is where the machine was). The times still increase, so the
+  time check cannot see it. On by default, for every estimator: like a stuck
+  sensor it is the log, not the model, that is wrong, and a working sensor
+  with any noise does not repeat 25 readings of 4 values or more value for
+  value (none found on the clean logs of the simulated domains, seeds 1-30:
+  ``tests/test_screening_replay.py``). The thresholds are the
+  ``replay`` warning's (:mod:`asami_prob.warnings_rules`), which reads the
+  same function.
 
 Merged (counted, not warned):
 
@@ -80,7 +93,7 @@ import numpy as np
 from .log import Events
 
 __all__ = ["Screening", "FitReport", "FitWarning", "screen_events", "screen_for_fit", "stuck_runs", "quantisation",
-           "SKIPPED", "FLAGGED", "MERGED"]
+           "replayed_stretches", "SKIPPED", "FLAGGED", "MERGED"]
 
 #: The kinds of skipped values, in the order they are tested (a value counts under the first that hits it).
 SKIPPED = (
@@ -90,6 +103,7 @@ SKIPPED = (
     "command out of range",
     "reading at a repeated time",
     "stuck sensor",
+    "replayed reading",
 )
 #: The kind of merged command events (made absent, not warned about).
 MERGED = "repeated command"
@@ -135,6 +149,11 @@ class Screening:
     merge_repeated_commands : bool
         Make absent a command event equal to the command held (counted as
         ``repeated command``).
+    replayed_readings : int or None
+        Consecutive readings that, repeated value for value later in the log,
+        make a replayed stretch (its later copy skipped).
+    replayed_distinct : int
+        The fewest distinct values in such a stretch (a sensor at rest repeats its reading).
 
     Examples
     --------
@@ -153,6 +172,8 @@ class Screening:
     stuck_holds: float | None = 1.0
     stuck_ratio: float | None = 10.0
     merge_repeated_commands: bool = True
+    replayed_readings: int | None = 25
+    replayed_distinct: int = 4
 
     @classmethod
     def from_text(cls, text: str) -> "Screening":
@@ -164,7 +185,7 @@ class Screening:
         ... # doctest: +NORMALIZE_WHITESPACE
         Screening(reading_margin=0.5, reading_quantile=0.01, command_margin=2.0, command_quantile=0.1,
                   stuck_readings=200, gap=None, repeated_times=True, stuck_steps=2.0, stuck_holds=1.0,
-                  stuck_ratio=10.0, merge_repeated_commands=False)
+                  stuck_ratio=10.0, merge_repeated_commands=False, replayed_readings=25, replayed_distinct=4)
         """
         import dataclasses
 
@@ -182,8 +203,11 @@ class Screening:
                 if value.lower() not in ("true", "false", "1", "0", "yes", "no"):
                     raise ValueError(f"screening: {key} must be true or false, got {value!r}")
                 values[key] = value.lower() in ("true", "1", "yes")
-            elif key == "stuck_readings":
-                values[key] = int(value)
+            elif isinstance(default, int):
+                try:
+                    values[key] = int(value)
+                except ValueError:
+                    raise ValueError(f"screening: {key} must be an integer, got {value!r}") from None
             else:
                 try:
                     values[key] = float(value)
@@ -423,6 +447,80 @@ def stuck_runs(t, observation, command, has_reading, screening: "Screening") -> 
     return stuck
 
 
+def replayed_stretches(values, min_readings: int = 25, min_distinct: int = 4) -> list[tuple[int, int, int]]:
+    """The stretches of a sequence of readings logged twice: (original's start, repeat's start, length) each.
+
+    A window of ``min_readings`` consecutive values that occurs again, value for
+    value, later in ``values`` (a logger's buffer flushed twice), taking at
+    least ``min_distinct`` distinct values (a sensor at rest repeats its
+    reading: that is no replay); the match is extended, forwards and
+    backwards, as far as the values keep agreeing (over a sensor at rest at
+    either end of the repeat). Vectorised: the windows are compared all at once
+    (``numpy.unique`` over their rows), then each match is extended.
+
+    Parameters
+    ----------
+    values : ndarray, shape (n,)
+        The readings in time order, absent ones left out.
+    min_readings, min_distinct : int
+
+    Returns
+    -------
+    list of (int, int, int)
+        Positions in ``values``: where the original stretch starts, where its
+        repeat starts, and how many values are repeated; in the repeats' order,
+        not overlapping.
+
+    Examples
+    --------
+    >>> o = np.r_[np.arange(100.0), np.arange(40.0, 70.0), np.arange(130.0, 200.0)]
+    >>> replayed_stretches(o)
+    [(40, 100, 30)]
+    >>> replayed_stretches(np.r_[np.zeros(50), np.zeros(50)])  # one value: a sensor at rest
+    []
+    """
+    values = np.asarray(values, dtype=float)
+    n, m = values.size, int(min_readings)
+    if m < 1 or n < 2 * m:
+        return []
+    windows = np.lib.stride_tricks.sliding_window_view(values, m)
+    ordered = np.sort(windows, axis=1)
+    varied = np.flatnonzero(1 + np.count_nonzero(ordered[:, 1:] != ordered[:, :-1], axis=1) >= min_distinct)
+    if varied.size < 2:
+        return []
+    _, first, inverse = np.unique(windows[varied], axis=0, return_index=True, return_inverse=True)
+    origin = varied[first[inverse.ravel()]]  # the earliest window equal to each
+    repeat = origin < varied
+    k, j = varied[repeat], origin[repeat]
+    if not k.size:
+        return []
+    starts = np.flatnonzero(np.r_[True, (np.diff(k) != 1) | (np.diff(j) != 1)])
+    found, end = [], 0
+    for a, b in zip(starts, np.r_[starts[1:], k.size]):
+        k0, j0 = int(k[a]), int(j[a])
+        if k0 < end:
+            continue  # inside the previous repeat's extension
+        length = int(k[b - 1]) - k0 + m
+        while k0 + length < n and values[j0 + length] == values[k0 + length]:
+            length += 1
+        while j0 > 0 and k0 - 1 >= max(end, j0 + length) and values[j0 - 1] == values[k0 - 1]:
+            j0, k0, length = j0 - 1, k0 - 1, length + 1  # back over readings at rest (too few values for a window)
+        found.append((j0, k0, length))
+        end = k0 + length
+    return found
+
+
+def _replayed(observation: np.ndarray, has_reading: np.ndarray, screening: "Screening") -> np.ndarray:
+    """The replayed-reading mask: the later copy of every stretch of readings logged twice."""
+    replayed = np.zeros(observation.shape, dtype=bool)
+    if screening.replayed_readings is None:
+        return replayed
+    idx = np.flatnonzero(has_reading)
+    for _, k, length in replayed_stretches(observation[idx], screening.replayed_readings, screening.replayed_distinct):
+        replayed[idx[k : k + length]] = True
+    return replayed
+
+
 def _repeated_commands(command: np.ndarray, skipped: np.ndarray) -> np.ndarray:
     """Command events equal to the command held before them (the skipped ones left out)."""
     c = np.where(skipped, np.nan, command)
@@ -485,6 +583,7 @@ def screen_events(events: Events, screening: Screening | None = None) -> tuple[E
     bad_command = masks["infinite command"] | masks["command out of range"]
     masks["stuck sensor"] = stuck_runs(t, observation, np.where(bad_command, np.nan, command),
                                        has_reading & ~repeated, s)
+    masks["replayed reading"] = _replayed(observation, has_reading & ~repeated & ~masks["stuck sensor"], s)
     skipped = {kind: np.flatnonzero(masks[kind]) for kind in SKIPPED}
     flagged = {"gap": _gaps(t, s.gap)}
     merged = np.flatnonzero(_repeated_commands(command, bad_command)) if s.merge_repeated_commands else np.zeros(0, int)

@@ -203,6 +203,7 @@ import numpy as np
 
 from .log import held_commands
 from .prediction import _events
+from .screening import replayed_stretches
 
 __all__ = ["WARNING_CODES", "Thresholds", "command_levels", "rate_slope_test", "history_states", "warning_lines"]
 
@@ -565,7 +566,9 @@ def replayed_stretch(events, min_readings: int = REPLAY_MIN_READINGS, min_distin
     value for value, later in the log (a logger's buffer flushed twice),
     taking at least ``min_distinct`` distinct values (a sensor at rest repeats
     its reading: that is no replay). The match is extended as far as the
-    readings keep agreeing.
+    readings keep agreeing. The detection is the screening's
+    (:func:`asami_prob.screening.replayed_stretches`, which skips the repeat
+    before a fit); this names the longest in time.
 
     Parameters
     ----------
@@ -588,32 +591,12 @@ def replayed_stretch(events, min_readings: int = REPLAY_MIN_READINGS, min_distin
     """
     events = _events(events)
     mask = ~np.isnan(np.asarray(events.observation, dtype=float))
-    obs = np.asarray(events.observation, dtype=float)[mask]
     t_obs = np.asarray(events.t, dtype=float)[mask]
-    n, m = obs.size, int(min_readings)
-    if n < 2 * m:
+    found = replayed_stretches(np.asarray(events.observation, dtype=float)[mask], min_readings, min_distinct)
+    if not found:
         return None
-    first: dict = {}
-    best = None
-    k = 0
-    while k <= n - m:
-        window = obs[k : k + m]
-        if np.unique(window).size < min_distinct:
-            k += 1
-            continue
-        key = window.tobytes()
-        j = first.get(key)
-        if j is None:
-            first[key] = k
-            k += 1
-            continue
-        length = m
-        while k + length < n and obs[j + length] == obs[k + length]:
-            length += 1
-        if best is None or length > best[0]:
-            best = (int(length), float(t_obs[j]), float(t_obs[k]))
-        k += length
-    return best
+    j, k, length = max(found, key=lambda stretch: stretch[2])  # the first of the longest
+    return (int(length), float(t_obs[j]), float(t_obs[k]))
 
 
 def _drift_integral(estimator, t_obs: np.ndarray) -> np.ndarray | None:
@@ -994,8 +977,12 @@ def _replay(f, th: Thresholds):
     return [(
         "replay",
         f"{n} readings from t = {first:.4g} {f['unit']} are logged again, value for value, from t = {again:.4g} "
-        f"{f['unit']} (a logger's buffer written twice): the models were fitted to readings the machine did not "
-        "take then. Next: cut the repeated stretch out of the log (or split the log there) and fit again",
+        f"{f['unit']} (a logger's buffer written twice): "
+        + (f"the fit's screening skipped {f['replay_skipped']} repeated readings (fit_report_). Next: check the "
+           "logger; if the screening missed part of the repeat, cut it out of the log and fit again"
+           if f.get("replay_skipped") else
+           "the models were fitted to readings the machine did not take then. Next: cut the repeated stretch out "
+           "of the log (or split the log there) and fit again"),
     )]
 
 
