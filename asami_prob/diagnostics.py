@@ -331,12 +331,18 @@ def fitted_events(estimator, log) -> Events:
     Returns
     -------
     Events
-        The log's events, with each value the fit's screening skipped made
-        absent (NaN); the log's events unchanged when nothing was skipped, when
+        The log's events (on the commands' clock when the fit corrected the
+        readings' clock, ``clock_rate_``: :mod:`asami_prob.estimators.robust_timing`),
+        with each value the fit's screening skipped made absent (NaN); the log's events unchanged when nothing was skipped, when
         the fit had no screening, or when ``log`` is not the log the report was
         made on (the caller's own checks then say so).
     """
     events = _events(log)
+    rho = getattr(estimator, "clock_rate_", None)
+    if rho:  # the robust fit corrected the readings' clock: it replayed them on the commands' clock
+        from .estimators.robust_timing import on_commands_clock  # (imported when needed, as prediction does)
+
+        events = on_commands_clock(events, rho)
     report = getattr(estimator, "fit_report_", None)
     if report is None or not np.array_equal(np.asarray(events.t, dtype=float), report.t):
         return events

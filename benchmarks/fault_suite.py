@@ -12,12 +12,14 @@ median action error ratio", the ratios being the faulty run's error over the cle
 same seed and estimator (medians over the seeds where both are finite). A "!" marks a cell whose
 successes fall more than one in ten (trials / 10) below the same estimator's clean successes.
 Then, per fault, how many of the failed fits (that returned models) ``asami_prob.diagnose``
-warned on (any warning), and the warnings it gave most.
+warned on (any warning), and the warnings it gave most; and the mean fit time per fault and
+estimator (seconds; on a loaded machine, a rough guide).
 
 Tuning seeds, not reported here: 5000-5019 (the robust classic gate, 150 s Aibo and throttle,
 clean and 5 % outliers) and the Table 1 master seeds 100-102 (the divergence detector).
 Usage: ``python benchmarks/fault_suite.py [--jobs 2] [--trials 20] [--domains aibo,throttle]
-[--faults "30 s replayed,10 % bias jump"]`` (the clean run is always included).
+[--faults "30 s replayed,10 % bias jump"] [--estimators "classic robust,kalman robust"]`` (the clean
+run is always included).
 """
 
 from __future__ import annotations
@@ -52,9 +54,9 @@ def run(job):
     """One domain and seed: the clean log and the chosen faults, every estimator.
 
     A row: (domain, seed, fault, estimator, success, sensor error, action error, diagnose's warnings
-    of a failed fit (a tuple of kinds; None for a success or a fit that raised)).
+    of a failed fit (a tuple of kinds; None for a success or a fit that raised), the fit's seconds).
     """
-    domain_name, seed, faults = job
+    domain_name, seed, faults, estimators = job
     domain = DOMAINS[domain_name]()
     truth = domain.ground_truth()
     clean = domain.simulate(domain.trial_duration, seed)
@@ -62,14 +64,18 @@ def run(job):
     for fault in faults:
         k = FAULT_NAMES.index(fault)  # the seed of a fault is its place in the full list, whatever is chosen
         log = clean if fault == "clean" else FAULTS[fault](clean, np.random.SeedSequence([seed, k]))
-        for name, make in ESTIMATORS.items():
+        for name in estimators:
+            make = ESTIMATORS[name]
+            started = time.perf_counter()
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")  # the screening's and estimators' warnings: counted elsewhere
                     est = make().fit(log)
+                seconds = time.perf_counter() - started
                 e = evaluate(est.sensor_model, est.action_model, truth)
             except (ValueError, ArithmeticError, np.linalg.LinAlgError):
-                rows.append((domain_name, seed, fault, name, False, math.inf, math.inf, None))
+                rows.append((domain_name, seed, fault, name, False, math.inf, math.inf, None,
+                             time.perf_counter() - started))
                 continue
             said = None
             if not e.success:
@@ -79,7 +85,7 @@ def run(job):
                         said = tuple(kind for kind, _ in diagnose(est, log).warnings)
                 except (ValueError, ArithmeticError, np.linalg.LinAlgError):
                     said = ("diagnose raised",)
-            rows.append((domain_name, seed, fault, name, e.success, e.sensor_error, e.action_error, said))
+            rows.append((domain_name, seed, fault, name, e.success, e.sensor_error, e.action_error, said, seconds))
     return rows
 
 
@@ -99,12 +105,21 @@ def warned(results, faults) -> str:
     return "\n".join(lines)
 
 
-def table(results, domain_name, trials, faults=FAULT_NAMES) -> str:
-    lines = [f"**{domain_name}** ({trials} seeds)", "", "| fault | " + " | ".join(ESTIMATORS) + " |",
-             "|---|" + "---|" * len(ESTIMATORS)]
+def fit_times(results, faults, estimators) -> str:
+    """Mean fit seconds per fault and estimator, all domains (the screening and the robust checks included)."""
+    lines = ["| fault | " + " | ".join(estimators) + " |", "|---|" + "---|" * len(estimators)]
+    for fault in faults:
+        cells = [f"{np.mean([r[8] for r in results if r[2] == fault and r[3] == name]):.3f}" for name in estimators]
+        lines.append(f"| {fault} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def table(results, domain_name, trials, faults=FAULT_NAMES, estimators=tuple(ESTIMATORS)) -> str:
+    lines = [f"**{domain_name}** ({trials} seeds)", "", "| fault | " + " | ".join(estimators) + " |",
+             "|---|" + "---|" * len(estimators)]
     for fault in faults:
         cells = []
-        for name in ESTIMATORS:
+        for name in estimators:
             def pick(f):
                 return sorted((r for r in results if r[0] == domain_name and r[2] == f and r[3] == name),
                               key=lambda r: r[1])
@@ -127,7 +142,11 @@ def main():
     parser.add_argument("--trials", type=int, default=20)
     parser.add_argument("--domains", default=",".join(DOMAINS))
     parser.add_argument("--faults", default=None, help="comma-separated fault names (default all)")
+    parser.add_argument("--estimators", default=",".join(ESTIMATORS), help="comma-separated (default all)")
     args = parser.parse_args()
+    estimators = tuple(e.strip() for e in args.estimators.split(","))
+    if any(e not in ESTIMATORS for e in estimators):
+        parser.error(f"unknown estimator(s) in {args.estimators!r}; known: {list(ESTIMATORS)}")
     domains = args.domains.split(",")
     chosen = tuple(FAULTS) if args.faults is None else tuple(f.strip() for f in args.faults.split(","))
     unknown = [f for f in chosen if f not in FAULTS]
@@ -135,14 +154,17 @@ def main():
         parser.error(f"unknown fault(s) {unknown}; known: {list(FAULTS)}")
     faults = ("clean",) + chosen
     start = time.perf_counter()
-    jobs = [(d, s, faults) for d in domains for s in range(FIRST_SEED, FIRST_SEED + args.trials)]
+    jobs = [(d, s, faults, estimators) for d in domains for s in range(FIRST_SEED, FIRST_SEED + args.trials)]
     with ProcessPoolExecutor(args.jobs) as pool:
         results = [row for rows in pool.map(run, jobs) for row in rows]
     for d in domains:
-        print(table(results, d, args.trials, faults))
+        print(table(results, d, args.trials, faults, estimators))
         print()
     print("failed fits that returned models, all domains and estimators:")
     print(warned(results, faults[1:]))
+    print()
+    print("mean fit seconds, all domains:")
+    print(fit_times(results, faults, estimators))
     print()
     print(f"cells: successes · median sensor error / clean · median action error / clean; "
           f"! = more than one success in ten below clean; {time.perf_counter() - start:.0f} s")

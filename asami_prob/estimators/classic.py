@@ -46,6 +46,7 @@ from .kernels.linear import pack_basis, supports_basis
 from .kernels.linear import RCOND as _RCOND
 from .checks import number
 from .options import PAPER_GAMMA, Forgetting, starting_action_model
+from .robust_timing import fit_on_commands_clock
 from .units import check_units
 
 __all__ = ["ClassicASAMI", "starting_action_model", "PAPER_GAMMA", "PAPER_LAM"]
@@ -615,7 +616,11 @@ class ClassicASAMI(StreamingEstimator):
 
     def fit(self, log, progress=None, screening=None):
         """Consume a whole log (see :meth:`StreamingEstimator.fit`); with ``bands=Sandwich()`` also the
-        sandwich covariances of both regressions (:func:`classic_sandwich`)."""
+        sandwich covariances of both regressions (:func:`classic_sandwich`); with ``robust=True`` the
+        readings' clock checked and corrected (:mod:`~asami_prob.estimators.robust_timing`, ``clock_rate_``)."""
+        return fit_on_commands_clock(self, self._fit_once, log, progress, screening)
+
+    def _fit_once(self, log, progress=None, screening=None):
         super().fit(log, progress, screening)
         if self.bands is not None:
             events, _ = screen_for_fit(as_events(log), screening)

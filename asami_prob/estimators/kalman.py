@@ -88,6 +88,7 @@ from .kalman_views import FilterView, NoiseView
 from .kernels.linear import pack_basis, supports_basis
 from .checks import number
 from .options import LEARN, Lag, Noise, action_prior
+from .robust_timing import fit_on_commands_clock
 from .units import check_units
 from . import noise as _noise
 from .noise import NoiseSettings
@@ -436,8 +437,13 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
 
         Default references: the 25 % and 75 % points of the robust range of the
         log's readings (:func:`~asami_prob.estimators.gauge.robust_reading_range`,
-        the 1 % and 99 % quantiles), so that a few stray readings do not move the gauge.
+        the 1 % and 99 % quantiles), so that a few stray readings do not move the gauge. With
+        ``robust=True`` the readings' clock is checked and corrected
+        (:mod:`~asami_prob.estimators.robust_timing`, ``clock_rate_``).
         """
+        return fit_on_commands_clock(self, self._fit_once, log, progress, screening)
+
+    def _fit_once(self, log, progress=None, screening=None):
         events = as_events(log)
         self._fit_range = robust_reading_range(events.observation)
         times = np.asarray(events.t)[np.isfinite(np.asarray(events.observation, dtype=float))]
