@@ -680,7 +680,8 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
         reversal=reversal, rate_slope=rate_slope, rate_slope_t=rate_slope_t, drift=_drift_of(estimator),
         skill=skill, prediction_rmse=prediction_rmse, persistence_rmse=persistence_rmse, horizon=horizon,
         filter_skill=filter_skill, median_skill=median_skill, n_nonfinite=int(np.count_nonzero(_ran_away(o_pred, w_pred, reading_range))), n_predictions=int(o_pred.size),
-        replay=replay, replay_skipped=replay_skipped, timing=timing, step=step, clock_skill=clock_skill,
+        replay=replay, replay_skipped=replay_skipped, clock_corrected=getattr(estimator, "clock_rate_", None),
+        timing=timing, step=step, clock_skill=clock_skill,
     )
     warnings: list[tuple[str, str]] = []
     warnings += _single_command_level(figures, th)

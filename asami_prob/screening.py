@@ -48,7 +48,13 @@ and of the log, is used): a value that is wrong on its own.
   command changed, or for longer than ``stuck_ratio`` times the readings took
   to come its last ``stuck_steps`` steps (the plant's time scale: a working
   sensor sees a change of command; a moving plant does not stop dead, a
-  settling one slows down first).
+  settling one slows down first). ``stuck_holds`` is 4: a coarse sensor
+  that is flat over part of its range (the Aibo's camera read in steps of 4
+  px) holds one level while the machine moves through it, for up to 2.1
+  median holds after a command change on the fault suite's tuning seeds
+  5000-5019 (4 x coarser readings; 1 took 15 of 20 such Aibo logs' runs,
+  108-271 readings, for a stuck sensor), where a frozen sensor lasted 15.7
+  holds or more (on the Aibo, temperature block and throttle, raw or 4 x coarser).
 * a **replayed reading**: a stretch of readings logged twice, a logger's
   buffer flushed again (:func:`replayed_stretches`): ``replayed_readings``
   (25) or more consecutive readings, taking at least ``replayed_distinct`` (4)
@@ -169,7 +175,7 @@ class Screening:
     gap: float | None = 100.0
     repeated_times: bool = True
     stuck_steps: float = 2.0
-    stuck_holds: float | None = 1.0
+    stuck_holds: float | None = 4.0
     stuck_ratio: float | None = 10.0
     merge_repeated_commands: bool = True
     replayed_readings: int | None = 25
@@ -184,7 +190,7 @@ class Screening:
         >>> Screening.from_text("stuck_readings=200,gap=none,merge_repeated_commands=false")
         ... # doctest: +NORMALIZE_WHITESPACE
         Screening(reading_margin=0.5, reading_quantile=0.01, command_margin=2.0, command_quantile=0.1,
-                  stuck_readings=200, gap=None, repeated_times=True, stuck_steps=2.0, stuck_holds=1.0,
+                  stuck_readings=200, gap=None, repeated_times=True, stuck_steps=2.0, stuck_holds=4.0,
                   stuck_ratio=10.0, merge_repeated_commands=False, replayed_readings=25, replayed_distinct=4)
         """
         import dataclasses

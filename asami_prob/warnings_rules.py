@@ -86,7 +86,9 @@ each message names the next step to try:
     The readings' clock runs at a rate against the commands' (:func:`timing_fit`:
     the rate, searched over +/- :data:`CLOCK_SEARCH`, that makes S(o) - int A(C)
     (- int D(W) with a drift model) smoothest) of at least :data:`CLOCK_RATE` (0.5 %), with a misfit at most
-    :data:`CLOCK_GAIN` (0.9) times that on one clock, and not at the search's edge.
+    :data:`CLOCK_GAIN` (0.9) times that on one clock, and not at the search's edge. Or the robust
+    fit found such a rate itself and refitted on the corrected clock (``clock_rate_`` not 0:
+    :mod:`asami_prob.estimators.robust_timing`); diagnose then reads the log on that clock, and says so.
 ``sensor-change``
     The largest lasting jump of S(o) - int A(C) (- int D(W) with a drift
     model; :func:`reading_step_change`, trimmed means of :data:`STEP_READINGS`
@@ -995,6 +997,15 @@ def _clock_explains(f, th: Thresholds) -> bool:
 
 
 def _clock_drift(f, th: Thresholds):
+    corrected = f.get("clock_corrected")
+    if corrected:  # the robust fit found the clock and refitted on it (estimators.robust_timing): say so
+        return [(
+            "clock-drift",
+            f"the fit found the readings' clock running {100 * corrected:+.2g} % against the commands' and "
+            "fitted on the readings' times corrected (robust=True; clock_rate_): the readings' and the "
+            "commands' timestamps come from clocks that drift apart, and the models rest on that estimate. "
+            "Next: stamp both from one clock and log again",
+        )]
     timing = f.get("timing")
     if timing is None or f.get("replay") is not None:
         return []

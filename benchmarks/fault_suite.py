@@ -12,8 +12,9 @@ median action error ratio", the ratios being the faulty run's error over the cle
 same seed and estimator (medians over the seeds where both are finite). A "!" marks a cell whose
 successes fall more than one in ten (trials / 10) below the same estimator's clean successes.
 Then, per fault, how many of the failed fits (that returned models) ``asami_prob.diagnose``
-warned on (any warning), and the warnings it gave most; and the mean fit time per fault and
-estimator (seconds; on a loaded machine, a rough guide).
+warned on (any warning), and the warnings it gave most; and per fault and estimator the mean fit
+time (seconds; on a loaded machine, a rough guide) and how many fits the robust option's clock check
+refitted on a corrected clock (``clock_rate_`` not 0).
 
 Tuning seeds, not reported here: 5000-5019 (the robust classic gate, 150 s Aibo and throttle,
 clean and 5 % outliers) and the Table 1 master seeds 100-102 (the divergence detector).
@@ -54,7 +55,8 @@ def run(job):
     """One domain and seed: the clean log and the chosen faults, every estimator.
 
     A row: (domain, seed, fault, estimator, success, sensor error, action error, diagnose's warnings
-    of a failed fit (a tuple of kinds; None for a success or a fit that raised), the fit's seconds).
+    of a failed fit (a tuple of kinds; None for a success or a fit that raised), the fit's seconds,
+    whether the robust clock check refitted it on a corrected clock).
     """
     domain_name, seed, faults, estimators = job
     domain = DOMAINS[domain_name]()
@@ -75,7 +77,7 @@ def run(job):
                 e = evaluate(est.sensor_model, est.action_model, truth)
             except (ValueError, ArithmeticError, np.linalg.LinAlgError):
                 rows.append((domain_name, seed, fault, name, False, math.inf, math.inf, None,
-                             time.perf_counter() - started))
+                             time.perf_counter() - started, False))
                 continue
             said = None
             if not e.success:
@@ -85,7 +87,9 @@ def run(job):
                         said = tuple(kind for kind, _ in diagnose(est, log).warnings)
                 except (ValueError, ArithmeticError, np.linalg.LinAlgError):
                     said = ("diagnose raised",)
-            rows.append((domain_name, seed, fault, name, e.success, e.sensor_error, e.action_error, said, seconds))
+            refitted = bool(getattr(est, "clock_rate_", None))  # the robust clock check refitted it
+            rows.append((domain_name, seed, fault, name, e.success, e.sensor_error, e.action_error, said, seconds,
+                         refitted))
     return rows
 
 
@@ -106,10 +110,14 @@ def warned(results, faults) -> str:
 
 
 def fit_times(results, faults, estimators) -> str:
-    """Mean fit seconds per fault and estimator, all domains (the screening and the robust checks included)."""
+    """Per fault and estimator, all domains: mean fit seconds (the screening and the robust checks included)
+    and how many fits the robust clock check refitted on a corrected clock."""
     lines = ["| fault | " + " | ".join(estimators) + " |", "|---|" + "---|" * len(estimators)]
     for fault in faults:
-        cells = [f"{np.mean([r[8] for r in results if r[2] == fault and r[3] == name]):.3f}" for name in estimators]
+        def cell(name):
+            rows = [r for r in results if r[2] == fault and r[3] == name]
+            return f"{np.mean([r[8] for r in rows]):.3f} s · {sum(r[9] for r in rows)} refitted"
+        cells = [cell(name) for name in estimators]
         lines.append(f"| {fault} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -163,7 +171,7 @@ def main():
     print("failed fits that returned models, all domains and estimators:")
     print(warned(results, faults[1:]))
     print()
-    print("mean fit seconds, all domains:")
+    print("mean fit seconds and fits refitted on a corrected clock, all domains:")
     print(fit_times(results, faults, estimators))
     print()
     print(f"cells: successes · median sensor error / clean · median action error / clean; "

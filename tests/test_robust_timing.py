@@ -67,9 +67,12 @@ def test_a_robust_fit_corrects_a_fast_reading_clock(aibo, make):
     # without the check (the first fit alone) this seed fails: the check is what made it succeed
     first = _quiet_fit(make().set_params(robust=False), drifted)
     assert not evaluate(first.sensor_model, first.action_model, truth).success
-    # diagnose reads the log on the clock the fit used: the history lines up with its readings
+    # diagnose reads the log on the clock the fit used (the history lines up with its readings), and says
+    # that the fit corrected the clock
     d = diagnose(fitted, drifted)
-    assert d.n_readings == drifted.n_observations and "clock-drift" not in d.codes
+    assert d.n_readings == drifted.n_observations
+    assert "fitted on the readings' times corrected" in dict(d.warnings)["clock-drift"]
+    assert "clock-drift" not in diagnose(_quiet_fit(make(), clean), clean).codes
 
 
 @pytest.mark.parametrize("name", sorted(set(DOMAINS) - {"tank"}))
