@@ -461,8 +461,9 @@ def replayed_stretches(values, min_readings: int = 25, min_distinct: int = 4) ->
     least ``min_distinct`` distinct values (a sensor at rest repeats its
     reading: that is no replay); the match is extended, forwards and
     backwards, as far as the values keep agreeing (over a sensor at rest at
-    either end of the repeat). Vectorised: the windows are compared all at once
-    (``numpy.unique`` over their rows), then each match is extended.
+    either end of the repeat). Vectorised and linear in the log's length: each
+    window's rolling hash (:func:`_window_hashes`), the earliest window with the
+    same hash checked value for value, then each match extended.
 
     Parameters
     ----------
@@ -490,14 +491,16 @@ def replayed_stretches(values, min_readings: int = 25, min_distinct: int = 4) ->
     if m < 1 or n < 2 * m:
         return []
     windows = np.lib.stride_tricks.sliding_window_view(values, m)
-    ordered = np.sort(windows, axis=1)
-    varied = np.flatnonzero(1 + np.count_nonzero(ordered[:, 1:] != ordered[:, :-1], axis=1) >= min_distinct)
-    if varied.size < 2:
-        return []
-    _, first, inverse = np.unique(windows[varied], axis=0, return_index=True, return_inverse=True)
-    origin = varied[first[inverse.ravel()]]  # the earliest window equal to each
-    repeat = origin < varied
-    k, j = varied[repeat], origin[repeat]
+    key = _window_hashes(values, m)
+    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    origin = first[inverse.ravel()]  # the earliest window with the same hash as each
+    k = np.flatnonzero(origin < np.arange(key.size))
+    j = origin[k]
+    same = np.all(windows[k] == windows[j], axis=1)  # a hash is not a proof: equal value for value
+    k, j = k[same], j[same]
+    ordered = np.sort(windows[k], axis=1)
+    varied = 1 + np.count_nonzero(ordered[:, 1:] != ordered[:, :-1], axis=1) >= min_distinct
+    k, j = k[varied], j[varied]
     if not k.size:
         return []
     starts = np.flatnonzero(np.r_[True, (np.diff(k) != 1) | (np.diff(j) != 1)])
@@ -514,6 +517,27 @@ def replayed_stretches(values, min_readings: int = 25, min_distinct: int = 4) ->
         found.append((j0, k0, length))
         end = k0 + length
     return found
+
+
+def _window_hashes(values: np.ndarray, m: int) -> np.ndarray:
+    """A 64-bit hash of each window of ``m`` consecutive values, equal for windows equal value for value.
+
+    A polynomial rolling hash (base B, wrapping modulo 2**64) of the values' bit patterns, mixed:
+    sum_i h(v_i) B**(k - i) over the window starting at k, from one cumulative sum of h(v_i) B**(-i)
+    (B odd, hence invertible modulo 2**64), so that the cost is linear in the log's length.
+    """
+    with np.errstate(over="ignore"):
+        bits = (values + 0.0).view(np.uint64)  # + 0.0: -0.0 and 0.0 alike
+        h = bits * np.uint64(0x9E3779B97F4A7C15)
+        h ^= h >> np.uint64(29)
+        base = 0x100000001B3
+        inverse = base
+        for _ in range(6):  # Newton's iteration for the inverse modulo 2**64 (doubles the bits each time)
+            inverse = (inverse * (2 - base * inverse)) % (1 << 64)
+        down = np.cumprod(np.r_[np.uint64(1), np.full(values.size - 1, inverse, dtype=np.uint64)])
+        up = np.cumprod(np.r_[np.uint64(1), np.full(values.size - m, base, dtype=np.uint64)])
+        total = np.r_[np.uint64(0), np.cumsum(h * down, dtype=np.uint64)]
+        return (total[m:] - total[:-m]) * up
 
 
 def _replayed(observation: np.ndarray, has_reading: np.ndarray, screening: "Screening") -> np.ndarray:

@@ -99,13 +99,19 @@ def ratio(faulty, clean):
 
 
 def warned(results, faults) -> str:
-    """Per fault: failed fits with models, how many diagnose warned on, and its commonest warnings."""
-    lines = ["| fault | failed fits | diagnose warned | commonest warnings |", "|---|---|---|---|"]
+    """Per fault: failed fits with models, how many diagnose warned on, its commonest warnings, and of the
+    failed fits it did not warn on, how many failed on the clean log too (same domain, seed, estimator)."""
+    clean_failed = {(r[0], r[1], r[3]) for r in results if r[2] == "clean" and not r[4]}
+    lines = ["| fault | failed fits | diagnose warned | commonest warnings | not warned, failed clean too |",
+             "|---|---|---|---|---|"]
     for fault in faults:
-        said = [r[7] for r in results if r[2] == fault and r[7] is not None]
+        failed = [r for r in results if r[2] == fault and r[7] is not None]
+        said = [r[7] for r in failed]
         kinds = collections.Counter(kind for s in said for kind in set(s))
         common = ", ".join(f"{kind} {n}" for kind, n in kinds.most_common(3)) or "none"
-        lines.append(f"| {fault} | {len(said)} | {sum(bool(s) for s in said)} | {common} |")
+        silent = [r for r in failed if not r[7]]
+        also = sum((r[0], r[1], r[3]) in clean_failed for r in silent)
+        lines.append(f"| {fault} | {len(said)} | {sum(bool(s) for s in said)} | {common} | {also} of {len(silent)} |")
     return "\n".join(lines)
 
 
