@@ -20,7 +20,7 @@ well. With ``robust=True``, ``fit`` (of :class:`~asami_prob.estimators.ClassicAS
    2 %. On the fault suite's tuning seeds 5000-5009 (Aibo, temperature block, throttle; robust
    classic and Kalman, the 2 % fast clock) 35/60 fits succeed without the check, 56/60 with one
    refit, 57/60 with two; the clean logs' 59/60 with or without it
-   (``python benchmarks/clock_check.py --jobs 2 --trials 10``). The check costs about 0.01 s a fit
+   (``python benchmarks/clock_check.py --jobs 2 --trials 10``). The check costs 0.01-0.03 s a fit
    on a clean log (the robust Kalman estimator's mean fit there 0.024 -> 0.034 s on the temperature
    block, 0.053 -> 0.083 s on the throttle; classic ASAMI's, 0.4-1 s, within the machine's noise),
    and one more fit per refit.
