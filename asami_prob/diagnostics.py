@@ -335,12 +335,18 @@ def fitted_events(estimator, log) -> Events:
     Returns
     -------
     Events
-        The log's events, with each value the fit's screening skipped made
-        absent (NaN); the log's events unchanged when nothing was skipped, when
+        The log's events (on the commands' clock when the fit corrected the
+        readings' clock, ``clock_rate_``: :mod:`asami_prob.estimators.robust_timing`),
+        with each value the fit's screening skipped made absent (NaN); the log's events unchanged when nothing was skipped, when
         the fit had no screening, or when ``log`` is not the log the report was
         made on (the caller's own checks then say so).
     """
     events = _events(log)
+    rho = getattr(estimator, "clock_rate_", None)
+    if rho:  # the robust fit corrected the readings' clock: it replayed them on the commands' clock
+        from .estimators.robust_timing import on_commands_clock  # (imported when needed, as prediction does)
+
+        events = on_commands_clock(events, rho)
     report = getattr(estimator, "fit_report_", None)
     if report is None or not np.array_equal(np.asarray(events.t, dtype=float), report.t):
         return events
@@ -694,7 +700,10 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
     single_level = levels < 2 or spread <= th.command_spread * scale
     slope = None if single_level else rate_slope_test(estimator, events)
     rate_slope, rate_slope_t = (None, None) if slope is None else slope
-    replay = replayed_stretch(events, th.replay_min_readings, th.replay_min_distinct)
+    # on the log as logged: the fit's screening skips the repeat it finds ("replayed reading"), the user is told
+    replay = replayed_stretch(_events(log), th.replay_min_readings, th.replay_min_distinct)
+    report = getattr(estimator, "fit_report_", None)
+    replay_skipped = 0 if report is None else report.counts().get("replayed reading", 0)
     timing = None if single_level else timing_fit(estimator, events)
     step = reading_step_change(estimator, events, th.step_readings, *(
         (0.0, 0.0) if timing is None else (timing["tau"], timing["rho"])))
@@ -710,7 +719,8 @@ def _diagnose(estimator, log, horizon, commands, readings, time_unit, thresholds
         reversal=reversal, rate_slope=rate_slope, rate_slope_t=rate_slope_t, drift=_drift_of(estimator),
         skill=skill, prediction_rmse=prediction_rmse, persistence_rmse=persistence_rmse, horizon=horizon,
         filter_skill=filter_skill, median_skill=median_skill, n_nonfinite=int(np.count_nonzero(_ran_away(o_pred, w_pred, reading_range))), n_predictions=int(o_pred.size),
-        replay=replay, timing=timing, step=step, clock_skill=clock_skill,
+        replay=replay, replay_skipped=replay_skipped, clock_corrected=getattr(estimator, "clock_rate_", None),
+        timing=timing, step=step, clock_skill=clock_skill,
     )
     warnings: list[tuple[str, str]] = []
     warnings += _single_command_level(figures, th)

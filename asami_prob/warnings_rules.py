@@ -86,7 +86,9 @@ each message names the next step to try:
     The readings' clock runs at a rate against the commands' (:func:`timing_fit`:
     the rate, searched over +/- :data:`CLOCK_SEARCH`, that makes S(o) - int A(C)
     (- int D(W) with a drift model) smoothest) of at least :data:`CLOCK_RATE` (0.5 %), with a misfit at most
-    :data:`CLOCK_GAIN` (0.9) times that on one clock, and not at the search's edge.
+    :data:`CLOCK_GAIN` (0.9) times that on one clock, and not at the search's edge. Or the robust
+    fit found such a rate itself and refitted on the corrected clock (``clock_rate_`` not 0:
+    :mod:`asami_prob.estimators.robust_timing`); diagnose then reads the log on that clock, and says so.
 ``sensor-change``
     The largest lasting jump of S(o) - int A(C) (- int D(W) with a drift
     model; :func:`reading_step_change`, trimmed means of :data:`STEP_READINGS`
@@ -203,6 +205,7 @@ import numpy as np
 
 from .log import held_commands
 from .prediction import _events
+from .screening import replayed_stretches
 
 __all__ = ["WARNING_CODES", "Thresholds", "command_levels", "rate_slope_test", "history_states", "warning_lines"]
 
@@ -565,7 +568,9 @@ def replayed_stretch(events, min_readings: int = REPLAY_MIN_READINGS, min_distin
     value for value, later in the log (a logger's buffer flushed twice),
     taking at least ``min_distinct`` distinct values (a sensor at rest repeats
     its reading: that is no replay). The match is extended as far as the
-    readings keep agreeing.
+    readings keep agreeing. The detection is the screening's
+    (:func:`asami_prob.screening.replayed_stretches`, which skips the repeat
+    before a fit); this names the longest in time.
 
     Parameters
     ----------
@@ -588,32 +593,12 @@ def replayed_stretch(events, min_readings: int = REPLAY_MIN_READINGS, min_distin
     """
     events = _events(events)
     mask = ~np.isnan(np.asarray(events.observation, dtype=float))
-    obs = np.asarray(events.observation, dtype=float)[mask]
     t_obs = np.asarray(events.t, dtype=float)[mask]
-    n, m = obs.size, int(min_readings)
-    if n < 2 * m:
+    found = replayed_stretches(np.asarray(events.observation, dtype=float)[mask], min_readings, min_distinct)
+    if not found:
         return None
-    first: dict = {}
-    best = None
-    k = 0
-    while k <= n - m:
-        window = obs[k : k + m]
-        if np.unique(window).size < min_distinct:
-            k += 1
-            continue
-        key = window.tobytes()
-        j = first.get(key)
-        if j is None:
-            first[key] = k
-            k += 1
-            continue
-        length = m
-        while k + length < n and obs[j + length] == obs[k + length]:
-            length += 1
-        if best is None or length > best[0]:
-            best = (int(length), float(t_obs[j]), float(t_obs[k]))
-        k += length
-    return best
+    j, k, length = max(found, key=lambda stretch: stretch[2])  # the first of the longest
+    return (int(length), float(t_obs[j]), float(t_obs[k]))
 
 
 # ---- the warnings: one function each ------------------------------------------------------------
@@ -801,8 +786,12 @@ def _replay(f, th: Thresholds):
     return [(
         "replay",
         f"{n} readings from t = {first:.4g} {f['unit']} are logged again, value for value, from t = {again:.4g} "
-        f"{f['unit']} (a logger's buffer written twice): the models were fitted to readings the machine did not "
-        "take then. Next: cut the repeated stretch out of the log (or split the log there) and fit again",
+        f"{f['unit']} (a logger's buffer written twice): "
+        + (f"the fit's screening skipped {f['replay_skipped']} repeated readings (fit_report_). Next: check the "
+           "logger; if the screening missed part of the repeat, cut it out of the log and fit again"
+           if f.get("replay_skipped") else
+           "the models were fitted to readings the machine did not take then. Next: cut the repeated stretch out "
+           "of the log (or split the log there) and fit again"),
     )]
 
 
@@ -815,6 +804,15 @@ def _clock_explains(f, th: Thresholds) -> bool:
 
 
 def _clock_drift(f, th: Thresholds):
+    corrected = f.get("clock_corrected")
+    if corrected:  # the robust fit found the clock and refitted on it (estimators.robust_timing): say so
+        return [(
+            "clock-drift",
+            f"the fit found the readings' clock running {100 * corrected:+.2g} % against the commands' and "
+            "fitted on the readings' times corrected (robust=True; clock_rate_): the readings' and the "
+            "commands' timestamps come from clocks that drift apart, and the models rest on that estimate. "
+            "Next: stamp both from one clock and log again",
+        )]
     timing = f.get("timing")
     if timing is None or f.get("replay") is not None:
         return []

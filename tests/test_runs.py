@@ -211,3 +211,12 @@ def test_both_engines_restart_alike(cls):
     x = np.linspace(20.0, 50.0, 7)
     np.testing.assert_allclose(readable.sensor_model(x), auto.sensor_model(x), rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(readable.history.state, auto.history.state, rtol=1e-9, atol=1e-9)
+
+
+def test_a_robust_fit_of_several_runs_restarts_and_leaves_the_clock_alone():
+    """robust=True checks the readings' clock (estimators/robust_timing.py) on a log of one run only: each run's
+    clock may have restarted, so a several-run log keeps its times (clock_rate_ None) and its runs."""
+    log = several_runs(0)
+    fitted = KalmanASAMI(Polynomial(3), Polynomial(4), robust=True).fit(log)
+    assert fitted.runs_.size == 3 and fitted.clock_rate_ is None
+    assert np.isfinite(fitted.sensor_model.coefficients).all()

@@ -89,6 +89,7 @@ from .kalman_views import FilterView, NoiseView
 from .kernels.linear import pack_basis, supports_basis
 from .checks import number
 from .options import LEARN, Lag, Noise, action_prior
+from .robust_timing import fit_on_commands_clock
 from .units import check_units
 from . import noise as _noise
 from .noise import NoiseSettings
@@ -439,7 +440,12 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         log's readings (:func:`~asami_prob.estimators.gauge.robust_reading_range`,
         the 1 % and 99 % quantiles), so that a few stray readings do not move the gauge.
         A log of several runs: at each run's first event the state restarts (:meth:`_new_run`).
+        With ``robust=True`` the readings' clock is checked and corrected
+        (:mod:`~asami_prob.estimators.robust_timing`, ``clock_rate_``; not on a log of several runs).
         """
+        return fit_on_commands_clock(self, self._fit_once, log, progress, screening, runs)
+
+    def _fit_once(self, log, progress=None, screening=None, runs=None):
         runs = run_labels(log) if runs is None else runs
         events = as_events(log)
         self._fit_range = robust_reading_range(events.observation)
