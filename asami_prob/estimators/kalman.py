@@ -228,7 +228,7 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
         dL/dt = (W - L) / tau_s (the pseudo-measurement is then 0 = S(obs) - L + e, the reading
         obs = S^{-1}(L) + n). Each tau known (fixed) or learned (log tau a filter state, its
         prior in :class:`~asami_prob.estimators.options.Lag`); the prediction is the exact
-        transition over each interval (:func:`~asami_prob.estimators.kernels.kalman._lag_coefficients`),
+        transition over each interval (:func:`~asami_prob.estimators.kernels.lag._lag_coefficients`),
         extended in log tau. Priors: r(0) ~ N(0, prior_std**2), L(0) = W(0) + N(0, (prior_std / 10)**2).
         A learned tau is held, after each update, between 0.1 of the mean reading interval and 10 times
         the time elapsed (:func:`~asami_prob.estimators.kernels.kalman._bound_log_taus`).
@@ -531,9 +531,10 @@ class KalmanASAMI(KalmanObjectPath, StreamingEstimator):
 
     def _start_steps(self, engine: str, x: np.ndarray, p: np.ndarray) -> None:
         """The state vector of the steps: the prior, the pinned sensor, the settings, the noise levels."""
-        self._steps = steps_for(_steps, engine)
         self._prior = (x, p)
-        self._st = self._new_state(x, p)
+        self._st = st = self._new_state(x, p)
+        lag_free = st[_steps.LAG_R] < 0.0 and st[_steps.LAG_L] < 0.0  # then steps compiled without the lags
+        self._steps = steps_for(_steps, engine, "lag-free" if lag_free else None)
         self.filter_ = FilterView(self._st)
         self.noise_ = NoiseView(self._st)
         if self.divergence is not None:  # the watch runs after each observation's step

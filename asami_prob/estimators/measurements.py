@@ -25,6 +25,8 @@ from typing import Protocol
 import numpy as np
 
 from ..models.regressions import constant_and_features
+from .kernels.jit import readable
+from .kernels.kalman import triple_term
 from .layout import StateLayout
 
 __all__ = ["Measurement", "PseudoMeasurement", "ReadingMeasurement", "ReadingNoise", "invert_sensor"]
@@ -85,6 +87,10 @@ class PseudoMeasurement:
         return False
 
 
+#: The residual of a reading triple, the kernels' step run uncompiled (one source for both).
+_triple_term = readable(triple_term)
+
+
 class ReadingNoise:
     """Running estimate of the reading noise from triples of consecutive readings under one command.
 
@@ -123,9 +129,7 @@ class ReadingNoise:
         if len(self._last) == 3:
             (t0, o0), (t1, o1), (t2, o2) = self._last
             if t2 > t0:
-                alpha, beta = (t2 - t1) / (t2 - t0), (t1 - t0) / (t2 - t0)
-                e = (o1 - o0) - beta * (o2 - o0)  # = o1 - (alpha o0 + beta o2); exactly 0 on equal readings
-                term = e * e / (1.0 + alpha * alpha + beta * beta)
+                term = _triple_term(t0, o0, t1, o1, t2, o2)  # e**2 / (1 + alpha**2 + beta**2), the kernels' step
                 if self.clip is not None and self.count >= self.minimum:
                     term = min(term, self.clip**2 * self._sum / self.count)
                 self._sum += term

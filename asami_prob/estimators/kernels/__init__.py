@@ -52,12 +52,17 @@ def choose_engine(engine: str, unsupported: str | None) -> str | None:
 
 
 class Steps:
-    """A step module's functions (its ``STEPS``) on one engine, as attributes."""
+    """A step module's functions (its ``STEPS``) on one engine, as attributes.
 
-    def __init__(self, module, engine: str):
+    ``variant``: a key of the module's ``VARIANTS``, which names, for some of the steps, the step
+    that stands in for it in that configuration (a lag-free Kalman filter's, compiled without the lags).
+    """
+
+    def __init__(self, module, engine: str, variant: str | None = None):
         self.engine = engine
+        chosen = {} if variant is None else module.VARIANTS[variant]
         for name in module.STEPS:
-            compiled = getattr(module, name)
+            compiled = getattr(module, chosen.get(name, name))
             setattr(self, name, compiled if engine == "compiled" else _quiet(readable(compiled)))
 
 
@@ -75,12 +80,12 @@ def _quiet(fn):
 _bound: dict = {}
 
 
-def steps_for(module, engine: str) -> Steps:
-    """The steps of ``module`` on ``engine`` (built once per module and engine)."""
-    key = (module.__name__, engine)
+def steps_for(module, engine: str, variant: str | None = None) -> Steps:
+    """The steps of ``module`` on ``engine`` (built once per module, engine and variant; see :class:`Steps`)."""
+    key = (module.__name__, engine, variant)
     found = _bound.get(key)
     if found is None:
-        found = _bound[key] = Steps(module, engine)
+        found = _bound[key] = Steps(module, engine, variant)
     return found
 
 

@@ -19,7 +19,8 @@ after the coefficients, :class:`~asami_prob.estimators.layout.StateLayout`) the 
 over dt with c held (:func:`_lag_coefficients`: r' = A + (r - A) e^{-dt/tau_a}, and so on), linear in
 [W, r, L, a] and extended in log tau (its Jacobian column by a central difference); the measurements
 below read L instead of W where there is a sensing lag (the slot ``MEASURED``). Without lags every
-step is the lag-free one, operation for operation.
+step is the lag-free one, operation for operation; a lag-free filter runs the ``*_free`` steps
+(:data:`VARIANTS`), compiled without the lag code (half the first fit's compile time).
 
 The two measurements are those of :mod:`asami_prob.estimators.measurements` (the pseudo-measurement
 0 = S(obs) - W + e, and the reading obs = S^{-1}(W) + n linearised about o_hat by Newton's
@@ -46,6 +47,7 @@ from collections import namedtuple
 import numpy as np
 
 from .jit import ARRAY_SLOTS, allocate, mat, step, vec, view
+from .lag import LOG_TAU_STEP, _lag_coefficients
 from .linear import (CLOCK_T, CLOCK_T0, DUE, ERR_ARITHMETIC, ERR_VALUE, OK, clock, features, next_snapshot, replay_events,
                      series)
 
@@ -67,8 +69,6 @@ LOG_TAU_NOISE = 51  # the random walk of a learned log tau, per sqrt(second)
 X, P, S_BASIS, A_BASIS, OFFSET, NULL, INTEGRAND, G, V, H, ROW, ROW2, S, LAG_G, LAG_V, LAG_C = (
     52 + ARRAY_SLOTS * k for k in range(16))
 HEADER = 52 + ARRAY_SLOTS * 16
-#: The step of log tau in the central difference of the lag's Jacobian column (relative error ~1e-10).
-LOG_TAU_STEP = 1e-5
 #: The range a learned tau is held to (:func:`_bound_log_taus`), from the log so far: at least this fraction
 #: of the mean reading interval (a lag decays by e^-10 = 4.5e-5 between readings: invisible to the next one,
 #: and so in the transition no lag) and at most this multiple of the time elapsed (the rate moves by
@@ -170,16 +170,39 @@ def _sensor_coefficients(a):
 
 
 @step(inline=True)
-def _predict(st, a, t):
-    """Propagate from the previous event to ``t`` under the held command (the clock included); ``a``: the views."""
+def _predict_with(st, a, t, transition):
+    """Propagate from the previous event to ``t`` under the held command (the clock included); ``a``: the views.
+
+    ``transition(st, a, dt)`` is the prediction over dt: :func:`_transition` (no lag),
+    :func:`_predict_lag`, or :func:`_transition_any` (either, by the state's lag slots). A step is
+    compiled for the one it is given, so a lag-free filter compiles no lag code (the ``*_free`` steps).
+    """
     status, previous = clock(st, t)
     if status != OK:
         return status
     dt = t - previous
     if dt == 0.0:
         return OK
+    return transition(st, a, dt)
+
+
+@step(inline=True)
+def _predict(st, a, t):
+    """:func:`_predict_with` for any structure (with or without lags: :func:`_transition_any`)."""
+    return _predict_with(st, a, t, _transition_any)
+
+
+@step(inline=True)
+def _transition_any(st, a, dt):
+    """The prediction over ``dt``: :func:`_predict_lag` where the state has lag slots, else :func:`_transition`."""
     if st[LAG_R] >= 0.0 or st[LAG_L] >= 0.0:
         return _predict_lag(st, a, dt)
+    return _transition(st, a, dt)
+
+
+@step(inline=True)
+def _transition(st, a, dt):
+    """The lag-free prediction over ``dt`` > 0 (the module docstring's predict), O(dim^2)."""
     x, p, g, v, integrand = a.x, a.p, a.g, a.v, a.integrand
     dim = x.size
     ia = 1 + a.null.shape[1]
@@ -202,49 +225,6 @@ def _predict(st, a, t):
     if not (math.isfinite(x[0]) and math.isfinite(p[0, 0])):
         return ERR_ARITHMETIC
     return OK
-
-
-@step(inline=True)
-def _lag_coefficients(dt, ta, ts, out):
-    """The exact transition of the lagged plant over ``dt`` under a held rate target A, as 8 coefficients.
-
-    With tau_a = ``ta`` and tau_s = ``ts`` (0: that lag absent), e_a = e^{-dt/tau_a}, e_s = e^{-dt/tau_s}:
-
-        W' = W + out[0] r + out[1] A                  out[0] = tau_a (1 - e_a), out[1] = dt - out[0]
-        r' =     out[2] r + out[3] A                  out[2] = e_a,             out[3] = 1 - e_a
-        L' = out[4] W + out[5] L + out[6] r + out[7] A,   out[4] = 1 - e_s, out[5] = e_s,
-             out[6] = tau_a (1 - e_s) - tau_a^2 E,   out[7] = dt - tau_s (1 - e_s) - out[6],
-             E = (e_a - e_s) / (tau_a - tau_s)  (= e_s dt expm1(z) / (z tau_a tau_s), z = dt (tau_a - tau_s) /
-             (tau_a tau_s), where |z| < 1: no cancellation, and the resonant tau_a = tau_s is its limit)
-
-    (the solution of dr/dt = (A - r) / tau_a, dW/dt = r, dL/dt = (W - L) / tau_s; without an
-    actuation lag W' = W + A dt: out[0] = 0, out[1] = dt, out[6] = 0).
-    """
-    if ta > 0.0:
-        one_minus = -math.expm1(-dt / ta)  # 1 - e_a
-        out[0] = ta * one_minus
-        out[1] = dt - out[0]
-        out[2] = 1.0 - one_minus
-        out[3] = one_minus
-    else:
-        out[0], out[1], out[2], out[3] = 0.0, dt, 0.0, 1.0
-    if ts > 0.0:
-        one_minus_s = -math.expm1(-dt / ts)  # 1 - e_s
-        es = 1.0 - one_minus_s
-        out[4] = one_minus_s
-        out[5] = es
-        gc = 0.0
-        if ta > 0.0:
-            z = dt * (ta - ts) / (ta * ts)
-            if abs(z) < 1.0:
-                e = es * dt / (ta * ts) * (math.expm1(z) / z if z != 0.0 else 1.0)
-            else:
-                e = (out[2] - es) / (ta - ts)
-            gc = ta * one_minus_s - ta * ta * e
-        out[6] = gc
-        out[7] = dt - ts * one_minus_s - gc
-    else:
-        out[4], out[5], out[6], out[7] = 0.0, 0.0, 0.0, 0.0
 
 
 @step(inline=True)
@@ -434,6 +414,20 @@ def reading_std(st):
 
 
 @step(inline=True)
+def triple_term(t0, o0, t1, o1, t2, o2):
+    """A reading triple's normalised squared residual e^2 / (1 + alpha^2 + beta^2) (``t2 > t0``).
+
+    e = o_1 - (alpha o_0 + beta o_2), alpha = (t_2 - t_1) / (t_2 - t_0), beta = (t_1 - t_0) / (t_2 - t_0):
+    free of a state moving at constant speed, of variance sigma_o^2 (1 + alpha^2 + beta^2) for independent
+    noise. The one source of both the kernels' tuning (:func:`_observe_noise`) and
+    :class:`~asami_prob.estimators.measurements.ReadingNoise` (through :func:`.jit.readable`).
+    """
+    alpha, beta = (t2 - t1) / (t2 - t0), (t1 - t0) / (t2 - t0)
+    e = (o1 - o0) - beta * (o2 - o0)  # = o1 - (alpha o0 + beta o2), free of a constant speed; 0 on equal readings
+    return e * e / (1.0 + alpha * alpha + beta * beta)
+
+
+@step(inline=True)
 def _observe_noise(st, t, o):
     """A reading into the triples (sigma_o), then r and q_W from sigma_o once it is known (noise.tuned_levels)."""
     n = int(st[TRIPLE_LENGTH])
@@ -448,9 +442,7 @@ def _observe_noise(st, t, o):
     if n == 3:
         t0, o0, t1, o1, t2, o2 = st[TRIPLE], st[TRIPLE + 1], st[TRIPLE + 2], st[TRIPLE + 3], st[TRIPLE + 4], st[TRIPLE + 5]
         if t2 > t0:
-            alpha, beta = (t2 - t1) / (t2 - t0), (t1 - t0) / (t2 - t0)
-            e = (o1 - o0) - beta * (o2 - o0)  # = o1 - (alpha o0 + beta o2), free of a constant speed; 0 on equal readings
-            term = e * e / (1.0 + alpha * alpha + beta * beta)
+            term = triple_term(t0, o0, t1, o1, t2, o2)
             if not math.isnan(st[CLIP]) and st[NOISE_COUNT] >= st[MINIMUM_TRIPLES]:
                 term = min(term, st[CLIP] * st[CLIP] * st[NOISE_SUM] / st[NOISE_COUNT])
             st[NOISE_SUM] += term
@@ -542,11 +534,28 @@ def command(st, t, c):
 
 
 @step
+def command_free(st, t, c):
+    """:func:`command` of a lag-free filter (no lag code compiled)."""
+    return _command_free(st, views(st), t, c)
+
+
+@step
 def _command(st, a, t, c):
     """:func:`command` on the views ``a`` (compiled once, not inlined: the replay, ``command`` and :mod:`.several` call it)."""
+    return _command_with(st, a, t, c, _transition_any)
+
+
+@step
+def _command_free(st, a, t, c):
+    """:func:`_command` of a lag-free filter."""
+    return _command_with(st, a, t, c, _transition)
+
+
+@step(inline=True)
+def _command_with(st, a, t, c, transition):
     if not math.isfinite(c):
         return ERR_VALUE
-    status = _predict(st, a, t)
+    status = _predict_with(st, a, t, transition)
     if status != OK:
         return status
     st[TRIPLE_LENGTH] = 0.0  # no reading triple across a command change
@@ -563,10 +572,26 @@ def observation(st, history, hrow, t, obs):
 
 
 @step
+def observation_free(st, history, hrow, t, obs):
+    """:func:`observation` of a lag-free filter (no lag code compiled)."""
+    return _observation_free(st, views(st), history, hrow, t, obs)
+
+
+@step
 def _observation(st, a, history, hrow, t, obs):
+    return _observation_with(st, a, history, hrow, t, obs, _transition_any)
+
+
+@step
+def _observation_free(st, a, history, hrow, t, obs):
+    return _observation_with(st, a, history, hrow, t, obs, _transition)
+
+
+@step(inline=True)
+def _observation_with(st, a, history, hrow, t, obs, transition):
     if not math.isfinite(obs):
         return ERR_VALUE
-    status = _predict(st, a, t)
+    status = _predict_with(st, a, t, transition)
     if status != OK:
         return status
     return measure(st, a, history, hrow, t - st[T0], obs)
@@ -652,6 +677,16 @@ def _replayed_observation(st, a, k, history, hrow, t, obs):
     return _observation(st, a, history, hrow, t, obs)
 
 
+@step(inline=True)
+def _replayed_command_free(st, a, i, t, c):
+    return _command_free(st, a, t, c)
+
+
+@step(inline=True)
+def _replayed_observation_free(st, a, k, history, hrow, t, obs):
+    return _observation_free(st, a, history, hrow, t, obs)
+
+
 @step
 def replay(st, times, commands, observations, history, snapshots):
     """Feed a whole log; returns (status, event index, snapshots written) (rows as :func:`snapshot`).
@@ -662,5 +697,14 @@ def replay(st, times, commands, observations, history, snapshots):
                          _replayed_command, _replayed_observation, snapshot)
 
 
+@step
+def replay_free(st, times, commands, observations, history, snapshots):
+    """:func:`replay` of a lag-free filter (no lag code compiled)."""
+    return replay_events(st, times, commands, observations, history, snapshots, views(st),
+                         _replayed_command_free, _replayed_observation_free, snapshot)
+
+
 #: The steps an estimator calls (:func:`asami_prob.estimators.kernels.steps_for`).
 STEPS = ("command", "observation", "replay", "snapshot")
+#: The steps of a lag-free filter, by the names of :data:`STEPS` (``steps_for(module, engine, "lag-free")``).
+VARIANTS = {"lag-free": {"command": "command_free", "observation": "observation_free", "replay": "replay_free"}}
