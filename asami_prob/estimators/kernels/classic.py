@@ -32,8 +32,8 @@ import math
 import numpy as np
 
 from .jit import ARRAY_SLOTS, allocate, mat, step, vec, view
-from .linear import (CLOCK_T, CLOCK_T0, DUE, ERR_ARITHMETIC, ERR_FEATURES, ERR_VALUE, OK, clock, features, next_snapshot,
-                     replay_events, wls_solve, wls_update)
+from .linear import (CLOCK_T, CLOCK_T0, DUE, ERR_ARITHMETIC, ERR_FEATURES, OK, clock, features, next_snapshot,
+                     refuse_or_advance, replay_events, wls_solve, wls_update)
 
 #: With ``t_start`` not given (NaN in its slot): the ramp-up's first half ends at the run's
 #: ``START_READINGS``-th reading, t_start = the time of that reading since the run's start
@@ -162,9 +162,7 @@ def advance(st, t):
 @step
 def command(st, t, c, a0_velocity):
     """The command ``c`` issued at ``t`` (``a0_velocity`` = A_0(c)), held until the next."""
-    if not math.isfinite(c):
-        return ERR_VALUE
-    status = advance(st, t)
+    status = refuse_or_advance(c, st, t, advance)
     if status != OK:
         return status
     integrand = vec(st, INTEGRAND)
@@ -201,9 +199,7 @@ def _pull(st, rel):
 @step
 def observation(st, history, row, t, obs):
     """One pass of Algorithm 1's observation branch; (rel, W_a before, W_s, W_a) into ``history[row]`` (row >= 0)."""
-    if not math.isfinite(obs):
-        return ERR_VALUE
-    status = advance(st, t)
+    status = refuse_or_advance(obs, st, t, advance)
     if status != OK:
         return status
     rel = t - st[T0]
@@ -222,7 +218,8 @@ def observation(st, history, row, t, obs):
         integrals = vec(st, INTEGRALS)
         m = integrals.size
         z = scratch[n_s : n_s + m + 1]
-        z[:m] = integrals
+        for j in range(m):  # elementwise: a slice assignment compiles numba's shape-error message (2 s)
+            z[j] = integrals[j]
         z[m] = w_s
         gamma = _discount(st, LAST_ACTION, rel)
         if not wls_update(vec(st, A_MEAN), mat(st, A_COM), st[A_N : A_N + 3], z, 1.0, gamma):  # UPDATE A_t, Eq. 3

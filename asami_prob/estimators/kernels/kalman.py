@@ -358,9 +358,13 @@ def _bound_log_taus(st, x, rel):
                 x[j] = low
 
 
-@step(inline=True)
+@step
 def _kalman_update(st, x, p, h, z, r, u):
-    """One scalar measurement z = h . x + noise(r) (Joseph form), O(dim^2)."""
+    """One scalar measurement z = h . x + noise(r) (Joseph form), O(dim^2).
+
+    Compiled once, not inlined into its two callers (the pseudo-measurement and the reading): inlined
+    twice it cost the first fit about 2 s more of compile, and the call is one per reading.
+    """
     dim = x.size
     y = z - _dot(h, x)  # y = z - H x
     _times(p, h, u)  # u = P H^T
@@ -383,9 +387,12 @@ def _sensor_slope(s_basis, s, o, eps):
     return (series(s_basis, s, o + eps) - series(s_basis, s, o - eps)) / (2.0 * eps)
 
 
-@step(inline=True)
+@step
 def invert(st, s_basis, s, w, start):
-    """o with S(o) = w by Newton's method from ``start``; NaN if none (no root near the domain)."""
+    """o with S(o) = w by Newton's method from ``start``; NaN if none (no root near the domain).
+
+    Compiled on its own (one call per reading), beside :func:`measure` rather than inside it.
+    """
     low, high = st[LOW], st[HIGH]
     width = high - low
     eps = st[EPS]
@@ -650,9 +657,11 @@ def snapshot(st, out):
     x, p = vec(st, X), mat(st, P)
     dim = x.size
     out[0] = rel
-    out[1 : 1 + dim] = x
+    for i in range(dim):  # elementwise: a slice assignment compiles numba's shape-error message (2.5 s)
+        out[1 + i] = x[i]
     for a in range(dim):
-        out[1 + dim + a * dim : 1 + dim + (a + 1) * dim] = p[a]
+        for b in range(dim):
+            out[1 + dim + a * dim + b] = p[a, b]
     st[NEXT_SNAPSHOT] = next_snapshot(rel, st[SNAPSHOT_INTERVAL])
 
 

@@ -19,12 +19,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import objmode
 
 from ...models.bases import RBF, Polynomial
 from .jit import step
 
 __all__ = ["pack_basis", "supports_basis", "clock", "features", "series", "wls_update", "wls_solve", "next_snapshot",
-           "replay_events", "RCOND"]
+           "replay_events", "refuse_or_advance", "RCOND"]
 
 #: As in :mod:`asami_prob.models.least_squares`: a squared Cholesky pivot below RCOND times the
 #: largest diagonal entry of the normal matrix counts as singular.
@@ -116,6 +117,15 @@ def clock(st, t):
 
 
 @step(inline=True)
+def refuse_or_advance(value, st, t, advance):
+    """An event's first step: ``ERR_VALUE`` for a non-finite command or reading (the clock stays), else
+    ``advance(st, t)`` (a module's clock and what moves with it: :func:`clock` and the prediction)."""
+    if not math.isfinite(value):
+        return ERR_VALUE
+    return advance(st, t)
+
+
+@step(inline=True)
 def features(basis, x, out, start):
     """phi_1(x) .. phi_n(x) into ``out[start : start + n]`` (``Polynomial.features_one`` / ``RBF.features_one``)."""
     n = int(basis[1])
@@ -187,6 +197,21 @@ def wls_update(mean, comoment, scalars, features_and_target, weight, gamma):
     return True
 
 
+def minimum_norm(comoment, k):
+    """The minimum-norm least-squares beta of comoment[:k, :k] beta = comoment[:k, -1] (numpy's ``lstsq``)."""
+    a = np.ascontiguousarray(comoment[:k, :k])
+    b = np.ascontiguousarray(comoment[:k, comoment.shape[0] - 1])
+    return np.linalg.lstsq(a, b, rcond=RCOND)[0]
+
+
+@step
+def _minimum_norm(comoment, k):
+    """:func:`minimum_norm` from compiled code: numpy's ``lstsq`` interpreted (numba's compiles for 5 s, for a rare case)."""
+    with objmode(beta="float64[:]"):
+        beta = minimum_norm(comoment, k)
+    return beta
+
+
 @step
 def wls_solve(mean, comoment, k, solution, work):
     """Eq. 4 on the first ``k`` features into ``solution`` = [alpha, beta_1 .. beta_k].
@@ -232,9 +257,7 @@ def wls_solve(mean, comoment, k, solution, work):
                 s -= u[i, p] * solution[1 + p]
             solution[1 + i] = s / u[i, i]
     else:
-        a = np.ascontiguousarray(comoment[:k, :k])
-        b = np.ascontiguousarray(comoment[:k, m - 1])
-        beta = np.linalg.lstsq(a, b, rcond=RCOND)[0]  # singular, or nearly
+        beta = _minimum_norm(comoment, k)  # singular, or nearly
         for i in range(k):
             solution[1 + i] = beta[i]
     alpha = mean[m - 1]

@@ -27,7 +27,8 @@ from .jit import ARRAY_SLOTS, allocate, mat, step, vec, view
 from .kalman import (FIXED_Q, FIXED_R, HIGH, LOW, MINIMUM_TRIPLES, CLIP, NEXT_SNAPSHOT, Q, Q_RATIO, R, R_RATIO,
                      READING_NOISE, ROBUST, SECANT, SNAPSHOT_INTERVAL, TRIPLE_LENGTH, TUNED, HOLDING, _observe_noise,
                      reading_std)
-from .linear import CLOCK_T, CLOCK_T0, DUE, ERR_ARITHMETIC, ERR_VALUE, OK, clock, features, next_snapshot, replay_events
+from .linear import (CLOCK_T, CLOCK_T0, DUE, ERR_ARITHMETIC, OK, clock, features, next_snapshot, refuse_or_advance,
+                     replay_events)
 
 # ---- this filter's scalar slots (after the Kalman layout's 44) --------------------------------
 T0, T = CLOCK_T0, CLOCK_T
@@ -136,9 +137,7 @@ def _advance(st, t):
 @step
 def command(st, t, c):
     """A command ``c`` at ``t``: the increments up to ``t`` accumulated, then [1, phi(c)] held."""
-    if not math.isfinite(c):
-        return ERR_VALUE
-    status = _advance(st, t)
+    status = refuse_or_advance(c, st, t, _advance)
     if status != OK:
         return status
     st[TRIPLE_LENGTH] = 0.0  # no reading triple across a command change (as the Kalman filter)
@@ -269,9 +268,7 @@ def observation(st, history, hrow, t, obs):
 
     The random numbers of this observation are in ``RN``, ``RU``, ``RG`` (see the module docstring).
     """
-    if not math.isfinite(obs):
-        return ERR_VALUE
-    status = _advance(st, t)
+    status = refuse_or_advance(obs, st, t, _advance)
     if status != OK:
         return status
     rel = t - st[T0]
