@@ -226,9 +226,11 @@ def _compile_notice(args) -> None:
 
 def _warmup(args) -> int:
     """asami-prob warmup: compile (and cache) every kernel a command would compile on first use."""
+    import functools
     import time
 
     from ..estimators import ClassicASAMI, KalmanASAMI
+    from ..estimators.options import Lag
     from ..models import Polynomial
     from ..sims import DOMAINS
 
@@ -237,13 +239,14 @@ def _warmup(args) -> int:
         domain().simulate(10.0, 0)
         print(f"simulator: {name}", flush=True)
     log = DOMAINS["aibo"]().simulate(30.0, 0)
-    for cls in (ClassicASAMI, KalmanASAMI):
+    lagged = functools.partial(KalmanASAMI, lag=Lag(actuation="learn", sensing="learn"))  # the lag steps, apart
+    for cls in (ClassicASAMI, KalmanASAMI, lagged):
         estimator = cls(Polynomial(3), Polynomial(4), t_start=5.0) if cls is ClassicASAMI else cls(Polynomial(3), Polynomial(4))
         estimator.fit(log)
         estimator.reset(*(m.basis.domain for m in (estimator.sensor_model, estimator.action_model)))
         estimator.on_command(0.0, 100.0)
         estimator.on_observation(0.05, 30.0)  # the streaming steps, compiled apart from the replay
-        print(f"estimator: {cls.__name__}", flush=True)
+        print(f"estimator: {'KalmanASAMI with lags' if cls is lagged else cls.__name__}", flush=True)
     print(f"compiled in {time.process_time() - start:.1f} s of CPU; cached for later runs")
     return 0
 
