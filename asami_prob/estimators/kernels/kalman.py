@@ -227,9 +227,12 @@ def _transition(st, a, dt):
     return OK
 
 
-@step(inline=True)
+@step
 def _predict_lag(st, a, dt):
     """The prediction with lag states: the exact transition of :func:`_lag_coefficients`, O(dim^2).
+
+    Compiled once, not inlined into the command's and the reading's step (inlined in both it cost a
+    first fit with lags about 8 s more of compile).
 
     The rows of W, r and L change (G, up to 3 rows); the Jacobian's columns of log tau by a central
     difference of the coefficients (step :data:`LOG_TAU_STEP`; the transition is linear in the rest):
