@@ -219,7 +219,7 @@ def _compile_notice(args) -> None:
     modules = [importlib.import_module(f"asami_prob.{name}") for name in _compiled_modules(args)]
     if modules and not all(cache_is_warm(m.__file__) for m in modules):
         print(
-            f"asami-prob {args.command}: compiling the numerical kernels on first use (20-65 s of CPU, once per "
+            f"asami-prob {args.command}: compiling the numerical kernels on first use (7-20 s of CPU a first fit, once per "
             "install; `asami-prob warmup` does it ahead)",
             file=sys.stderr, flush=True,
         )
