@@ -44,9 +44,10 @@ from scipy.interpolate import PchipInterpolator
 from scipy.stats import norm
 
 from .evaluation import sensor_error
+from .models.gaussian import PinnedDiscrepancy
 from .sims.base import GroundTruth
 
-__all__ = ["LEVELS", "BandCoverage", "truth_in_gauge", "band_coverage", "z_value"]
+__all__ = ["LEVELS", "BandCoverage", "ReadingInverse", "reading_inverse", "truth_in_gauge", "band_coverage", "band_parts", "z_value"]
 
 #: The nominal levels the benchmark and the tests count.
 LEVELS = (0.5, 0.95)
@@ -88,8 +89,37 @@ class BandCoverage:
         return getattr(self, which)[i] / (self.n_sensor if which == "sensor" else self.n_action)
 
 
+@dataclass(frozen=True)
+class ReadingInverse:
+    """W(o), the state at a mean reading o, from a domain's mean reading tabulated on a dense grid of states.
+
+    ``readings`` ascending, ``states`` the grid's states in the same order; ``monotone`` False for a
+    mean reading that is not strictly monotone (the Aibo's staircase): then W(o) is not one number
+    and :func:`truth_in_gauge` interpolates the truth's pairs instead.
+    """
+
+    readings: np.ndarray
+    states: np.ndarray
+    monotone: bool
+
+    def __call__(self, o):
+        return np.interp(o, self.readings, self.states)
+
+
+def reading_inverse(domain, truth: GroundTruth, points: int = 200001) -> ReadingInverse:
+    """The domain's mean reading on ``points`` states from a fifth of the truth's range below it to a fifth above."""
+    w = np.sort(np.asarray(truth.states, dtype=float))
+    pad = 0.2 * (w[-1] - w[0]) if w[-1] != w[0] else 1.0
+    dense = np.linspace(w[0] - abs(pad), w[-1] + abs(pad), points)
+    readings = np.asarray(domain.mean_reading(dense), dtype=float)
+    monotone = bool(np.all(np.diff(readings) > 0) or np.all(np.diff(readings) < 0))
+    ascending = np.argsort(readings)
+    return ReadingInverse(readings[ascending], dense[ascending], monotone)
+
+
 def truth_in_gauge(truth: GroundTruth, gauge: str = "pinned", references=None, span: float = 1.0,
-                   sensor_model=None, action_model=None, domain=None) -> tuple[np.ndarray, np.ndarray]:
+                   sensor_model=None, action_model=None, domain=None,
+                   inverse: "ReadingInverse | None" = None) -> tuple[np.ndarray, np.ndarray]:
     """The true sensor values at ``truth.observations`` and rates at ``truth.commands`` in the model's gauge.
 
     Parameters
@@ -107,6 +137,9 @@ def truth_in_gauge(truth: GroundTruth, gauge: str = "pinned", references=None, s
         The learned action model (where the truth has a drift: the level m is taken from it).
     domain : Domain, optional
         The simulated domain (its ``mean_reading``): the true states at the references exactly.
+    inverse : ReadingInverse, optional
+        :func:`reading_inverse` of the domain and truth, computed once (it is the costly part:
+        a trial's three fits share it); takes the place of ``domain``.
 
     Returns
     -------
@@ -119,19 +152,13 @@ def truth_in_gauge(truth: GroundTruth, gauge: str = "pinned", references=None, s
         order = np.argsort(truth.observations)
         o, w = truth.observations[order], truth.states[order]
         o1, o2 = (float(r) for r in references)
-        if domain is not None:  # invert the mean reading on a dense grid of states (a fifth of the range past the truth's)
-            pad = 0.2 * (w[-1] - w[0]) if w[-1] != w[0] else 1.0
-            low, high = min(w[0], w[-1]) - abs(pad), max(w[0], w[-1]) + abs(pad)
-            dense = np.linspace(low, high, 200001)
-            readings = np.asarray(domain.mean_reading(dense), dtype=float)
-            if not (np.all(np.diff(readings) > 0) or np.all(np.diff(readings) < 0)):
-                domain = None  # a staircase (the Aibo's standing-still readings): W(o) is not one number
-            else:
-                if not (readings.min() <= min(o1, o2) and max(o1, o2) <= readings.max()):
-                    raise ValueError(f"the references {references} are outside the domain's readings")
-                ascending = np.argsort(readings)
-                w1, w2 = np.interp([o1, o2], readings[ascending], dense[ascending])
-        if domain is None:
+        if inverse is None and domain is not None:
+            inverse = reading_inverse(domain, truth)
+        if inverse is not None and inverse.monotone:
+            if not (inverse.readings[0] <= min(o1, o2) and max(o1, o2) <= inverse.readings[-1]):
+                raise ValueError(f"the references {references} are outside the domain's readings")
+            w1, w2 = inverse([o1, o2])
+        else:
             margin = 0.1 * (o[-1] - o[0])  # the monotone cubic extrapolates a little past the measured readings
             if not (o[0] - margin <= min(o1, o2) and max(o1, o2) <= o[-1] + margin):
                 raise ValueError(f"the references {references} are outside the truth's readings [{o[0]}, {o[-1]}]")
@@ -177,3 +204,44 @@ def band_coverage(sensor_model, action_model, truth: GroundTruth, levels=LEVELS,
     covered = [(int(np.sum(np.abs(zs) <= z_value(p))), int(np.sum(np.abs(za) <= z_value(p)))) for p in levels]
     return BandCoverage(tuple(levels), tuple(c[0] for c in covered), tuple(c[1] for c in covered),
                         zs.size, za.size, zs, za)
+
+
+def _parts(model, x, truth_values) -> dict:
+    x = np.asarray(x, dtype=float)
+    discrepancy = getattr(model, "discrepancy", 0.0)
+    if isinstance(discrepancy, PinnedDiscrepancy):
+        delta = discrepancy.std(x)
+    else:
+        delta = np.full(x.shape, float(discrepancy))
+    local = getattr(model, "local_discrepancy", None)
+    return {"x": x, "error": np.asarray(model(x), dtype=float) - truth_values,
+            "coefficients": np.asarray(model.coefficient_std(x), dtype=float),
+            "discrepancy": np.asarray(delta, dtype=float),
+            "local": np.zeros(x.shape) if local is None else np.abs(np.asarray(local(x), dtype=float))}
+
+
+def band_parts(sensor_model, action_model, truth: GroundTruth, **gauge) -> dict:
+    """Each evaluation point's error against the truth in the gauge and the parts of its band.
+
+    ``{"sensor": parts, "action": parts}``, parts a dict of arrays over ``truth.observations``
+    (``truth.commands``): ``x`` (those inputs), ``error`` (model - truth in the gauge), ``coefficients``
+    (``coefficient_std``), ``discrepancy`` (the term delta(x), zero where there is none) and
+    ``local`` (|d(x)|), so that ``std(x) = sqrt(coefficients**2 + discrepancy**2 + local**2)``.
+    The models need ``coefficient_std`` (a :class:`~asami_prob.models.GaussianLinearModel`).
+    ``gauge`` as for :func:`truth_in_gauge`.
+
+    Examples
+    --------
+    >>> from asami_prob.models import Polynomial, GaussianLinearModel
+    >>> truth = GroundTruth(commands=[-1.0, 1.0], velocities=[-2.0, 2.0], states=[0.0, 1.0, 2.0],
+    ...                     observations=[0.0, 1.0, 2.0])
+    >>> s = GaussianLinearModel(Polynomial(1, domain=(0.0, 2.0)), 1.0, np.array([1.0]), covariance=0.01 * np.eye(2))
+    >>> a = GaussianLinearModel(Polynomial(1, domain=(-1.0, 1.0)), 0.0, np.array([2.1]), covariance=0.01 * np.eye(2),
+    ...                         discrepancy=0.3)
+    >>> p = band_parts(s, a, truth, references=(0.0, 2.0), span=2.0)
+    >>> p["action"]["error"].round(2), p["action"]["discrepancy"], p["sensor"]["local"]
+    (array([-0.1,  0.1]), array([0.3, 0.3]), array([0., 0., 0.]))
+    """
+    true_s, true_a = truth_in_gauge(truth, sensor_model=sensor_model, action_model=action_model, **gauge)
+    return {"sensor": _parts(sensor_model, truth.observations, true_s),
+            "action": _parts(action_model, truth.commands, true_a)}
