@@ -299,10 +299,10 @@ def test_classic_sandwich_is_the_sensor_regressions_sandwich():
 
 
 # ---- coverage over short fixed-seed trials ------------------------------------------------------
-#: The Aibo's 100 % coverage on report seeds 6000-6019 (docs/uncertainty.md, benchmarks/band_coverage.py):
+#: The Aibo's 100 % coverage on report seeds 6000-6099 (docs/uncertainty.md, benchmarks/band_coverage.py):
 #: (sensor 50 %, sensor 95 %, action 50 %, action 95 %) of bands="discrepancy" and of the coefficients alone.
-AIBO_DISCREPANCY = (0.39, 0.72, 0.44, 0.95)
-AIBO_COEFFICIENTS = (0.07, 0.20, 0.08, 0.26)
+AIBO_DISCREPANCY = (0.39, 0.68, 0.41, 0.94)
+AIBO_COEFFICIENTS = (0.08, 0.21, 0.09, 0.27)
 
 
 def test_aibo_coverage_stays_where_the_benchmark_measured_it():
@@ -356,3 +356,66 @@ def test_a_bad_discrepancy_in_a_models_file_is_named(aibo_fits, tmp_path):
         (tmp_path / "bad.json").write_text(json.dumps(damaged))
         with pytest.raises(ModelFileError, match=pattern):
             load_models(tmp_path / "bad.json")
+
+
+# ---- coverage against issue 24's targets, with a tolerance from the trials' own statistics --------
+#: Trials per domain (seeds 7000-7099: neither tuning nor report seeds), the full run each.
+TARGET_TRIALS = 100
+#: Issue 24's targets: the 50 % bands cover 40-60 % of the points, the 95 % bands 90-98 %.
+TARGETS = {0.5: (0.40, 0.60), 0.95: (0.90, 0.98)}
+
+
+@pytest.fixture(scope="module")
+def target_records():
+    from asami_prob.experiments.coverage_trials import run_cached
+
+    return {name: [run_cached(name, 7000 + i, fractions=(1.0,)) for i in range(TARGET_TRIALS)]
+            for name in ("aibo", "temperature", "throttle")}
+
+
+def coverage_in_band(records, which: str, level: float, scale: float = 1.0) -> tuple:
+    """(whether the pooled coverage is inside the target band widened by the tolerance, coverage, tolerance).
+
+    The trial is the unit (one trial's points are correlated): the tolerance is 3 s / sqrt(n), s the
+    standard deviation of the n per-trial covered fractions, floored by the binomial standard
+    deviation sqrt(p (1 - p) / m) of one trial's m points at the band's nearer edge p (so that n
+    trials that agree exactly are not given a zero tolerance). ``scale`` multiplies every band
+    (the check's own test: a shrunk band must fail it).
+    """
+    from asami_prob.experiments.coverage_trials import pooled_coverage, trial_fractions
+
+    low, high = TARGETS[level]
+    options = dict(discrepancy_scale=scale, coefficient_scale=scale)
+    p, _, n = pooled_coverage(records, which, 1.0, level, **options)
+    per_trial = trial_fractions(records, which, 1.0, level, **options)
+    edge = min(max(p, low), high)
+    m = len(records[0]["fractions"]["1.0"][which]["error"])
+    s = max(float(np.std(per_trial, ddof=1)), np.sqrt(edge * (1.0 - edge) / m))
+    tolerance = 3.0 * s / np.sqrt(n)
+    return low - tolerance <= p <= high + tolerance, p, tolerance
+
+
+#: (domain, model, level) where the report seeds meet the target at the end of the run (docs/uncertainty.md)
+MET = [("aibo", "action", 0.95), ("temperature", "sensor", 0.95), ("temperature", "action", 0.95),
+       ("throttle", "action", 0.5), ("throttle", "action", 0.95)]
+#: and where they miss it (the test fails when one of them comes inside: the docs are then out of date)
+MISSED = [("aibo", "sensor", 0.95), ("temperature", "sensor", 0.5), ("throttle", "sensor", 0.5)]
+
+
+@pytest.mark.parametrize("domain, which, level", MET)
+def test_coverage_is_inside_issue_24s_band(target_records, domain, which, level):
+    inside, p, tolerance = coverage_in_band(target_records[domain], which, level)
+    assert inside, (domain, which, level, round(p, 3), TARGETS[level], round(tolerance, 3))
+
+
+@pytest.mark.parametrize("domain, which, level", MISSED)
+def test_known_misses_are_still_outside_the_band(target_records, domain, which, level):
+    inside, p, tolerance = coverage_in_band(target_records[domain], which, level)
+    assert not inside, f"{domain} {which} {level}: {p:.3f} is inside {TARGETS[level]} +- {tolerance:.3f}: update docs/uncertainty.md"
+
+
+def test_the_coverage_check_fails_a_shrunk_band(target_records):
+    """The check has the power to fail: every band of MET at half its width leaves the tolerance."""
+    for domain, which, level in MET:
+        inside, p, tolerance = coverage_in_band(target_records[domain], which, level, scale=0.5)
+        assert not inside, (domain, which, level, round(p, 3), round(tolerance, 3))

@@ -221,9 +221,13 @@ def cache_path(cache, estimator: str, bands: str, domain: str, seed: int) -> Pat
 _INVERSES: dict = {}
 
 
-def run_cached(domain: str, seed: int, estimator: str = "kalman", bands: str = "default", cache=None) -> dict:
-    """One trial's record (:func:`coverage_trial`) of a named domain, read from ``cache`` if it is there, else run and stored."""
-    path = cache_path(cache, estimator, bands, domain, seed)
+def run_cached(domain: str, seed: int, estimator: str = "kalman", bands: str = "default", cache=None,
+               fractions=FRACTIONS) -> dict:
+    """One trial's record (:func:`coverage_trial`) of a named domain, read from ``cache`` if it is there, else run and stored.
+
+    The cache holds records of the default ``fractions`` only (another choice is never cached).
+    """
+    path = cache_path(cache, estimator, bands, domain, seed) if tuple(fractions) == FRACTIONS else None
     if path is not None and path.exists():
         return json.loads(path.read_text())
     machine = DOMAINS[domain](seed)
@@ -234,7 +238,7 @@ def run_cached(domain: str, seed: int, estimator: str = "kalman", bands: str = "
         inverse = _INVERSES[domain]
     record = coverage_trial(machine, seed, Factory(estimator, bands),
                             gauge="pinned" if estimator == "kalman" else "affine", inverse=inverse,
-                            inverse_points=RANDOM_INVERSE_POINTS)
+                            inverse_points=RANDOM_INVERSE_POINTS, fractions=fractions)
     record["domain"] = domain
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
