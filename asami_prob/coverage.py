@@ -28,8 +28,11 @@ gauge before it is compared, by a map that does not look at the learned model:
 
 Where the truth's rate also depends on the state (``truth.drift_states``), A's level is shared with
 the drift and not identifiable (see :mod:`asami_prob.evaluation`): the truth's action curve is then
-shifted by the mean difference m = mean(A(c) - v_g(c)) over the commands, and only its shape is
-compared.
+shifted by the median difference m = median(A(c) - v_g(c)) over the commands, and only its shape
+is compared. The median, not the mean: the truth's commands reach past those a run used (the
+tank's 0-25 %), where the learned curve extrapolates far off and a mean would carry that error
+into the level at every command (on the tank's tuning seeds 5000-5029 the mean put the 95 %
+action bands at 51 % at the end of the run, the median at 95 %: ``benchmarks/band_diagnosis.py --drift-level``).
 
 A point is covered at level p when |model(x) - truth_g(x)| <= z_p std(x), z_p the two-sided
 normal quantile (0.674 for 50 %, 1.960 for 95 %).
@@ -175,7 +178,7 @@ def truth_in_gauge(truth: GroundTruth, gauge: str = "pinned", references=None, s
     if truth.drift_states is not None:  # A's level is shared with the drift: compare the shape
         if action_model is None:
             raise ValueError("a truth with a drift needs the action model (its level is not identifiable)")
-        action = action + float(np.mean(np.asarray(action_model(truth.commands)) - action))
+        action = action + float(np.median(np.asarray(action_model(truth.commands)) - action))
     return sensor, action
 
 

@@ -20,6 +20,11 @@ settings as the coverage run; it runs the trials it does not find):
 place of the truth's standing-still staircase (``ground_truth``: the paper's measured points),
 the same gauge: how much of the Aibo's miss is that difference, which no log shows.
 
+``--drift-level``: where the truth has a drift (the tank, some random machines), the action
+coverage with the level removed by the median difference over the commands (what
+:func:`asami_prob.coverage.truth_in_gauge` does) and by the mean (what it did before: the records'
+errors less their mean).
+
 Tuning seeds only (``--half tuning``, the default here): this is where settings are chosen.
 
 Run::
@@ -129,6 +134,26 @@ def aibo_walking(records) -> str:
     return "\n".join(lines)
 
 
+def drift_level(records) -> str:
+    """50 % / 95 % action coverage of the drift trials, the level by the median against by the mean."""
+    lines = ["| domain | run | trials | median level 50 % / 95 % | mean level 50 % / 95 % |", "|---|---|---|---|---|"]
+    for domain in dict.fromkeys(r["domain"] for r in records):
+        for fraction in FRACTIONS:
+            cells = [r["fractions"][str(fraction)]["action"] for r in records if r["domain"] == domain and r["drift"]
+                     and "crashed" not in r["fractions"][str(fraction)]]
+            if not cells:
+                continue
+            hits = {"median": [], "mean": []}
+            for c in cells:
+                p = {k: np.asarray(v) for k, v in c.items()}
+                for name, error in (("median", p["error"]), ("mean", p["error"] - np.mean(p["error"]))):
+                    hits[name].append([_coverage({**p, "error": error}, level) for level in (0.5, 0.95)])
+            cover = {k: 100 * np.mean(v, axis=0) for k, v in hits.items()}
+            lines.append(f"| {domain} | {100 * fraction:.0f} % | {len(cells)} | {cover['median'][0]:.0f} / "
+                         f"{cover['median'][1]:.0f} % | {cover['mean'][0]:.0f} / {cover['mean'][1]:.0f} % |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--n", type=int, default=30)
@@ -137,12 +162,16 @@ def main(argv=None) -> int:
     parser.add_argument("--bands", default="default")
     parser.add_argument("--cache", required=True)
     parser.add_argument("--aibo-walking", action="store_true", help="the Aibo's sensor against its walking mean reading too")
+    parser.add_argument("--drift-level", action="store_true", help="drift trials: the action level by the median and the mean")
     args = parser.parse_args(argv)
     first = bc.HALVES[args.half]
     records = [run_cached(d, s, "kalman", args.bands, args.cache)
                for d in args.domains.split(",") for s in range(first, first + args.n)]
     print(f"kalman (bands={args.bands}), {args.n} trials a domain, {args.half} seeds {first}-{first + args.n - 1}")
     print(diagnose(records))
+    if args.drift_level:
+        print("\nthe action models of the trials with a drift: its level removed by the median, or by the mean")
+        print(drift_level(records))
     if args.aibo_walking:
         print("\nthe Aibo's sensor model against the truth (standing still) and the walking mean reading")
         print(aibo_walking(records))

@@ -180,7 +180,8 @@ DOMAINS = {
 #: a Python loop, 8 s a trial; linear interpolation on the coarser grid moves W(o_1) by ~1e-9 of the range).
 RANDOM_INVERSE_POINTS = 20001
 #: Bumped when what a record holds or how it is computed changes (old cache files are then not read).
-RECORD_VERSION = 2
+#: 3: the drift's level removed by the median, not the mean (coverage.truth_in_gauge).
+RECORD_VERSION = 3
 
 
 def bands_setting(estimator: str, bands: str):
