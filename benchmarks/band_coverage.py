@@ -27,7 +27,8 @@ Run::
     python benchmarks/band_coverage.py --n 30 --half tuning --cache .band_cache --domains aibo
     python benchmarks/band_coverage.py --n 20 --estimator classic
 
-``--cache DIR`` keeps one JSON file per trial (keyed by the estimator, the bands' settings, the
+Cells inside issue 24's targets (50 % bands covering 40-60 %, 95 % bands 90-98 %, the coverage rounded
+to the percent) are printed in bold. ``--cache DIR`` keeps one JSON file per trial (keyed by the estimator, the bands' settings, the
 domain and the seed): a rerun computes only the trials it has not seen, so a larger ``--n`` or
 another summary is cheap. ``--json FILE`` writes the summary and the records.
 
@@ -47,10 +48,22 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from asami_prob.experiments.coverage_trials import DIAGRAM_LEVELS, DOMAINS, FRACTIONS, pooled_coverage, run_cached
+from asami_prob.experiments.coverage_trials import DIAGRAM_LEVELS, DOMAINS, FRACTIONS, cache_path, pooled_coverage, run_cached
 
 #: The first seed of each half.
 HALVES = {"tuning": 5000, "report": 6000}
+
+
+def _ranges(seeds) -> str:
+    """1, 2, 3, 7, 8 -> '1-3, 7-8'."""
+    out, start = [], None
+    for i, seed in enumerate(seeds):
+        if start is None:
+            start = seed
+        if i + 1 == len(seeds) or seeds[i + 1] != seed + 1:
+            out.append(f"{start}-{seed}" if seed != start else f"{seed}")
+            start = None
+    return ", ".join(out)
 
 
 def summarise(records: list[dict], levels=DIAGRAM_LEVELS, **options) -> list[dict]:
@@ -74,16 +87,23 @@ def summarise(records: list[dict], levels=DIAGRAM_LEVELS, **options) -> list[dic
     return out
 
 
-def _pct(pair) -> str:
+#: Issue 24's targets per level (a cell inside is printed in bold).
+TARGETS = {0.5: (0.40, 0.60), 0.95: (0.90, 0.98)}
+
+
+def _pct(pair, level=None) -> str:
     p, se = pair
-    return f"{100 * p:.0f} ± {100 * se:.0f} %" if math.isfinite(se) else f"{100 * p:.0f} %"
+    text = f"{100 * p:.0f} ± {100 * se:.0f} %" if math.isfinite(se) else f"{100 * p:.0f} %"
+    if level is not None and TARGETS[level][0] <= round(p, 2) <= TARGETS[level][1]:
+        text = f"**{text}**"
+    return text
 
 
 def format_table(summary: list[dict], parts: str = "all") -> str:
     lines = ["| domain | run | trials | S 50 % | S 95 % | A 50 % | A 95 % | NIS median |", "|---|---|---|---|---|---|---|---|"]
     for e in summary:
         crashed = f" (+{e['crashed']} crashed)" if e["crashed"] else ""
-        cells = " | ".join(_pct(e[f"{w}_{parts}_{lv:g}"]) for w in ("sensor", "action") for lv in (0.5, 0.95))
+        cells = " | ".join(_pct(e[f"{w}_{parts}_{lv:g}"], lv) for w in ("sensor", "action") for lv in (0.5, 0.95))
         nis = f"{e['nis_median']:.2f}" if math.isfinite(e["nis_median"]) else ""
         lines.append(f"| {e['domain']} | {100 * e['fraction']:.0f} % | {e['trials']}{crashed} | {cells} | {nis} |")
     return "\n".join(lines)
@@ -114,6 +134,8 @@ def main(argv=None) -> int:
     parser.add_argument("--jobs", type=int, default=1, help="worker processes")
     parser.add_argument("--cache", help="a folder of per-trial records: reruns compute only the new trials")
     parser.add_argument("--json", help="write the summary and every trial's record here")
+    parser.add_argument("--cached-only", action="store_true",
+                        help="only the trials already in --cache (the seeds used are printed): a partial record")
     args = parser.parse_args(argv)
     n = 3 if args.quick else args.n
     first = HALVES[args.half] + args.start
@@ -121,6 +143,11 @@ def main(argv=None) -> int:
         parser.error("a half has 1000 seeds")
     domains = args.domains.split(",")
     tasks = [(d, seed, args.estimator, args.bands, args.cache) for d in domains for seed in range(first, first + n)]
+    if args.cached_only:
+        tasks = [t for t in tasks if cache_path(args.cache, *t[2:4], *t[:2]).exists()]
+        for d in domains:
+            seeds = [t[1] for t in tasks if t[0] == d]
+            print(f"{d}: {len(seeds)} cached trials, seeds {_ranges(seeds)}")
     start = time.perf_counter()
     if args.jobs > 1:
         with ProcessPoolExecutor(args.jobs) as pool:
@@ -129,7 +156,8 @@ def main(argv=None) -> int:
         records = [run_cached(*task) for task in tasks]
     summary = summarise(records)
     cpu = {d: np.mean([r["seconds"] for r in records if r["domain"] == d]) for d in domains}
-    print(f"{args.estimator} (bands={args.bands}), {n} trials a domain, {args.half} seeds {first}-{first + n - 1}, "
+    print(f"{args.estimator} (bands={args.bands}), {n} trials a domain{' (cached only)' if args.cached_only else ''}, "
+          f"{args.half} seeds {first}-{first + n - 1}, "
           f"{time.perf_counter() - start:.0f} s wall; CPU s per trial (3 fits, cached or not): "
           + ", ".join(f"{d} {s:.1f}" for d, s in cpu.items()))
     print("\ncoverage of the bands (pooled over the trials' points; ± the standard error over trials)")

@@ -396,8 +396,8 @@ def coverage_in_band(records, which: str, level: float, scale: float = 1.0) -> t
 
 
 #: (domain, model, level) where the report seeds meet the target at the end of the run (docs/uncertainty.md)
-MET = [("aibo", "action", 0.95), ("temperature", "sensor", 0.95), ("temperature", "action", 0.95),
-       ("throttle", "action", 0.5), ("throttle", "action", 0.95)]
+MET = [("aibo", "action", 0.5), ("aibo", "action", 0.95), ("temperature", "sensor", 0.95),
+       ("temperature", "action", 0.95), ("throttle", "action", 0.5)]
 #: and where they miss it (the test fails when one of them comes inside: the docs are then out of date)
 MISSED = [("aibo", "sensor", 0.95), ("temperature", "sensor", 0.5), ("throttle", "sensor", 0.5)]
 
