@@ -196,6 +196,11 @@ class Factory:
 
     ``Factory("kalman", "default")(drift)`` is ``KalmanASAMI(Polynomial(3), Polynomial(4),
     bands=Discrepancy()[, drift=Polynomial(1)])``.
+
+    Examples
+    --------
+    >>> type(Factory("classic")(False)).__name__, Factory()(True).drift.degree
+    ('ClassicASAMI', 1)
     """
 
     def __init__(self, estimator: str = "kalman", bands: str = "default"):
