@@ -25,6 +25,11 @@ coverage with the level removed by the median difference over the commands (what
 :func:`asami_prob.coverage.truth_in_gauge` does) and by the mean (what it did before: the records'
 errors less their mean).
 
+``--alternatives``: two candidate changes scored by the cells (domain, fraction, model, level 50
+or 95 %) whose coverage falls in issue 24's targets: the discrepancy parts scaled by one factor
+inside the references and another past them (a grid, sensor model), and the normal quantiles
+replaced by a unit-variance Student t's at the same width (both models).
+
 Tuning seeds only (``--half tuning``, the default here): this is where settings are chosen.
 
 Run::
@@ -154,6 +159,59 @@ def drift_level(records) -> str:
     return "\n".join(lines)
 
 
+def _in_target(c50, c95) -> int:
+    return int(0.4 <= c50 <= 0.6) + int(0.9 <= c95 <= 0.98)
+
+
+def alternatives(records) -> str:
+    """The in/out-of-references scale grid (sensor) and Student-t quantiles (both models), scored on the targets."""
+    from scipy.stats import t as student
+
+    pools = {}
+    for r in records:
+        for fraction, c in r["fractions"].items():
+            if "crashed" in c or "references" not in c:
+                continue
+            x = np.asarray(c["sensor"]["x"])
+            inside = (x >= min(c["references"])) & (x <= max(c["references"]))
+            for which in ("sensor", "action"):
+                p = {k: np.asarray(v) for k, v in c[which].items() if k != "x"}
+                p["inside"] = inside if which == "sensor" else np.ones(p["error"].size, bool)
+                pools.setdefault((r["domain"], fraction, which), []).append(p)
+    pools = {k: {f: np.concatenate([p[f] for p in v]) for f in v[0]} for k, v in pools.items()}
+
+    def coverage(p, q50, q95, a_in=1.0, a_out=1.0):
+        scale = np.where(p["inside"], a_in, a_out)
+        std = np.sqrt(p["coefficients"] ** 2 + scale * (p["discrepancy"] ** 2 + p["local"] ** 2))
+        e = np.abs(p["error"])
+        return float(np.mean(e <= q50 * std)), float(np.mean(e <= q95 * std))
+
+    normal = (z_value(0.5), z_value(0.95))
+    sensor = {k: v for k, v in pools.items() if k[2] == "sensor"}
+    now = sum(_in_target(*coverage(p, *normal)) for p in sensor.values())
+    grid = []
+    for a_in in (0.05, 0.1, 0.2, 0.3, 0.5, 1.0):
+        for a_out in (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0):
+            cells = [coverage(p, *normal, a_in, a_out) for p in sensor.values()]
+            grid.append((sum(_in_target(*c) for c in cells), a_in, a_out, cells))
+    best = max(grid, key=lambda g: g[0])
+    lines = [f"sensor, variance factors inside / past the references: {now} of {2 * len(sensor)} cells in the "
+             f"targets now (1 / 1), at best {best[0]} ({best[1]:g} / {best[2]:g}):"]
+    for (key, _), c, c_now in zip(sensor.items(), best[3], [coverage(p, *normal) for p in sensor.values()]):
+        lines.append(f"  {key[0]} {100 * float(key[1]):.0f} %: {100 * c_now[0]:.0f} / {100 * c_now[1]:.0f} % -> "
+                     f"{100 * c[0]:.0f} / {100 * c[1]:.0f} %")
+    now_all = sum(_in_target(*coverage(p, *normal)) for p in pools.values())
+    lines.append(f"normal quantiles: {now_all} of {2 * len(pools)} cells in the targets (both models)")
+    for nu in (3, 4, 5, 8):
+        q = [float(student.ppf(0.5 + level / 2, nu) * np.sqrt((nu - 2) / nu)) for level in (0.5, 0.95)]
+        cells = {k: coverage(p, *q) for k, p in pools.items()}
+        shifts = [(100 * (cells[k][i] - coverage(p, *normal)[i])) for k, p in pools.items() for i in (0, 1)]
+        lines.append(f"Student t, {nu} degrees of freedom: {sum(_in_target(*c) for c in cells.values())} cells; "
+                     f"50 % levels moved {min(shifts[0::2]):+.0f} to {max(shifts[0::2]):+.0f} points, "
+                     f"95 % levels {min(shifts[1::2]):+.0f} to {max(shifts[1::2]):+.0f}")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--n", type=int, default=30)
@@ -162,6 +220,7 @@ def main(argv=None) -> int:
     parser.add_argument("--bands", default="default")
     parser.add_argument("--cache", required=True)
     parser.add_argument("--aibo-walking", action="store_true", help="the Aibo's sensor against its walking mean reading too")
+    parser.add_argument("--alternatives", action="store_true", help="score two candidate changes on the targets")
     parser.add_argument("--drift-level", action="store_true", help="drift trials: the action level by the median and the mean")
     args = parser.parse_args(argv)
     first = bc.HALVES[args.half]
@@ -169,6 +228,9 @@ def main(argv=None) -> int:
                for d in args.domains.split(",") for s in range(first, first + args.n)]
     print(f"kalman (bands={args.bands}), {args.n} trials a domain, {args.half} seeds {first}-{first + args.n - 1}")
     print(diagnose(records))
+    if args.alternatives:
+        print("\ncandidate changes, scored by the cells in issue 24's targets")
+        print(alternatives(records))
     if args.drift_level:
         print("\nthe action models of the trials with a drift: its level removed by the median, or by the mean")
         print(drift_level(records))
