@@ -65,7 +65,12 @@ and of the log, is used): a value that is wrong on its own.
   sensor it is the log, not the model, that is wrong, and a working sensor
   with any noise does not repeat 25 readings of 4 values or more value for
   value (none found on the clean logs of the simulated domains, seeds 1-30:
-  ``tests/test_screening_replay.py``). The thresholds are the
+  ``tests/test_screening_replay.py``). Readings quantised more coarsely than
+  their noise (:func:`quantisation`: noise below :data:`REPLAY_MIN_NOISE`
+  steps) are not searched: a nearly noiseless machine moving the same way
+  twice repeats its readings value for value, and no replay can be told from
+  that (on random machines 5000-5059, 9 of 60 clean logs, up to 30089 readings
+  each, were taken for replays before this rule). The thresholds are the
   ``replay`` warning's (:mod:`asami_prob.warnings_rules`), which reads the
   same function.
 
@@ -478,6 +483,31 @@ def stuck_runs(t, observation, command, has_reading, screening: "Screening") -> 
     return stuck
 
 
+#: Replays are looked for only where the readings' noise is at least this many quantisation steps.
+REPLAY_MIN_NOISE = 0.5
+#: A repeat is a replay only where the copy's neighbours differ from the original's by more than
+#: this many times the larger of the quantisation step and the noise, summed over its two ends.
+REPLAY_JUMP = 3.0
+
+
+def _jumps(values: np.ndarray, j0: int, k0: int, length: int, step: float, noise: float) -> bool:
+    """Whether a repeat (original at ``j0``, copy at ``k0``) jumps at its ends.
+
+    A replayed copy starts and ends where the machine was not: the readings around it differ from
+    those around the original by what the machine moved in between. A machine that merely moves
+    the same way twice parts from its earlier readings by its noise. Measured on tuning seeds
+    (random machines 5000-5099, clean: 62 repeats on 2 machines; the fault suite's 30 s replays,
+    seeds 5000-5059 on 4 domains: 240), the sum of the two ends' differences over
+    max(step, noise): natural repeats 2.0-3.0, replays 1.65-50 (median 50; 236 of 240 above 3).
+    """
+    ends = 0.0
+    if j0 > 0:
+        ends += abs(values[k0 - 1] - values[j0 - 1])
+    if k0 + length < values.size:
+        ends += abs(values[k0 + length] - values[j0 + length])
+    return ends > REPLAY_JUMP * max(step, noise)
+
+
 def replayed_stretches(values, min_readings: int = 25, min_distinct: int = 4) -> list[tuple[int, int, int]]:
     """The stretches of a sequence of readings logged twice: (original's start, repeat's start, length) each.
 
@@ -486,7 +516,10 @@ def replayed_stretches(values, min_readings: int = 25, min_distinct: int = 4) ->
     least ``min_distinct`` distinct values (a sensor at rest repeats its
     reading: that is no replay); the match is extended, forwards and
     backwards, as far as the values keep agreeing (over a sensor at rest at
-    either end of the repeat). Vectorised and linear in the log's length: each
+    either end of the repeat). None where the readings are quantised more
+    coarsely than their noise (noise below :data:`REPLAY_MIN_NOISE` steps:
+    such a sensor repeats its readings whenever the motion repeats), and none
+    that does not jump at one end at least (:func:`_jumps`). Vectorised and linear in the log's length: each
     window's rolling hash (:func:`_window_hashes`), the earliest window with the
     same hash checked value for value, then each match extended.
 
@@ -505,15 +538,21 @@ def replayed_stretches(values, min_readings: int = 25, min_distinct: int = 4) ->
 
     Examples
     --------
-    >>> o = np.r_[np.arange(100.0), np.arange(40.0, 70.0), np.arange(130.0, 200.0)]
-    >>> replayed_stretches(o)
-    [(40, 100, 30)]
+    >>> w = np.arange(200.0) + np.tile([0.0, 2.0, -1.0, 3.0, -2.0, 1.0, -3.0], 29)[:200]  # integer readings, noisy
+    >>> o = np.r_[w[:100], w[40:70], w[130:]]          # readings 40-69 logged again at 100-129
+    >>> replayed_stretches(o), replayed_stretches(w)
+    ([(40, 100, 30)], [])
     >>> replayed_stretches(np.r_[np.zeros(50), np.zeros(50)])  # one value: a sensor at rest
+    []
+    >>> replayed_stretches(np.tile(np.repeat(np.arange(10.0), 5), 3))  # a noiseless, coarse motion done thrice
     []
     """
     values = np.asarray(values, dtype=float)
     n, m = values.size, int(min_readings)
     if m < 1 or n < 2 * m:
+        return []
+    step, noise = quantisation(values)
+    if step > 0 and noise < REPLAY_MIN_NOISE * step:
         return []
     windows = np.lib.stride_tricks.sliding_window_view(values, m)
     key = _window_hashes(values, m)
@@ -539,8 +578,9 @@ def replayed_stretches(values, min_readings: int = 25, min_distinct: int = 4) ->
             length += 1
         while j0 > 0 and k0 - 1 >= max(end, j0 + length) and values[j0 - 1] == values[k0 - 1]:
             j0, k0, length = j0 - 1, k0 - 1, length + 1  # back over readings at rest (too few values for a window)
-        found.append((j0, k0, length))
         end = k0 + length
+        if _jumps(values, j0, k0, length, step, noise):
+            found.append((j0, k0, length))
     return found
 
 

@@ -586,7 +586,8 @@ def replayed_stretch(events, min_readings: int = REPLAY_MIN_READINGS, min_distin
     Examples
     --------
     >>> from asami_prob import Events
-    >>> o = np.r_[np.arange(100.0), np.arange(40.0, 70.0), np.arange(130.0, 200.0)]
+    >>> w = np.arange(200.0) + np.tile([0.0, 2.0, -1.0, 3.0, -2.0, 1.0, -3.0], 29)[:200]
+    >>> o = np.r_[w[:100], w[40:70], w[130:]]
     >>> t = np.arange(o.size, dtype=float)
     >>> replayed_stretch(Events(t, np.r_[1.0, np.full(o.size - 1, np.nan)], o))
     (30, 40.0, 100.0)

@@ -9,9 +9,13 @@ from asami_prob import Events
 from asami_prob.estimators import KalmanASAMI
 from asami_prob.models import Polynomial
 from asami_prob.screening import FitWarning, Screening, replayed_stretches, screen_events
-from asami_prob.sims import DOMAINS, Aibo
+from asami_prob.sims import DOMAINS, Aibo, RandomMachine
 from asami_prob.sims.faults import FAULTS
 from asami_prob.warnings_rules import replayed_stretch
+
+
+#: Integer readings of a moving machine with noise (a noiseless coarse sequence is not searched for replays).
+W = np.arange(400.0) + np.tile([0.0, 2.0, -1.0, 3.0, -2.0, 1.0, -3.0], 58)[:400]
 
 
 def _readings(events):
@@ -66,7 +70,7 @@ def test_a_sensor_at_rest_and_the_check_turned_off():
     # one value repeated (a sensor at rest, or three values: fewer than replayed_distinct) is no replay
     assert replayed_stretches(np.r_[np.zeros(60), np.ones(60), np.zeros(60)]) == []
     assert replayed_stretches(np.tile([0.0, 1.0, 2.0], 40)) == []
-    values = np.r_[np.arange(100.0), np.arange(40.0, 70.0), np.arange(130.0, 200.0)]
+    values = np.r_[W[:100], W[40:70], W[130:200]]
     assert replayed_stretches(values) == [(40, 100, 30)]
     assert replayed_stretches(values, min_readings=31) == []
     assert replayed_stretches(values[:49], min_readings=25) == []  # shorter than two windows
@@ -81,8 +85,7 @@ def test_a_sensor_at_rest_and_the_check_turned_off():
 
 
 def test_two_replays_are_both_skipped():
-    values = np.r_[np.arange(100.0), np.arange(40.0, 70.0), np.arange(130.0, 200.0), np.arange(150.0, 180.0),
-                   np.arange(300.0, 330.0)]
+    values = np.r_[W[:100], W[40:70], W[130:200], W[150:180], W[300:330]]
     assert replayed_stretches(values) == [(40, 100, 30), (150, 200, 30)]
 
 
@@ -95,3 +98,15 @@ def test_a_fit_of_a_replayed_log_warns_and_skips_the_copy():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         KalmanASAMI(Polynomial(3), Polynomial(4)).fit(log)  # the clean log: nothing skipped, no warning
+
+
+def test_a_machine_that_moves_the_same_way_twice_is_no_replay():
+    """Random machines whose clean logs were taken for replays (tuning seeds): 5000 (a noiseless sensor read in
+    steps of 20 counts: 11510 of 17108 readings skipped) and 5042 / 5059 (noise of one count: repeats of 25-31
+    readings, 1-2 counts off at their ends). Now nothing is skipped; a replay still is."""
+    coarse = np.tile(np.repeat(np.arange(0.0, 200.0, 20.0), 6), 5)  # noiseless, in steps of 20, done 5 times
+    assert replayed_stretches(coarse) == []
+    for seed in (5000, 5042, 5059):
+        machine = RandomMachine(seed)
+        log = machine.simulate(machine.trial_duration, seed=[seed, 1])
+        assert screen_events(log.events())[1].skipped["replayed reading"].size == 0, seed
