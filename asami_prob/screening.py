@@ -498,7 +498,8 @@ def _jumps(values: np.ndarray, j0: int, k0: int, length: int, step: float, noise
     the same way twice parts from its earlier readings by its noise. Measured on tuning seeds
     (random machines 5000-5099, clean: 62 repeats on 2 machines; the fault suite's 30 s replays,
     seeds 5000-5059 on 4 domains: 240), the sum of the two ends' differences over
-    max(step, noise): natural repeats 2.0-3.0, replays 1.65-50 (median 50; 236 of 240 above 3).
+    max(step, noise): natural repeats 2.0-3.0, replays 1.65-50 (median 50; 236 of 240 above 3);
+    ``python benchmarks/replay_natural_repeats.py --first 5000``.
     """
     ends = 0.0
     if j0 > 0:
