@@ -19,19 +19,17 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from asami_prob.estimators import ClassicASAMI, KalmanASAMI, robust_timing
+from asami_prob.estimators import robust_timing
 from asami_prob.evaluation import evaluate
-from asami_prob.models import Polynomial
 from asami_prob.sims import DOMAINS
 from asami_prob.sims.faults import FAULTS
+from fault_suite import ESTIMATORS as SUITE_ESTIMATORS
 
 FIRST_SEED = 5000
 REFITS = (0, 1, 2)
 FAULTS_RUN = ("clean", "reading clock 2 % fast")
-ESTIMATORS = {
-    "classic robust": lambda: ClassicASAMI(Polynomial(3), Polynomial(4), robust=True),
-    "kalman robust": lambda: KalmanASAMI(Polynomial(3), Polynomial(4), robust=True),
-}
+#: The fault suite's robust estimators (benchmarks/fault_suite.py, beside this script), not a copy of them.
+ESTIMATORS = {name: SUITE_ESTIMATORS[name] for name in ("classic robust", "kalman robust")}
 
 
 def run(job):
