@@ -19,16 +19,13 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from asami_prob import Log
-from asami_prob.estimators import ClassicASAMI, KalmanASAMI
 from asami_prob.evaluation import evaluate
-from asami_prob.models import Polynomial
 from asami_prob.sims import DOMAINS
 from asami_prob.sims.faults import FAULTS
+from fault_suite import ESTIMATORS as SUITE_ESTIMATORS
 
-ESTIMATORS = {
-    "classic robust": lambda: ClassicASAMI(Polynomial(3), Polynomial(4), robust=True),
-    "kalman robust": lambda: KalmanASAMI(Polynomial(3), Polynomial(4), robust=True),
-}
+#: The fault suite's robust estimators (benchmarks/fault_suite.py, beside this script).
+ESTIMATORS = {name: SUITE_ESTIMATORS[name] for name in ("classic robust", "kalman robust")}
 
 
 def run(job):
