@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from .log import held_commands
+from .log.clock import window_numbers
 from .log.runs import reading_runs
 from .prediction import _events
 from .warnings_rules import (CLOCK_SEARCH, STEP_READINGS, _commanded_rate, _commands_clock, _cumulative, _drift_of,
@@ -72,10 +73,7 @@ def _timing_bins(t_obs, window: float, gap: float, runs=None) -> np.ndarray:
     breaks = np.diff(t_obs) > gap
     if runs is not None:
         breaks |= np.diff(runs) != 0
-    run = np.concatenate([[0], np.cumsum(breaks)])
-    starts = t_obs[np.r_[0, np.flatnonzero(breaks) + 1]]
-    bins = run * (2 + int((t_obs[-1] - t_obs[0]) / window)) + np.floor((t_obs - starts[run]) / window).astype(int)
-    return np.unique(bins, return_inverse=True)[1]
+    return np.unique(window_numbers(t_obs, window, breaks), return_inverse=True)[1]
 
 
 def _timing_misfit(t_obs, r, bins) -> float:

@@ -204,6 +204,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .log import held_commands
+from .log.clock import CLOCK_GAIN, CLOCK_RATE, CLOCK_SEARCH, clocks_apart  # noqa: F401 (CLOCK_SEARCH: timing's)
+from .log.clock import commanded_rate as _commanded_rate, commands_clock as _commands_clock, cumulative as _cumulative
 from .prediction import _events
 from .screening import replayed_stretches
 
@@ -272,16 +274,10 @@ MIN_SKILL_PREDICTIONS = 30
 REPLAY_MIN_READINGS = 25
 #: replay: the fewest distinct values in that stretch (a sensor at rest repeats its reading: no replay).
 REPLAY_MIN_DISTINCT = 4
-#: clock drift: the readings' clock rate searched, +/- this fraction.
-CLOCK_SEARCH = 0.05
 #: sensor-change: the readings on each side of a candidate jump (medians of this many).
 STEP_READINGS = 10
 #: sensor-change: the jump, in robust sigmas, above which the readings' level shifted.
 STEP_SIGMA = 13.0
-#: clock-drift: the least |clock rate| of the readings against the commands that counts.
-CLOCK_RATE = 0.005
-#: clock-drift: the misfit at the best clock rate over that at the commands' clock, at most.
-CLOCK_GAIN = 0.9
 #: sensor-disagreement: the largest shift of one sensor's disagreement with the others, as a fraction
 #: of the learned state range (:func:`asami_prob.disagreement.sensor_disagreement`), above which it warns.
 SENSOR_DISAGREEMENT = 0.025
@@ -345,28 +341,6 @@ class Thresholds:
 
 
 # ---- figures the rules read -------------------------------------------------------------------
-
-
-def _commanded_rate(action, held: np.ndarray) -> np.ndarray:
-    """A(C) at each event, C the command in force there (``held``, :func:`held_commands`; 0 before the first)."""
-    known = ~np.isnan(held)
-    rate = np.zeros(held.size)
-    rate[known] = action(held[known])
-    return rate
-
-
-def _commands_clock(t: np.ndarray, t0: float, rho: float) -> np.ndarray:
-    """Readings' times ``t`` on the commands' clock, the readings' running ``rho`` fast from ``t0``:
-    t0 + (t - t0) / (1 + rho)."""
-    return t0 + (t - t0) / (1.0 + rho)
-
-
-def _cumulative(t: np.ndarray, rate_at_event: np.ndarray) -> np.ndarray:
-    """int_{t_0}^{t_k} r(s) ds at each event, r held from each event to the next (0 where NaN)."""
-    rate = np.nan_to_num(rate_at_event, nan=0.0)
-    if rate.ndim == 1:
-        return np.concatenate([[0.0], np.cumsum(np.diff(t) * rate[:-1])])
-    return np.vstack([np.zeros((1, rate.shape[1])), np.cumsum(np.diff(t)[:, None] * rate[:-1], axis=0)])
 
 
 def history_states(estimator, name: str = "state") -> np.ndarray:
@@ -818,8 +792,8 @@ def _clock_drift(f, th: Thresholds):
     if timing is None or f.get("replay") is not None:
         return []
     rho, gain = timing["rho"], timing["rho_gain"]
-    if not (abs(rho) >= th.clock_rate - 1e-12 and gain <= th.clock_gain and abs(rho) < CLOCK_SEARCH - 1e-12):
-        return []  # (1e-12: the search grid's +0.005 is 0.0049999999999999975, its -0.005 -0.0050000000000000044)
+    if not clocks_apart(rho, gain, th.clock_rate, th.clock_gain):
+        return []
     return [(
         "clock-drift",
         f"the readings fit the commands best with their clock running {100 * rho:+.2g} % against the commands' "

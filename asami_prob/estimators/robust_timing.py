@@ -42,18 +42,14 @@ import warnings
 import numpy as np
 
 from ..log import Events, held_commands
+from ..log.clock import CLOCK_GAIN, CLOCK_RATE, CLOCK_SEARCH, clocks_apart, commanded_rate, commands_clock, cumulative  # noqa: F401
+from ..log.clock import window_numbers
 from ..screening import FitWarning
 from .base import as_events
 
 __all__ = ["CLOCK_SEARCH", "CLOCK_RATE", "CLOCK_GAIN", "MAX_REFITS", "clock_rate", "significant",
            "on_commands_clock", "fit_on_commands_clock"]
 
-#: The readings' clock rate searched, +/- this fraction.
-CLOCK_SEARCH = 0.05
-#: The least |clock rate| that counts.
-CLOCK_RATE = 0.005
-#: The misfit at the best clock rate over the best on one clock, at most.
-CLOCK_GAIN = 0.9
 #: The most refits on a corrected clock after the first fit.
 MAX_REFITS = 2
 
@@ -77,7 +73,7 @@ def on_commands_clock(events: Events, rho: float) -> Events:
     t, command, observation = (np.asarray(v, dtype=float) for v in (events.t, events.command, events.observation))
     has_command, has_reading = ~np.isnan(command), ~np.isnan(observation)
     t0 = float(t[0])
-    t_reading = t0 + (t[has_reading] - t0) / (1.0 + rho)
+    t_reading = commands_clock(t[has_reading], t0, rho)
     n_c, n_o = int(has_command.sum()), int(has_reading.sum())
     times = np.concatenate([t[has_command], t_reading])
     order = np.lexsort((np.r_[np.zeros(n_c), np.ones(n_o)], times))  # commands first at equal times
@@ -85,14 +81,14 @@ def on_commands_clock(events: Events, rho: float) -> Events:
                   np.r_[np.full(n_c, np.nan), observation[has_reading]][order])
 
 
-def _misfits(t, cumulative, t_obs, states, bounds, taus, rhos) -> np.ndarray:
+def _misfits(t, integral, t_obs, states, bounds, taus, rhos) -> np.ndarray:
     """The misfit at each (tau, rho) pair: the mean squared residual S(o) - int A(C) about a line in each window.
 
     ``bounds``: the first reading of each window (the windows are runs of consecutive readings), each
     of 4 readings or more.
     """
-    when = t[0] + (t_obs[None, :] - t[0]) / (1.0 + rhos[:, None]) - taus[:, None]
-    r = states[None, :] - np.interp(when.ravel(), t, cumulative).reshape(when.shape)
+    when = commands_clock(t_obs[None, :], t[0], rhos[:, None]) - taus[:, None]
+    r = states[None, :] - np.interp(when.ravel(), t, integral).reshape(when.shape)
     count = np.diff(np.r_[bounds, t_obs.size]).astype(float)
     x = t_obs - np.repeat(np.add.reduceat(t_obs, bounds) / count, count.astype(int))  # centred in its window
     sxx = np.add.reduceat(x * x, bounds)
@@ -122,20 +118,18 @@ def clock_rate(sensor, action, events: Events):
     if t_obs.size < 50:
         return None
     with np.errstate(all="ignore"):
-        rate = np.zeros(t.size)
-        rate[~np.isnan(held)] = np.asarray(action(held[~np.isnan(held)]), dtype=float)
-        cumulative = np.concatenate([[0.0], np.cumsum(np.diff(t) * rate[:-1])])  # int A(C) ds, C held between events
+        rate = commanded_rate(action, held)
+        if not np.isfinite(rate).all():  # (cumulative reads a NaN rate as 0: a model not finite has no clock)
+            return None
+        integral = cumulative(t, rate)  # int A(C) ds, C held between events
         states = np.asarray(sensor(observation[mask]), dtype=float)
-        if not (np.isfinite(cumulative).all() and np.isfinite(states).all()):
+        if not (np.isfinite(integral).all() and np.isfinite(states).all()):
             return None
         dt = float(np.median(np.diff(t_obs)))
         change = t[~np.isnan(command)]
         hold = float(np.median(np.diff(change))) if change.size > 1 else float(t[-1] - t[0])
         window, reach = max(2.0 * hold, 20.0 * dt), max(10.0 * dt, 0.25 * hold)
-        gaps = np.diff(t_obs) > 10.0 * dt
-        run = np.concatenate([[0], np.cumsum(gaps)])
-        starts = t_obs[np.r_[0, np.flatnonzero(gaps) + 1]]
-        raw = run * (2 + int((t_obs[-1] - t_obs[0]) / window)) + np.floor((t_obs - starts[run]) / window).astype(int)
+        raw = window_numbers(t_obs, window, np.diff(t_obs) > 10.0 * dt)
         bounds = np.flatnonzero(np.r_[True, raw[1:] != raw[:-1]])  # the windows: runs of one window number
         count = np.diff(np.r_[bounds, raw.size])
         keep = np.repeat(count >= 4, count)  # windows of fewer than 4 readings left out
@@ -146,7 +140,7 @@ def clock_rate(sensor, action, events: Events):
         taus, rhos = np.linspace(0.0, reach, 21), np.linspace(-CLOCK_SEARCH, CLOCK_SEARCH, 41)
 
         def best(grid_tau, grid_rho):
-            scores = _misfits(t, cumulative, t_obs, states, bounds, grid_tau, grid_rho)
+            scores = _misfits(t, integral, t_obs, states, bounds, grid_tau, grid_rho)
             if not np.isfinite(scores).any():
                 return None
             i = int(np.nanargmin(scores))
@@ -166,10 +160,7 @@ def clock_rate(sensor, action, events: Events):
 def significant(found) -> bool:
     """Whether a :func:`clock_rate` result is a clock running apart: |rho| >= :data:`CLOCK_RATE`, gain <=
     :data:`CLOCK_GAIN`, and rho not at the search's edge."""
-    if found is None:
-        return False
-    rho, gain = found
-    return abs(rho) >= CLOCK_RATE - 1e-12 and gain <= CLOCK_GAIN and abs(rho) < CLOCK_SEARCH - 1e-12
+    return found is not None and clocks_apart(*found)
 
 
 def fit_on_commands_clock(estimator, fit_once, log, progress=None, screening=None, runs=None):
